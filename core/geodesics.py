@@ -1,0 +1,47 @@
+"""Step 1 (paper §2.1, eq. 1): exact geodesic distances on the surface to each landmark set.
+
+Exact polyhedral geodesics (Surazhsky et al. 2005) through ``pygeodesic``; not Euclidean, not Dijkstra.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .landmarks import Landmarks
+
+
+@dataclass(frozen=True)
+class SurfaceDistances:
+    """Geodesic distance (mm) from every surface vertex to the nearest vertex of each landmark set."""
+
+    tricuspid_mm: np.ndarray
+    pulmonary_mm: np.ndarray
+    apex_mm: np.ndarray
+
+    def as_columns(self) -> np.ndarray:
+        """(n, 3) array with columns tricuspid, pulmonary, apex (mm)."""
+        return np.column_stack([self.tricuspid_mm, self.pulmonary_mm, self.apex_mm])
+
+
+def geodesic_distance_mm(vertices_mm: np.ndarray, faces: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """Exact geodesic distance (mm) from every vertex to the nearest of ``sources`` (vertex indices)."""
+    from pygeodesic.geodesic import PyGeodesicAlgorithmExact
+
+    algorithm = PyGeodesicAlgorithmExact(
+        np.ascontiguousarray(vertices_mm, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int32)
+    )
+    distances, _ = algorithm.geodesicDistances(np.asarray(sources, dtype=np.int32), None)
+    distances = np.asarray(distances, dtype=np.float64)
+    if not np.all(np.isfinite(distances)):
+        raise ValueError("some vertices are not reachable on the surface from the landmark set")
+    return distances
+
+
+def landmark_distances(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks) -> SurfaceDistances:
+    """The three distance fields d_t, d_p, d_a of eq. 1 (mm)."""
+    return SurfaceDistances(
+        tricuspid_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.tricuspid),
+        pulmonary_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.pulmonary),
+        apex_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.apex),
+    )

@@ -1,0 +1,158 @@
+"""Step 4 (paper eq. 3): exact partition of a P1 volume mesh into the three regions.
+
+Inside a tetrahedron the interpolated fields are linear, so each region is a convex polytope bounded
+by the planes u_t = u_p and min(u_t, u_p) = u_a. Every tetrahedron is cut exactly (new vertices on the
+cut planes) in two vectorised passes:
+
+1. cut by g1 = u_t - u_p: the side g1 < 0 is nearer the tricuspid than the pulmonary valve;
+2. cut by g2 = min(u_t, u_p) - u_a (linear in every piece of pass 1): g2 < 0 is inlet or outflow
+   (by the side of pass 1), g2 >= 0 is apical.
+
+A cut of a tetrahedron leaves a tetrahedron and a prism, or two prisms; prisms are split into three
+tetrahedra with the diagonal of each quadrilateral through its lowest-numbered vertex (Dompierre et
+al. 1999), and cut points are shared by the tetrahedra around an edge, so the result is a conforming
+tetrahedral mesh and each region's boundary is a closed surface.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .volume import MM3_PER_ML, tetra_volumes_mm3
+
+REGIONS = ("inlet", "outflow", "apical")
+REGION_LABELS = {"inlet": "Inlet", "outflow": "RVOT", "apical": "Apical"}
+
+# Vertex orders that move prism vertex k (0-2 one triangle, 3-5 the other, i <-> i+3 lateral edges)
+# to position 0 while keeping the prism's structure.
+_PRISM_ROTATIONS = np.array(
+    [[0, 1, 2, 3, 4, 5], [1, 2, 0, 4, 5, 3], [2, 0, 1, 5, 3, 4],
+     [3, 4, 5, 0, 1, 2], [4, 5, 3, 1, 2, 0], [5, 3, 4, 2, 0, 1]]
+)
+# The two splits of a prism with its lowest vertex at position 0 (Dompierre et al., table for V1 first).
+_PRISM_SPLIT_A = np.array([[0, 1, 2, 5], [0, 1, 5, 4], [0, 4, 5, 3]])  # diagonal 1-5
+_PRISM_SPLIT_B = np.array([[0, 1, 2, 4], [0, 4, 2, 5], [0, 4, 5, 3]])  # diagonal 2-4
+
+
+@dataclass(frozen=True)
+class PartitionedMesh:
+    """Conforming tetrahedral mesh of the cavity cut along the region borders.
+
+    points_mm (k, 3); fields (k, c) the interpolated fields at the points; tets (t, 4) positively
+    oriented; region (t,) index into REGIONS for each tetrahedron.
+    """
+
+    points_mm: np.ndarray
+    fields: np.ndarray
+    tets: np.ndarray
+    region: np.ndarray
+
+    def volumes_ml(self) -> dict[str, float]:
+        """Exact volume (ml) of each region."""
+        vol = tetra_volumes_mm3(self.points_mm, self.tets)
+        sums = np.bincount(self.region, weights=vol, minlength=len(REGIONS)) / MM3_PER_ML
+        return {name: float(sums[i]) for i, name in enumerate(REGIONS)}
+
+
+class _Cutter:
+    """Grows a shared point array while cutting tetrahedra along zero sets of linear functions.
+
+    A cut point is made once per (edge, pair of fields) and reused by every tetrahedron around the
+    edge and by every region whose border is that pair's bisector, so all pieces conform.
+    """
+
+    def __init__(self, points_mm: np.ndarray, fields: np.ndarray):
+        self.points = np.asarray(points_mm, dtype=np.float64)
+        self.fields = np.asarray(fields, dtype=np.float64)
+        self._edge_cache: dict[tuple[int, int], dict[int, int]] = {}
+
+    def keep_negative(self, tets: np.ndarray, pair: tuple[int, int]) -> np.ndarray:
+        """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``."""
+        level = self.fields[:, pair[0]] - self.fields[:, pair[1]]
+        negative = level[tets] < 0
+        count = negative.sum(axis=1)
+        parts = [tets[count == 4]]
+        for n_neg in (1, 2, 3):
+            sel = count == n_neg
+            if sel.any():
+                # Negative vertices first (stable sort keeps the rest in their order).
+                order = np.argsort(~negative[sel], axis=1, kind="stable")
+                t = np.take_along_axis(tets[sel], order, axis=1)
+                parts.append(self._negative_piece(t, level, n_neg, pair).reshape(-1, 4))
+        return _clean(np.concatenate(parts), self.points)
+
+    def _negative_piece(self, t: np.ndarray, level: np.ndarray, n_neg: int, pair) -> np.ndarray:
+        """Negative piece, (r, p, 4), of tetrahedra whose ``n_neg`` negative vertices come first."""
+        a, b, c, d = t.T
+        edge = lambda x, y: self._edge_points(x, y, level, pair)  # noqa: E731
+        if n_neg == 1:
+            return np.stack([a, edge(a, b), edge(a, c), edge(a, d)], axis=1)[:, None, :]
+        if n_neg == 2:
+            return _split_prisms(np.stack([a, edge(a, c), edge(a, d), b, edge(b, c), edge(b, d)], axis=1))
+        return _split_prisms(np.stack([a, b, c, edge(a, d), edge(b, d), edge(c, d)], axis=1))
+
+    def _edge_points(self, neg: np.ndarray, pos: np.ndarray, level: np.ndarray, pair) -> np.ndarray:
+        """Index of the zero of ``level`` on each edge (neg, pos): one point per edge, made once."""
+        result = pos.copy()  # where level[pos] == 0 the zero is the positive end itself
+        todo = np.flatnonzero(level[pos] != 0)
+        lo, hi = np.minimum(neg[todo], pos[todo]), np.maximum(neg[todo], pos[todo])
+        keys, first, inverse = np.unique(lo * 2**31 + hi, return_index=True, return_inverse=True)
+        cache = self._edge_cache.setdefault(tuple(sorted(pair)), {})
+        known = np.array([cache.get(k, -1) for k in keys.tolist()], dtype=np.int64)
+        new = np.flatnonzero(known < 0)
+        n, p = neg[todo][first[new]], pos[todo][first[new]]
+        s = (level[n] / (level[n] - level[p]))[:, None]
+        known[new] = len(self.points) + np.arange(len(new))
+        cache.update(zip(keys[new].tolist(), known[new].tolist()))
+        self.points = np.vstack([self.points, (1 - s) * self.points[n] + s * self.points[p]])
+        self.fields = np.vstack([self.fields, (1 - s) * self.fields[n] + s * self.fields[p]])
+        result[todo] = known[inverse.reshape(-1)]
+        return result
+
+
+def _split_prisms(prisms: np.ndarray) -> np.ndarray:
+    """Split prisms (r, 6) into three tetrahedra each (r, 3, 4), conforming across shared quads."""
+    rotated = np.take_along_axis(prisms, _PRISM_ROTATIONS[np.argmin(prisms, axis=1)], axis=1)
+    use_a = np.minimum(rotated[:, 1], rotated[:, 5]) < np.minimum(rotated[:, 2], rotated[:, 4])
+    pattern = np.where(use_a[:, None, None], _PRISM_SPLIT_A, _PRISM_SPLIT_B)
+    return np.take_along_axis(rotated[:, None, :].repeat(3, axis=1), pattern, axis=2)
+
+
+def _clean(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Drop tetrahedra with a repeated vertex (pieces of zero volume) and orient the rest positively."""
+    s = np.sort(tets, axis=1)
+    tets = tets[np.all(s[:, 1:] != s[:, :-1], axis=1)]
+    flip = tetra_volumes_mm3(points, tets) < 0
+    tets[flip] = tets[flip][:, [1, 0, 2, 3]]
+    return tets
+
+
+# Region k = {u_k <= u_j for both other fields j}; field columns: 0 tricuspid, 1 pulmonary, 2 apex.
+_REGION_FIELD = {"inlet": 0, "outflow": 1, "apical": 2}
+
+
+def partition_volume(points_mm: np.ndarray, tets: np.ndarray, fields: np.ndarray) -> PartitionedMesh:
+    """Cut a tetrahedral mesh into inlet, outflow and apical regions (paper eq. 3), exactly.
+
+    ``fields`` (k, 3): the harmonic extensions u_t, u_p, u_a (mm) at the mesh points. A tetrahedron
+    whose four vertices lie in one region lies in it whole (regions are convex in a tetrahedron) and
+    is returned unchanged; only the others are cut.
+    """
+    tets = np.asarray(tets, dtype=np.int64)
+    fields = np.asarray(fields, dtype=np.float64)
+    cutter = _Cutter(points_mm, fields)
+    pieces, labels = [], []
+    for label, name in enumerate(REGIONS):
+        k = _REGION_FIELD[name]
+        others = [j for j in range(3) if j != k]
+        inside = fields[tets][:, :, [k]] <= fields[tets][:, :, others]  # (t, 4, 2)
+        whole = inside.all(axis=(1, 2))
+        touching = inside.any(axis=1).all(axis=1) & ~whole
+        part = tets[touching]
+        for j in others:
+            part = cutter.keep_negative(part, (k, j))
+        region_tets = np.concatenate([tets[whole], part])
+        pieces.append(region_tets)
+        labels.append(np.full(len(region_tets), label))
+    return PartitionedMesh(cutter.points, cutter.fields, np.concatenate(pieces), np.concatenate(labels))

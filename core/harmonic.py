@@ -1,0 +1,113 @@
+"""Step 3 (paper eq. 2): harmonic extension of the surface distances into the cavity.
+
+Boundary values come from the input surface at the closest point, barycentrically interpolated
+(fTetWild's boundary is near, not on, the input vertices). One P1 stiffness matrix and one sparse
+LU factorisation serve all fields.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.linalg import splu
+from scipy.spatial import cKDTree
+
+from .tetrahedralise import VolumeMesh
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """For each query point: the nearest surface face, barycentric weights (q, 3), distance_mm."""
+
+    face: np.ndarray
+    barycentric: np.ndarray
+    distance_mm: np.ndarray
+
+
+def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Barycentric weights (…, 3) of the closest point to p on triangles abc (Ericson, RTCD §5.1.5)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("...i,...i", ab, ap), np.einsum("...i,...i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("...i,...i", ab, bp), np.einsum("...i,...i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("...i,...i", ab, cp), np.einsum("...i,...i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v, w = vb / denom, vc / denom  # interior
+        cases = [  # (condition, v, w): Ericson's tests in reverse, so the first of his to hold wins
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - (d4 - d3) / ((d4 - d3) + (d5 - d6)), (d4 - d3) / ((d4 - d3) + (d5 - d6))),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), 0 * d2, d2 / (d2 - d6)),
+            ((d6 >= 0) & (d5 <= d6), 0 * d6, 1 + 0 * d6),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), d1 / (d1 - d3), 0 * d1),
+            ((d3 >= 0) & (d4 <= d3), 1 + 0 * d3, 0 * d3),
+            ((d1 <= 0) & (d2 <= 0), 0 * d1, 0 * d1),
+        ]
+    for cond, cv, cw in cases:
+        v, w = np.where(cond, cv, v), np.where(cond, cw, w)
+    # v is the weight of b, w of c; in the edge bc case the formulas give (1 - t, t) for (b, c).
+    return np.stack([1 - v - w, v, w], axis=-1)
+
+
+def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, candidates: int = 8) -> ClosestPoints:
+    """Exact closest points on a triangle surface.
+
+    Candidates come from the nearest face centroids; a query is settled once no face whose centroid
+    is farther can be closer (centroid distance minus the largest centroid-to-corner radius exceeds
+    the best distance); unsettled queries are retried with more candidates.
+    """
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    tri = v[np.asarray(faces)]  # (m, 3, 3)
+    centroid = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max()
+    tree = cKDTree(centroid)
+    q = np.asarray(query_mm, dtype=np.float64)
+    face = np.zeros(len(q), dtype=np.int64)
+    bary = np.zeros((len(q), 3))
+    dist = np.zeros(len(q))
+    todo = np.arange(len(q))
+    k = min(candidates, len(centroid))
+    while len(todo):
+        cdist, cand = tree.query(q[todo], k=k)
+        cdist, cand = cdist.reshape(len(todo), -1), cand.reshape(len(todo), -1)
+        t = tri[cand]  # (r, k, 3, 3)
+        w = _closest_on_triangles(q[todo][:, None, :], t[:, :, 0], t[:, :, 1], t[:, :, 2])
+        pts = np.einsum("rkj,rkji->rki", w, t)
+        d = np.linalg.norm(pts - q[todo][:, None, :], axis=2)
+        best = np.argmin(d, axis=1)
+        rows = np.arange(len(todo))
+        face[todo], bary[todo], dist[todo] = cand[rows, best], w[rows, best], d[rows, best]
+        settled = (cdist[:, -1] - radius >= dist[todo]) | (k == len(centroid))
+        todo, k = todo[~settled], min(4 * k, len(centroid))
+    return ClosestPoints(face, bary, dist)
+
+
+def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, vertex_values: np.ndarray) -> np.ndarray:
+    """Vertex fields (n, c) interpolated at the closest surface point of each query (q, c)."""
+    cp = closest_points(query_mm, vertices_mm, faces)
+    corner_values = np.asarray(vertex_values, dtype=np.float64)[np.asarray(faces)[cp.face]]  # (q, 3, c)
+    return np.einsum("qj,qjc->qc", cp.barycentric, corner_values)
+
+
+def stiffness_matrix(mesh: VolumeMesh):
+    """P1 Laplace stiffness matrix (scipy CSR) of a tetrahedral mesh, assembled by scikit-fem."""
+    from skfem import Basis, ElementTetP1, MeshTet
+    from skfem.models.poisson import laplace
+
+    mesh_tet = MeshTet(np.ascontiguousarray(mesh.points_mm.T), np.ascontiguousarray(mesh.tets.T))
+    basis = Basis(mesh_tet, ElementTetP1())
+    return laplace.assemble(basis).tocsr()
+
+
+def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:
+    """Solve Δu = 0 inside with u = boundary_values (b, c) on boundary_nodes; returns u (k, c)."""
+    K = stiffness_matrix(mesh)
+    values = np.asarray(boundary_values, dtype=np.float64)
+    u = np.zeros((len(mesh.points_mm), values.shape[1]))
+    u[boundary_nodes] = values
+    interior = np.setdiff1d(np.arange(len(mesh.points_mm)), boundary_nodes)
+    if len(interior):
+        rhs = -(K[interior][:, boundary_nodes] @ values)
+        u[interior] = splu(K[interior][:, interior].tocsc()).solve(rhs)
+    return u

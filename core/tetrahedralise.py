@@ -1,0 +1,73 @@
+"""Step 2 (paper §2.1): tetrahedral mesh of the cavity enclosed by the surface (fTetWild)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .volume import MM3_PER_ML, tetra_volumes_mm3
+
+
+@dataclass(frozen=True)
+class VolumeMesh:
+    """Tetrahedral mesh: points_mm (k, 3), tets (t, 4) positively oriented."""
+
+    points_mm: np.ndarray
+    tets: np.ndarray
+
+    @property
+    def volume_ml(self) -> float:
+        return float(tetra_volumes_mm3(self.points_mm, self.tets).sum() / MM3_PER_ML)
+
+    def boundary_faces(self) -> np.ndarray:
+        """Triangles (f, 3) that belong to one tetrahedron only, oriented outward."""
+        t = self.tets
+        # Faces opposite each vertex, ordered so that their normals point away from that vertex.
+        faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
+        _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+        return faces[counts[inverse.reshape(-1)] == 1]
+
+    def boundary_nodes(self) -> np.ndarray:
+        """Indices of the points on the boundary surface."""
+        return np.unique(self.boundary_faces())
+
+    def transformed(self, matrix: np.ndarray, offset_mm=(0.0, 0.0, 0.0)) -> "VolumeMesh":
+        """This mesh with points x -> matrix @ x + offset (orientation kept positive)."""
+        points = self.points_mm @ np.asarray(matrix, dtype=np.float64).T + np.asarray(offset_mm)
+        tets = self.tets if np.linalg.det(matrix) > 0 else self.tets[:, [1, 0, 2, 3]]
+        return VolumeMesh(points, tets)
+
+
+def tetrahedralise(
+    vertices_mm: np.ndarray,
+    faces: np.ndarray,
+    edge_length_fraction: float = 0.05,
+    envelope_fraction: float = 1e-3,
+    optimize: bool = False,
+) -> VolumeMesh:
+    """fTetWild tetrahedra of the volume enclosed by a closed surface.
+
+    ``edge_length_fraction``: target edge length as a fraction of the bounding-box diagonal;
+    ``envelope_fraction``: how far (fraction of the diagonal) the mesh boundary may lie from the
+    surface. fTetWild does not keep the input vertices. ``optimize=False`` skips its quality
+    optimisation: several times faster, and the P1 fields and region volumes do not need it.
+    """
+    import pytetwild
+
+    points, tets = pytetwild.tetrahedralize(
+        np.ascontiguousarray(vertices_mm, dtype=np.float64),
+        np.ascontiguousarray(faces, dtype=np.int32),
+        edge_length_fac=edge_length_fraction,
+        epsilon=envelope_fraction,
+        optimize=optimize,
+        quiet=True,
+    )
+    tets = np.asarray(tets, dtype=np.int64)
+    if len(tets) == 0:
+        raise ValueError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")
+    used, tets = np.unique(tets, return_inverse=True)
+    tets = tets.reshape(-1, 4)
+    points = np.asarray(points, dtype=np.float64)[used]
+    flip = tetra_volumes_mm3(points, tets) < 0
+    tets[flip] = tets[flip][:, [1, 0, 2, 3]]
+    return VolumeMesh(points, tets)

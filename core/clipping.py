@@ -55,6 +55,15 @@ class PartitionedMesh:
         return {name: float(sums[i]) for i, name in enumerate(REGIONS)}
 
 
+# Reference embedding of a tetrahedron whose vertices are sorted negatives first: its corners
+# (labels 0-3, positively oriented) and the midpoints of its edges (labels 4-9). A piece's
+# orientation is read off this embedding, never off the sign of its own (possibly ~0) volume.
+_EDGES = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+_CORNERS = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+_REFERENCE = np.vstack([_CORNERS, [(_CORNERS[i] + _CORNERS[j]) / 2 for i, j in _EDGES]])
+_LABEL = {edge: 4 + k for k, edge in enumerate(_EDGES)}
+
+
 class _Cutter:
     """Grows a shared point array while cutting tetrahedra along zero sets of linear functions.
 
@@ -68,29 +77,50 @@ class _Cutter:
         self._edge_cache: dict[tuple[int, int], dict[int, int]] = {}
 
     def keep_negative(self, tets: np.ndarray, pair: tuple[int, int]) -> np.ndarray:
-        """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``."""
+        """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``.
+
+        ``tets`` must be positively oriented (combinatorially); so are the pieces.
+        """
         level = self.fields[:, pair[0]] - self.fields[:, pair[1]]
         negative = level[tets] < 0
         count = negative.sum(axis=1)
         parts = [tets[count == 4]]
         for n_neg in (1, 2, 3):
             sel = count == n_neg
-            if sel.any():
-                # Negative vertices first (stable sort keeps the rest in their order).
-                order = np.argsort(~negative[sel], axis=1, kind="stable")
-                t = np.take_along_axis(tets[sel], order, axis=1)
-                parts.append(self._negative_piece(t, level, n_neg, pair).reshape(-1, 4))
-        return _clean(np.concatenate(parts), self.points)
+            if not sel.any():
+                continue
+            # Negative vertices first (stable sort keeps the rest in their order).
+            order = np.argsort(~negative[sel], axis=1, kind="stable")
+            pieces, labels = self._negative_piece(np.take_along_axis(tets[sel], order, axis=1), level, n_neg, pair)
+            r = _REFERENCE[labels]  # (rows, pieces, 4, 3)
+            ref_volume = np.einsum("...i,...i", r[..., 1, :] - r[..., 0, :],
+                                   np.cross(r[..., 2, :] - r[..., 0, :], r[..., 3, :] - r[..., 0, :]))
+            flip = (ref_volume * _parity(order)[:, None] < 0).reshape(-1)
+            pieces = pieces.reshape(-1, 4)
+            pieces[flip] = pieces[flip][:, [1, 0, 2, 3]]
+            parts.append(pieces)
+        tets = np.concatenate(parts)
+        s = np.sort(tets, axis=1)
+        return tets[np.all(s[:, 1:] != s[:, :-1], axis=1)]  # a repeated vertex: a piece of no volume
 
-    def _negative_piece(self, t: np.ndarray, level: np.ndarray, n_neg: int, pair) -> np.ndarray:
-        """Negative piece, (r, p, 4), of tetrahedra whose ``n_neg`` negative vertices come first."""
-        a, b, c, d = t.T
-        edge = lambda x, y: self._edge_points(x, y, level, pair)  # noqa: E731
+    def _negative_piece(self, t: np.ndarray, level: np.ndarray, n_neg: int, pair):
+        """Negative pieces of tetrahedra whose ``n_neg`` negative vertices come first.
+
+        Returns the pieces (rows, p, 4) as point indices and as labels of the reference embedding.
+        """
+        rows = len(t)
+
+        def cut(i, j):
+            return self._edge_points(t[:, i], t[:, j], level, pair), np.full(rows, _LABEL[(i, j)])
+
+        def corner(i):
+            return t[:, i], np.full(rows, i)
+
         if n_neg == 1:
-            return np.stack([a, edge(a, b), edge(a, c), edge(a, d)], axis=1)[:, None, :]
+            return _tet(corner(0), cut(0, 1), cut(0, 2), cut(0, 3))
         if n_neg == 2:
-            return _split_prisms(np.stack([a, edge(a, c), edge(a, d), b, edge(b, c), edge(b, d)], axis=1))
-        return _split_prisms(np.stack([a, b, c, edge(a, d), edge(b, d), edge(c, d)], axis=1))
+            return _prism(corner(0), cut(0, 2), cut(0, 3), corner(1), cut(1, 2), cut(1, 3))
+        return _prism(corner(0), corner(1), corner(2), cut(0, 3), cut(1, 3), cut(2, 3))
 
     def _edge_points(self, neg: np.ndarray, pos: np.ndarray, level: np.ndarray, pair) -> np.ndarray:
         """Index of the zero of ``level`` on each edge (neg, pos): one point per edge, made once."""
@@ -111,21 +141,28 @@ class _Cutter:
         return result
 
 
-def _split_prisms(prisms: np.ndarray) -> np.ndarray:
-    """Split prisms (r, 6) into three tetrahedra each (r, 3, 4), conforming across shared quads."""
-    rotated = np.take_along_axis(prisms, _PRISM_ROTATIONS[np.argmin(prisms, axis=1)], axis=1)
-    use_a = np.minimum(rotated[:, 1], rotated[:, 5]) < np.minimum(rotated[:, 2], rotated[:, 4])
+def _parity(order: np.ndarray) -> np.ndarray:
+    """+1 / -1: the sign of each row's permutation."""
+    inversions = sum((order[:, i] > order[:, j]).astype(int) for i in range(4) for j in range(i + 1, 4))
+    return 1 - 2 * (inversions % 2)
+
+
+def _tet(*corners):
+    """One piece (rows, 1, 4) from four (indices, labels) pairs."""
+    return tuple(np.stack(arrays, axis=1)[:, None, :] for arrays in zip(*corners))
+
+
+def _prism(*corners):
+    """Three tetrahedra (rows, 3, 4) from six (indices, labels) pairs: two triangles 0-2, 3-5, lateral
+    edges i - i+3. Each quadrilateral's diagonal runs through its lowest point index, so prisms
+    sharing a quadrilateral split it alike (Dompierre et al. 1999)."""
+    index, label = (np.stack(arrays, axis=1) for arrays in zip(*corners))
+    rotation = _PRISM_ROTATIONS[np.argmin(index, axis=1)]
+    index, label = np.take_along_axis(index, rotation, axis=1), np.take_along_axis(label, rotation, axis=1)
+    use_a = np.minimum(index[:, 1], index[:, 5]) < np.minimum(index[:, 2], index[:, 4])
     pattern = np.where(use_a[:, None, None], _PRISM_SPLIT_A, _PRISM_SPLIT_B)
-    return np.take_along_axis(rotated[:, None, :].repeat(3, axis=1), pattern, axis=2)
-
-
-def _clean(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Drop tetrahedra with a repeated vertex (pieces of zero volume) and orient the rest positively."""
-    s = np.sort(tets, axis=1)
-    tets = tets[np.all(s[:, 1:] != s[:, :-1], axis=1)]
-    flip = tetra_volumes_mm3(points, tets) < 0
-    tets[flip] = tets[flip][:, [1, 0, 2, 3]]
-    return tets
+    pick = lambda a: np.take_along_axis(a[:, None, :].repeat(3, axis=1), pattern, axis=2)  # noqa: E731
+    return pick(index), pick(label)
 
 
 # Region k = {u_k <= u_j for both other fields j}; field columns: 0 tricuspid, 1 pulmonary, 2 apex.

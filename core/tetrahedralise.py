@@ -68,6 +68,8 @@ def tetrahedralise(
     used, tets = np.unique(tets, return_inverse=True)
     tets = tets.reshape(-1, 4)
     points = np.asarray(points, dtype=np.float64)[used]
-    flip = tetra_volumes_mm3(points, tets) < 0
-    tets[flip] = tets[flip][:, [1, 0, 2, 3]]
+    # fTetWild orients all tetrahedra alike; flip them all, never one by one: the sign of a sliver's
+    # rounded volume says nothing about its orientation.
+    if tetra_volumes_mm3(points, tets).sum() < 0:
+        tets = tets[:, [1, 0, 2, 3]]
     return VolumeMesh(points, tets)

@@ -1,0 +1,56 @@
+"""Step 5 (paper §2.1, last paragraph): end-systole by correspondence and regional ejection fraction."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .clipping import REGIONS
+from .landmarks import Landmarks
+from .parcellation import Parcellation, parcellate
+
+
+@dataclass(frozen=True)
+class EjectionResult:
+    """ED and ES parcellations of one beat; ES used the ED surface distances (vertex correspondence)."""
+
+    ed: Parcellation
+    es: Parcellation
+
+    @property
+    def ejection_fraction_percent(self) -> dict[str, float]:
+        """EF_k = (EDV_k − ESV_k) / EDV_k in percent, per region and for their sum ('total')."""
+        ed, es = dict(self.ed.volumes_ml), dict(self.es.volumes_ml)
+        ed["total"], es["total"] = sum(ed.values()), sum(es.values())
+        return {k: 100.0 * (ed[k] - es[k]) / ed[k] for k in (*REGIONS, "total")}
+
+
+def ejection_fraction_percent(edv_ml: float, esv_ml: float) -> float:
+    """(EDV − ESV) / EDV in percent."""
+    return 100.0 * (edv_ml - esv_ml) / edv_ml
+
+
+def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
+    """Frames to use when neither the file nor the user names them: ED = largest, ES = smallest volume."""
+    v = np.asarray(total_volumes_ml, dtype=np.float64)
+    return int(np.argmax(v)), int(np.argmin(v))
+
+
+def check_same_topology(ed_vertices_mm: np.ndarray, frame_vertices_mm: np.ndarray, frame_name: str = "ES frame") -> None:
+    """Raise ValueError unless a frame has the ED vertex count (frames share the ED topology)."""
+    n_ed, n = len(ed_vertices_mm), len(frame_vertices_mm)
+    if n != n_ed:
+        raise ValueError(
+            f"{frame_name} has {n} vertices, the ED frame {n_ed}: frames must be in vertex correspondence "
+            "(the same mesh tracked over the beat); export both frames from the same sequence"
+        )
+
+
+def parcellate_ed_es(
+    ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, **options
+) -> EjectionResult:
+    """Parcellate ED with the landmarks, then ES with the ED distances carried by correspondence."""
+    check_same_topology(ed_vertices_mm, es_vertices_mm)
+    ed = parcellate(ed_vertices_mm, faces, landmarks, **options)
+    es = parcellate(es_vertices_mm, faces, distances=ed.distances, **options)
+    return EjectionResult(ed, es)

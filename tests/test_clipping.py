@@ -1,0 +1,67 @@
+"""Exactness of the region clipping (METHOD.md §4) on single tetrahedra and on a real volume mesh."""
+import numpy as np
+import pytest
+
+from rv_parcellation.core.clipping import REGIONS, partition_volume
+from rv_parcellation.core.tetrahedralise import VolumeMesh, tetrahedralise
+from rv_parcellation.core.volume import enclosed_volume_ml, tetra_volumes_mm3
+
+from shapes import uv_sphere
+
+
+def random_tet(rng):
+    points = rng.normal(size=(4, 3)) * 10.0
+    tets = np.array([[0, 1, 2, 3]])
+    if tetra_volumes_mm3(points, tets)[0] < 0:
+        tets = tets[:, [1, 0, 2, 3]]
+    return points, tets
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_random_linear_fields_partition_one_tetrahedron_exactly(seed):
+    rng = np.random.default_rng(seed)
+    points, tets = random_tet(rng)
+    fields = rng.normal(size=(4, 3))
+    total_ml = tetra_volumes_mm3(points, tets).sum() / 1000
+    parts = partition_volume(points, tets, fields)
+    volumes = np.array([parts.volumes_ml()[r] for r in REGIONS])
+    assert abs(volumes.sum() - total_ml) <= 1e-12 * total_ml
+    assert np.all(tetra_volumes_mm3(parts.points_mm, parts.tets) >= -1e-12)
+    # Monte Carlo: uniform points in the tetrahedron, labelled by the smallest field.
+    weights = rng.dirichlet(np.ones(4), size=200_000)
+    share = np.bincount(np.argmin(weights @ fields, axis=1), minlength=3) / len(weights)
+    np.testing.assert_allclose(volumes / total_ml, share, atol=5e-3)
+    # Every cut point lies on a bisector: two of its fields are tied.
+    f = parts.fields[4:]
+    gaps = np.abs(f[:, [0, 0, 1]] - f[:, [1, 2, 2]]).min(axis=1)
+    assert np.all(gaps < 1e-12)
+
+
+@pytest.mark.parametrize("winner", range(3))
+def test_tetrahedron_inside_one_region_is_returned_whole(winner):
+    rng = np.random.default_rng(winner)
+    points, tets = random_tet(rng)
+    fields = rng.uniform(1, 2, size=(4, 3))
+    fields[:, winner] = rng.uniform(0, 0.9, size=4)
+    parts = partition_volume(points, tets, fields)
+    assert parts.tets.shape == (1, 4)
+    assert sorted(parts.tets[0]) == [0, 1, 2, 3]
+    assert parts.region.tolist() == [winner]
+    assert len(parts.points_mm) == 4
+
+
+def test_regions_of_a_volume_mesh_are_closed_and_their_surfaces_enclose_their_volumes():
+    vertices, faces = uv_sphere(20.0, 24, 12)
+    mesh = tetrahedralise(vertices, faces)
+    p = mesh.points_mm
+    fields = np.column_stack([np.linalg.norm(p - c, axis=1) for c in ([20, 0, 0], [-10, 17, 0], [0, 0, -20])])
+    parts = partition_volume(p, mesh.tets, fields)
+    volumes = parts.volumes_ml()
+    assert abs(sum(volumes.values()) - mesh.volume_ml) <= 1e-12 * mesh.volume_ml
+    for label, name in enumerate(REGIONS):
+        region = VolumeMesh(parts.points_mm, parts.tets[parts.region == label])
+        surface = region.boundary_faces()
+        edges = np.sort(np.concatenate([surface[:, [0, 1]], surface[:, [1, 2]], surface[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        assert np.all(counts == 2), f"{name}: the region surface is not closed (the cut is not conforming)"
+        assert enclosed_volume_ml(parts.points_mm, surface) == pytest.approx(volumes[name], rel=1e-9)

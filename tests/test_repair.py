@@ -1,0 +1,375 @@
+"""Tests of core/repair.py on surfaces built here (spheres, a cube of patches, a Moebius strip)."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from rv_parcellation.core.repair import (
+    SurfaceError,
+    carry_frame_mm,
+    check_frame_correspondence,
+    repair_surface,
+)
+from rv_parcellation.core.volume import enclosed_volume_ml
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+RADIUS_MM = 30.0
+# Two holes near the north pole: (polar angle of the centre, azimuth, angular radius in degrees, ring vertices).
+HOLES = ((30.0, 0.0, 25.0, 32), (30.0, 180.0, 14.0, 20))
+
+
+# --- surfaces ------------------------------------------------------------------------------------------
+
+def unit(polar_deg: float, azimuth_deg: float) -> np.ndarray:
+    p, a = np.radians(polar_deg), np.radians(azimuth_deg)
+    return np.array([np.sin(p) * np.cos(a), np.sin(p) * np.sin(a), np.cos(p)])
+
+
+def fibonacci_directions(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    r = np.sqrt(1 - z**2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def hull_surface(points: np.ndarray) -> np.ndarray:
+    """Outward-oriented triangles of the convex hull of points around the origin."""
+    faces = ConvexHull(points).simplices.astype(np.int64)
+    a, b, c = (points[faces[:, i]] for i in range(3))
+    inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) < 0
+    faces[inward] = faces[inward][:, [0, 2, 1]]
+    return faces
+
+
+def sphere(n: int = 500, radius_mm: float = RADIUS_MM, centre_mm=(0.0, 0.0, 0.0)):
+    """A closed, outward-oriented sphere surface of n vertices."""
+    directions = fibonacci_directions(n)
+    return radius_mm * directions + np.asarray(centre_mm), hull_surface(directions)
+
+
+def sphere_with_holes(n: int = 1500, radius_mm: float = RADIUS_MM, holes=HOLES, margin_deg: float = 4.0):
+    """A sphere with circular holes; returns vertices, faces and each hole's ring vertex indices.
+
+    Each ring is exactly on its circle, and no other vertex lies within margin_deg of it, so that the
+    hull's facet over the ring is the flat cap that is removed.
+    """
+    directions = fibonacci_directions(n)
+    keep = np.ones(n, dtype=bool)
+    rings = []
+    for polar, azimuth, angle, _ in holes:
+        keep &= directions @ unit(polar, azimuth) < np.cos(np.radians(angle + margin_deg))
+    points = [directions[keep]]
+    start = int(keep.sum())
+    for polar, azimuth, angle, count in holes:
+        c = unit(polar, azimuth)
+        u = np.cross(c, [0.0, 1.0, 0.0] if abs(c[1]) < 0.9 else [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(c, u)
+        phi = 2 * np.pi * np.arange(count) / count
+        a = np.radians(angle)
+        points.append(np.cos(a) * c + np.sin(a) * (np.outer(np.cos(phi), u) + np.outer(np.sin(phi), w)))
+        rings.append(np.arange(start, start + count))
+        start += count
+    directions = np.vstack(points)
+    faces = hull_surface(directions)
+    for ring in rings:
+        faces = faces[~np.all(np.isin(faces, ring), axis=1)]
+    return radius_mm * directions, faces, rings
+
+
+def cube_patches(side_mm: float = 20.0, k: int = 4, inward=(1, 3, 4)):
+    """A cube surface as 6 separate k x k patches: seam vertices duplicated, some patches wound inward."""
+    vertices, faces = [], []
+    s = np.linspace(0.0, side_mm, k + 1)
+    uu, vv = (g.ravel() for g in np.meshgrid(s, s, indexing="ij"))
+    grid = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
+    quads = np.column_stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[1:, 1:].ravel(), grid[:-1, 1:].ravel()])
+    patch_faces = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    offset = 0
+    for p, (axis, level) in enumerate((a, l) for a in range(3) for l in (0.0, side_mm)):
+        xyz = np.empty((uu.size, 3))
+        others = [i for i in range(3) if i != axis]
+        xyz[:, axis], xyz[:, others[0]], xyz[:, others[1]] = level, uu, vv
+        patch = patch_faces.copy()
+        normal_sign = np.sign(np.cross(*(xyz[patch[0, 1:]] - xyz[patch[0, 0]]))[axis])
+        outward_sign = 1.0 if level > 0 else -1.0
+        if (normal_sign == outward_sign) == (p in inward):
+            patch = patch[:, [0, 2, 1]]
+        vertices.append(xyz + 1e-7 * np.sin(np.arange(xyz.size)).reshape(xyz.shape))  # seams off by ~1e-7 mm
+        faces.append(patch + offset)
+        offset += uu.size
+    return np.vstack(vertices) + 5.0, np.vstack(faces)
+
+
+def moebius_strip(n: int = 12):
+    """A triangulated Moebius strip (non-orientable), 3 vertices across."""
+    t = 2 * np.pi * np.arange(n) / n
+    vertices = []
+    for s in (-1.0, 0.0, 1.0):
+        r = 10 + 3 * s * np.cos(t / 2)
+        vertices.append(np.column_stack([r * np.cos(t), r * np.sin(t), 3 * s * np.sin(t / 2)]))
+    vertices = np.vstack(vertices)  # index j * n + i
+    faces = []
+    for i in range(n):
+        i1 = (i + 1) % n
+        for j in range(2):
+            a, b = j * n + i, (j + 1) * n + i
+            c, d = ((j * n + i1, (j + 1) * n + i1) if i1 else ((2 - j) * n, (1 - j) * n))
+            faces += [(a, c, b), (b, c, d)]
+    return vertices, np.array(faces)
+
+
+def edge_counts(faces: np.ndarray) -> np.ndarray:
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(edges, axis=0, return_counts=True)[1]
+
+
+def cap_volume_ml(radius_mm: float, angle_deg: float) -> float:
+    h = radius_mm * (1 - np.cos(np.radians(angle_deg)))
+    return np.pi * h**2 * (3 * radius_mm - h) / 3 / 1000
+
+
+# --- clean input ---------------------------------------------------------------------------------------
+
+def test_closed_sphere_needs_nothing():
+    v, f = sphere()
+    result = repair_surface(v, f)
+    assert not result.changed
+    assert result.holes == [] and not result.valve_faces.any()
+    assert np.array_equal(result.faces, f) and np.array_equal(result.vertices_mm, v)
+    assert np.array_equal(result.vertex_map, np.arange(len(v)))
+    assert np.array_equal(result.face_map, np.arange(len(f)))
+    assert len(result.report) == 1 and result.report[0].startswith("nothing to repair")
+
+
+# --- refusals ------------------------------------------------------------------------------------------
+
+def test_nan_vertices_refused_with_count_and_indices():
+    v, f = sphere()
+    v[[3, 7]] = np.nan
+    v[11, 2] = np.inf
+    with pytest.raises(SurfaceError, match=r"3 vertices with NaN or infinite coordinates \(first: 3, 7, 11\)"):
+        repair_surface(v, f)
+
+
+def test_face_indices_out_of_range_refused():
+    v, f = sphere()
+    with pytest.raises(SurfaceError, match=r"faces refer to vertices outside 0\.\.499 .*look 1-based"):
+        repair_surface(v, f + 1)
+    f[5, 1] = -2
+    with pytest.raises(SurfaceError, match=r"1 faces refer to vertices outside 0\.\.499 \(first: face 5"):
+        repair_surface(v, f)
+
+
+def test_non_manifold_edge_refused_with_count_and_place():
+    v, f = sphere()
+    a, b = f[0, 0], f[0, 1]
+    fin_tip = (v[a] + v[b]) / 2 * 1.5
+    v2 = np.vstack([v, fin_tip])
+    f2 = np.vstack([f, [a, b, len(v)]])
+    midpoint = (v[a] + v[b]) / 2
+    where = "(" + ", ".join(f"{round(c, 1) + 0.0:.1f}" for c in midpoint) + ") mm"
+    with pytest.raises(SurfaceError, match=r"^1 non-manifold edges") as info:
+        repair_surface(v2, f2)
+    assert where in str(info.value)
+
+
+def test_two_components_refused_with_sizes_and_centroids():
+    v1, f1 = sphere(500)
+    v2, f2 = sphere(100, radius_mm=5.0, centre_mm=(100.0, 0.0, 0.0))
+    with pytest.raises(SurfaceError) as info:
+        repair_surface(np.vstack([v1, v2]), np.vstack([f1, f2 + len(v1)]))
+    message = str(info.value)
+    assert "2 separate components" in message
+    assert f"({len(f1)}, {len(f2)} faces" in message
+    assert "centroids (0.0, 0.0, 0.0), (100.0, 0.0, 0.0) mm" in message
+    assert "keep the largest" in message
+
+
+def test_non_orientable_surface_refused():
+    v, f = moebius_strip()
+    with pytest.raises(SurfaceError, match="not orientable"):
+        repair_surface(v, f)
+
+
+def test_bad_shapes_refused():
+    v, f = sphere()
+    with pytest.raises(SurfaceError, match=r"expected \(n, 3\)"):
+        repair_surface(v[:, :2], f)
+    with pytest.raises(SurfaceError, match="triangulate"):
+        repair_surface(v, np.column_stack([f, f[:, 0]]))
+    with pytest.raises(SurfaceError, match="merge_tolerance_mm"):
+        repair_surface(v, f, merge_tolerance_mm=-1.0)
+
+
+# --- repairs -------------------------------------------------------------------------------------------
+
+def test_inward_sphere_flipped_and_reported():
+    v, f = sphere()
+    inward = f[:, [0, 2, 1]]
+    volume_before = enclosed_volume_ml(v, inward)
+    assert volume_before < 0
+    result = repair_surface(v, inward)
+    assert result.changed
+    assert any(line.startswith("faces were oriented inward") and "flipped all" in line for line in result.report)
+    volume_after = enclosed_volume_ml(result.vertices_mm, result.faces)
+    assert volume_after > 0
+    assert volume_after == pytest.approx(-volume_before, rel=1e-12)
+
+
+@pytest.mark.parametrize("around_face", [0, 100])
+def test_inconsistent_windings_made_to_agree(around_face):
+    v, f = sphere()
+    centroids = v[f].mean(axis=1)
+    patch = np.linalg.norm(centroids - centroids[around_face], axis=1) < 20.0
+    f_mixed = f.copy()
+    f_mixed[patch] = f_mixed[patch][:, [0, 2, 1]]
+    result = repair_surface(v, f_mixed)
+    # The smaller set is the one reported as flipped to agree; the result is outward again.
+    assert f"{patch.sum()} of {len(f)} faces were wound against their neighbours: flipped them to agree" in result.report
+    assert np.array_equal(result.faces, f)
+
+
+def test_cube_of_patches_merged_oriented_one_component():
+    side, k = 20.0, 4
+    v, f = cube_patches(side, k)
+    result = repair_surface(v, f)
+    assert len(result.vertices_mm) == 6 * k**2 + 2
+    assert len(result.faces) == len(f) == 12 * k**2
+    assert np.all(edge_counts(result.faces) == 2)
+    assert result.holes == []
+    assert enclosed_volume_ml(result.vertices_mm, result.faces) == pytest.approx(side**3 / 1000, rel=1e-6)
+    n_duplicates = len(v) - (6 * k**2 + 2)
+    assert any(line.startswith(f"merged {n_duplicates} vertices") for line in result.report)
+    assert any("faces were wound against their neighbours" in line for line in result.report)
+    # Every input vertex keeps its place through vertex_map.
+    np.testing.assert_allclose(result.vertices_mm[result.vertex_map], v, atol=1e-6)
+
+
+def test_degenerate_duplicate_faces_and_unused_vertices_dropped():
+    v, f = sphere()
+    extra = np.array([[f[0, 0], f[0, 0], f[0, 1]], f[3], f[4][[1, 2, 0]]])
+    v2 = np.vstack([v, [[99.0, 0.0, 0.0]]])
+    result = repair_surface(v2, np.vstack([f, extra]))
+    assert "dropped 1 face with a repeated vertex (after merging)" in result.report
+    assert "dropped 2 faces that duplicated another face" in result.report
+    assert "dropped 1 vertex that no face uses" in result.report
+    assert result.vertex_map[-1] == -1 and np.array_equal(result.vertex_map[:-1], np.arange(len(v)))
+    assert np.array_equal(result.face_map, np.r_[np.arange(len(f)), -1, -1, -1])
+    assert np.array_equal(result.faces, f)
+
+
+def test_zero_area_face_dropped():
+    v, f = sphere()
+    a, b = f[0, 0], f[0, 1]
+    v2 = np.vstack([v, v[a], v[a] + 0.5 * (v[b] - v[a])])  # a duplicate of a and the midpoint of a-b
+    sliver = [[len(v), b, len(v) + 1]]
+    result = repair_surface(v2, np.vstack([f, sliver]))
+    assert "dropped 1 face of zero area (collinear vertices)" in result.report
+    assert result.vertex_map[len(v)] == a
+    assert result.vertex_map[len(v) + 1] == -1
+
+
+def test_two_holes_capped_with_diameters():
+    v, f, rings = sphere_with_holes()
+    result = repair_surface(v, f)
+    assert result.changed
+    assert len(result.holes) == 2
+    assert np.all(edge_counts(result.faces) == 2)
+    for (_, _, angle, count), ring in zip(HOLES, rings):
+        hole = next(h for h in result.holes if h.n_boundary_vertices == count)
+        diameter = 2 * RADIUS_MM * np.sin(np.radians(angle))
+        assert hole.diameter_mm == pytest.approx(diameter, rel=0.02)
+        assert hole.perimeter_mm == pytest.approx(np.pi * diameter, rel=0.02)
+        assert set(hole.loop_vertices.tolist()) == set(result.vertex_map[ring].tolist())
+        assert hole.centre_vertex == len(result.vertices_mm) - 2 + result.holes.index(hole)
+        assert np.all(result.valve_faces[hole.cap_faces])
+        assert np.all(np.any(result.faces[hole.cap_faces] == hole.centre_vertex, axis=1))
+        assert any(f"loop of {count} vertices (diameter {hole.diameter_mm:.1f} mm" in line for line in result.report)
+    assert result.valve_faces.sum() == sum(h[3] for h in HOLES)
+    expected_ml = 4 / 3 * np.pi * RADIUS_MM**3 / 1000 - sum(cap_volume_ml(RADIUS_MM, h[2]) for h in HOLES)
+    assert enclosed_volume_ml(result.vertices_mm, result.faces) == pytest.approx(expected_ml, rel=0.02)
+
+
+def test_open_inward_surface_capped_then_flipped():
+    v, f, _ = sphere_with_holes()
+    result = repair_surface(v, f[:, [0, 2, 1]])
+    assert any(line.startswith("faces were oriented inward") for line in result.report)
+    assert enclosed_volume_ml(result.vertices_mm, result.faces) > 0
+    assert np.all(edge_counts(result.faces) == 2)
+
+
+def test_input_arrays_unchanged():
+    for v, f in (cube_patches(), sphere_with_holes()[:2], (sphere()[0], sphere()[1][:, [0, 2, 1]])):
+        v_before, f_before = v.copy(), f.copy()
+        result = repair_surface(v, f)
+        assert result.changed
+        assert np.array_equal(v, v_before) and np.array_equal(f, f_before)
+        assert not np.shares_memory(result.vertices_mm, v) and not np.shares_memory(result.faces, f)
+
+
+def test_fast_on_a_thousand_vertices():
+    v, f, _ = sphere_with_holes(n=1000)
+    f = f[:, [0, 2, 1]]  # inward too, so that every step runs
+    best = min(_timed(repair_surface, v, f) for _ in range(3))
+    assert best < 0.2, f"repair took {best:.3f} s on {len(v)} vertices"
+
+
+def _timed(function, *args) -> float:
+    start = time.perf_counter()
+    function(*args)
+    return time.perf_counter() - start
+
+
+# --- frames --------------------------------------------------------------------------------------------
+
+def test_frame_correspondence_message():
+    with pytest.raises(SurfaceError, match="^ES frame has 940 vertices, ED has 938: frames must share the ED topology$"):
+        check_frame_correspondence(938, np.zeros((940, 3)), "ES frame")
+    frame = np.zeros((938, 3))
+    frame[5, 0] = np.nan
+    with pytest.raises(SurfaceError, match="ES frame has 1 vertex|ES frame has 1 vertices"):
+        check_frame_correspondence(938, frame, "ES frame")
+    assert check_frame_correspondence(938, np.ones((938, 3)), "ES frame").shape == (938, 3)
+
+
+def test_carry_frame_to_repaired_numbering():
+    v, f = cube_patches()
+    v_open, f_open, _ = sphere_with_holes()
+    for vertices, faces in ((v, f), (v_open, f_open)):
+        result = repair_surface(vertices, faces)
+        carried = carry_frame_mm(result, 2.0 * vertices + 1.0, "ES frame")
+        np.testing.assert_allclose(carried, 2.0 * result.vertices_mm + 1.0, atol=1e-6)
+    with pytest.raises(SurfaceError, match="ES frame has"):
+        carry_frame_mm(result, vertices[:-1], "ES frame")
+
+
+# --- shared TomTec data --------------------------------------------------------------------------------
+
+def read_shared_mesh(name: str):
+    """Vertices and faces of a shared VTK file, or skip when the data or the reader are missing."""
+    path = SHARED_DATA / "tomtec_synthetic" / name
+    if not path.is_file():
+        pytest.skip(f"shared test data not found at {path} (a fresh checkout has no ../shared)")
+    try:
+        from rv_parcellation.core.io import read_mesh
+    except ImportError:
+        pytest.skip("rv_parcellation.core.io.read_mesh is not available yet")
+    mesh = read_mesh(path)
+    if isinstance(mesh, tuple):
+        return np.asarray(mesh[0]), np.asarray(mesh[1])
+    return np.asarray(mesh.vertices_mm), np.asarray(mesh.faces)
+
+
+@pytest.mark.parametrize("name", ["synthetic_ed.vtk", "synthetic_es.vtk"])
+def test_shared_tomtec_surface_needs_nothing(name):
+    v, f = read_shared_mesh(name)
+    result = repair_surface(v, f)
+    assert not result.changed, result.report
+    assert result.holes == []
+    assert len(result.vertices_mm) == 938 and len(result.faces) == 1872

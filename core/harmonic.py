@@ -96,8 +96,12 @@ def stiffness_matrix(mesh: VolumeMesh):
     from skfem.models.poisson import laplace
 
     mesh_tet = MeshTet(np.ascontiguousarray(mesh.points_mm.T), np.ascontiguousarray(mesh.tets.T))
-    basis = Basis(mesh_tet, ElementTetP1())
-    return laplace.assemble(basis).tocsr()
+    with np.errstate(divide="ignore", invalid="ignore"):  # fTetWild slivers: flat, not inverted
+        basis = Basis(mesh_tet, ElementTetP1())
+        K = laplace.assemble(basis).tocsr()
+    if not np.all(np.isfinite(K.data)):
+        raise ValueError("the volume mesh has degenerate tetrahedra the Laplace solve cannot use; re-run the tetrahedralisation")
+    return K
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:

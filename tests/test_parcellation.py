@@ -1,0 +1,82 @@
+"""The method on analytic cases: symmetry, scaling law, rigid invariance (METHOD.md §2-4)."""
+import numpy as np
+import pytest
+
+from rv_parcellation.core.clipping import REGIONS
+from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.tetrahedralise import tetrahedralise
+
+from shapes import equator_landmarks, uv_sphere
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    vertices, faces = uv_sphere(30.0, 48, 24)
+    landmarks = equator_landmarks(48, 24)
+    return vertices, faces, landmarks, parcellate(vertices, faces, landmarks)
+
+
+def volumes(result):
+    return np.array([result.volumes_ml[r] for r in REGIONS])
+
+
+def test_three_landmarks_120_degrees_apart_split_a_sphere_in_thirds(sphere):
+    *_, result = sphere
+    v = volumes(result)
+    np.testing.assert_allclose(v / v.sum(), 1 / 3, rtol=5e-3)
+    assert v.sum() == pytest.approx(result.volume_mesh_volume_ml, rel=1e-12)
+    assert abs(result.relative_volume_difference) < 2e-3
+    assert result.enclosed_volume_ml == pytest.approx(4 / 3 * np.pi * 30**3 / 1000, rel=1e-2)
+
+
+def test_scaling_scales_every_regional_volume_by_the_cube(sphere):
+    vertices, faces, landmarks, result = sphere
+    s = 1.7
+    scaled = parcellate(s * vertices, faces, landmarks, volume_mesh=result.volume_mesh.transformed(s * np.eye(3)))
+    np.testing.assert_allclose(volumes(scaled), s**3 * volumes(result), rtol=1e-6)
+    np.testing.assert_allclose(scaled.distances.apex_mm, s * result.distances.apex_mm, rtol=1e-9, atol=1e-9)
+
+
+def random_rotation(seed):
+    q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def test_rigid_motion_changes_nothing(sphere):
+    vertices, faces, landmarks, result = sphere
+    rotation, shift = random_rotation(3), np.array([12.0, -40.0, 7.5])
+    moved = vertices @ rotation.T + shift
+    same_mesh = parcellate(moved, faces, landmarks, volume_mesh=result.volume_mesh.transformed(rotation, shift))
+    np.testing.assert_allclose(volumes(same_mesh), volumes(result), rtol=1e-9)
+    # A fresh tetrahedralisation of the moved surface agrees to the discretisation error.
+    fresh = parcellate(moved, faces, landmarks)
+    np.testing.assert_allclose(volumes(fresh), volumes(result), rtol=5e-3)
+
+
+def test_result_reports_stages_and_closed_region_meshes(sphere):
+    *_, result = sphere
+    assert set(result.timings_s) == {"geodesics", "tetrahedralise", "boundary_values", "laplace", "clipping"}
+    for name in REGIONS:
+        region = result.region(name)
+        assert region.volume_ml == pytest.approx(result.volumes_ml[name], rel=1e-12)
+        vertices, faces = region.boundary_surface()
+        assert faces.max() < len(vertices)
+
+
+def test_distances_or_landmarks_not_both(sphere):
+    vertices, faces, landmarks, result = sphere
+    with pytest.raises(ValueError, match="either landmarks"):
+        parcellate(vertices, faces, landmarks, distances=result.distances)
+
+
+def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere):
+    vertices, faces, landmarks, result = sphere
+    # On the boundary the harmonic field equals the surface distance at the closest point, which for
+    # the apex distance on a sphere is close to the great-circle distance (the mesh is polyhedral).
+    nodes = result.volume_mesh.boundary_nodes()
+    p = result.volume_mesh.points_mm[nodes]
+    apex = vertices[landmarks.apex[0]]
+    cosine = np.clip(p @ apex / (np.linalg.norm(p, axis=1) * 30.0), -1, 1)
+    great_circle = 30.0 * np.arccos(cosine)
+    np.testing.assert_allclose(result.fields[nodes, 2], great_circle, atol=0.6)

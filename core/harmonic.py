@@ -13,6 +13,7 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .tetrahedralise import VolumeMesh
+from .volume import tetra_volumes_mm3
 
 
 @dataclass(frozen=True)
@@ -91,17 +92,19 @@ def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.n
 
 
 def stiffness_matrix(mesh: VolumeMesh):
-    """P1 Laplace stiffness matrix (scipy CSR) of a tetrahedral mesh, assembled by scikit-fem."""
+    """P1 Laplace stiffness matrix (scipy CSR) of a tetrahedral mesh, assembled by scikit-fem.
+
+    Tetrahedra that are flat to rounding (fTetWild leaves some when its optimisation is off) have no
+    measure, so they add nothing to the Dirichlet energy and are left out of the assembly.
+    """
     from skfem import Basis, ElementTetP1, MeshTet
     from skfem.models.poisson import laplace
 
-    mesh_tet = MeshTet(np.ascontiguousarray(mesh.points_mm.T), np.ascontiguousarray(mesh.tets.T))
-    with np.errstate(divide="ignore", invalid="ignore"):  # fTetWild slivers: flat, not inverted
-        basis = Basis(mesh_tet, ElementTetP1())
-        K = laplace.assemble(basis).tocsr()
-    if not np.all(np.isfinite(K.data)):
-        raise ValueError("the volume mesh has degenerate tetrahedra the Laplace solve cannot use; re-run the tetrahedralisation")
-    return K
+    p, t = mesh.points_mm, mesh.tets
+    edge = np.linalg.norm(p[t[:, 1]] - p[t[:, 0]], axis=1).mean()
+    solid = tetra_volumes_mm3(p, t) > 1e-12 * edge**3
+    basis = Basis(MeshTet(np.ascontiguousarray(p.T), np.ascontiguousarray(t[solid].T)), ElementTetP1())
+    return laplace.assemble(basis).tocsr()
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:

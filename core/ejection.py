@@ -8,6 +8,7 @@ import numpy as np
 from .clipping import REGIONS
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
+from .repair import check_frame_correspondence
 
 
 @dataclass(frozen=True)
@@ -36,21 +37,11 @@ def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
     return int(np.argmax(v)), int(np.argmin(v))
 
 
-def check_same_topology(ed_vertices_mm: np.ndarray, frame_vertices_mm: np.ndarray, frame_name: str = "ES frame") -> None:
-    """Raise ValueError unless a frame has the ED vertex count (frames share the ED topology)."""
-    n_ed, n = len(ed_vertices_mm), len(frame_vertices_mm)
-    if n != n_ed:
-        raise ValueError(
-            f"{frame_name} has {n} vertices, the ED frame {n_ed}: frames must be in vertex correspondence "
-            "(the same mesh tracked over the beat); export both frames from the same sequence"
-        )
-
-
 def parcellate_ed_es(
     ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, **options
 ) -> EjectionResult:
     """Parcellate ED with the landmarks, then ES with the ED distances carried by correspondence."""
-    check_same_topology(ed_vertices_mm, es_vertices_mm)
+    es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
     ed = parcellate(ed_vertices_mm, faces, landmarks, **options)
     es = parcellate(es_vertices_mm, faces, distances=ed.distances, **options)
     return EjectionResult(ed, es)

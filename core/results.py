@@ -1,0 +1,79 @@
+"""Tables and files of a parcellation: a text table, CSV, JSON and region meshes."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .clipping import REGION_LABELS, REGIONS
+from .ejection import EjectionResult
+from .io import write_vtk_polydata, write_vtk_tetra
+from .parcellation import Parcellation
+
+VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "enclosed_ml", "mesh_vs_enclosed_percent")
+
+
+def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None]) -> list[dict]:
+    """One row per frame: regional volumes (ml), their sum, the enclosed volume, the mesh difference (%)."""
+    rows = []
+    for frame, r in frames.items():
+        row = {"frame": frame, "time_ms": times_ms.get(frame)}
+        row.update({f"{k}_ml": v for k, v in r.volumes_ml.items()})
+        row.update(sum_ml=sum(r.volumes_ml.values()), enclosed_ml=r.enclosed_volume_ml,
+                   mesh_vs_enclosed_percent=100 * r.relative_volume_difference)
+        rows.append(row)
+    return rows
+
+
+def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = None) -> str:
+    """A plain-text table of regional volumes (ml) per frame and, for a beat, regional EF (%)."""
+    names = [REGION_LABELS[r] for r in REGIONS] + ["Sum", "Enclosed"]
+    lines = [f"{'':10}" + "".join(f"{n:>10}" for n in names)]
+    for frame, r in frames.items():
+        values = [r.volumes_ml[k] for k in REGIONS] + [sum(r.volumes_ml.values()), r.enclosed_volume_ml]
+        lines.append(f"{frame + ' (ml)':10}" + "".join(f"{v:10.2f}" for v in values))
+    if beat is not None:
+        ef = beat.ejection_fraction_percent
+        lines.append(f"{'EF (%)':10}" + "".join(f"{ef[k]:10.1f}" for k in (*REGIONS, "total")))
+    return "\n".join(lines)
+
+
+def outputs_for(out_dir: Path, frames) -> list[Path]:
+    """The files :func:`write_outputs` writes into ``out_dir``."""
+    names = ["volumes.csv", "result.json"]
+    for frame in frames:
+        names += [f"{frame}_surface_distances.vtk"] + [f"{frame}_{r}.vtk" for r in REGIONS]
+    return [Path(out_dir) / n for n in names]
+
+
+def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict[str, np.ndarray], faces: np.ndarray,
+                  summary: dict, times_ms: dict[str, float | None]) -> list[Path]:
+    """Write volumes.csv, result.json and, per frame, the surface with its distances and the region meshes."""
+    out_dir = Path(out_dir)
+    rows = frame_rows(frames, times_ms)
+    with open(out_dir / "volumes.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=VOLUME_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = dict(summary, frames=rows)
+    (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    for frame, r in frames.items():
+        d = r.distances
+        write_vtk_polydata(out_dir / f"{frame}_surface_distances.vtk", surfaces[frame], faces,
+                           point_data={"d_tricuspid_mm": d.tricuspid_mm, "d_pulmonary_mm": d.pulmonary_mm,
+                                       "d_apex_mm": d.apex_mm, "region": np.argmin(d.as_columns(), axis=1)})
+        for label, name in enumerate(REGIONS):
+            region = r.region(name)
+            write_vtk_tetra(out_dir / f"{frame}_{name}.vtk", region.points_mm, region.tets,
+                            cell_data={"region": np.full(len(region.tets), label)})
+    return outputs_for(out_dir, frames)
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

@@ -1,0 +1,45 @@
+"""One import name in both worlds: core runs without Blender; the package ships its presets."""
+import pkgutil
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import rv_parcellation
+import rv_parcellation.core
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_core_never_imports_bpy():
+    offenders = [str(p.relative_to(ROOT)) for p in (ROOT / "core").rglob("*.py")
+                 if re.search(r"^\s*(import bpy|from bpy)", p.read_text(), re.MULTILINE)]
+    assert offenders == []
+
+
+def test_every_core_module_imports_with_bpy_unavailable():
+    modules = [m.name for m in pkgutil.walk_packages(rv_parcellation.core.__path__, "rv_parcellation.core.")]
+    assert "rv_parcellation.core.parcellation" in modules and "rv_parcellation.core.cli" in modules
+    code = "import sys; sys.modules['bpy'] = None\n" + "".join(f"import {m}\n" for m in modules)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_package_uses_relative_imports_only():
+    """Inside Blender the package is bl_ext.<repo>.rv_parcellation: absolute self-imports would break."""
+    sources = [p for p in ROOT.rglob("*.py") if p.parts[len(ROOT.parts)] in ("core", "rv_addon") or p.parent == ROOT]
+    offenders = [str(p.relative_to(ROOT)) for p in sources
+                 if re.search(r"^\s*(from|import) rv_parcellation\b", p.read_text(), re.MULTILINE)]
+    assert offenders == []
+
+
+def test_installed_package_maps_to_this_checkout_and_ships_presets():
+    assert Path(rv_parcellation.__file__).resolve().parent == ROOT
+    from rv_parcellation.core.landmarks import available_presets
+
+    assert "tomtec_rv_938" in available_presets()
+
+
+def test_console_command_runs():
+    done = subprocess.run([sys.executable, "-m", "rv_parcellation.core.cli", "--help"], capture_output=True, text=True)
+    assert done.returncode == 0 and "parcellate" in done.stdout and "demo" in done.stdout

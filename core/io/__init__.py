@@ -1,1 +1,27 @@
+"""Mesh input/output: legacy VTK, AVS UCD (and TomTec UCD zips), OBJ, PLY and STL; numpy in, numpy out."""
+from __future__ import annotations
 
+from pathlib import Path
+
+from .mesh_data import MeshData, MeshFileError
+from .obj import read_obj, write_obj
+from .ply import read_ply, write_ply
+from .stl import read_stl
+from .ucd import TomtecSequence, read_tomtec_zip, read_ucd
+from .vtk import read_vtk, write_vtk_polydata, write_vtk_tetra
+
+_READERS = {".vtk": read_vtk, ".obj": read_obj, ".ply": read_ply, ".stl": read_stl, ".ucd": read_ucd}
+
+__all__ = ["MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip", "write_obj", "write_ply",
+           "write_vtk_polydata", "write_vtk_tetra"]
+
+
+def read_mesh(path) -> MeshData:
+    """Read a triangulated surface (mm), choosing the reader by the extension (case-insensitive)."""
+    path = Path(path)
+    reader = _READERS.get(path.suffix.lower())
+    if reader is None:
+        hint = "; for a TomTec '*.UCD.data.zip' use read_tomtec_zip" if path.suffix.lower() == ".zip" else ""
+        raise MeshFileError(path.name, f"extension '{path.suffix}' is not supported; use one of "
+                                       f"{', '.join(_READERS)}{hint}")
+    return reader(path)

@@ -1,0 +1,52 @@
+"""Wavefront OBJ: `v` and `f` records (v, v/vt, v//vn, v/vt/vn, negative indices); other records ignored."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .mesh_data import MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, output_path
+
+
+def read_obj(path) -> MeshData:
+    """Read an OBJ surface; polygons are fan-triangulated."""
+    name = Path(path).name
+    vertices, conn, sizes, face_lines = [], [], [], []
+    with open(path, encoding="latin-1") as f:
+        for number, line in enumerate(f, 1):
+            tokens = line.split()
+            if not tokens or tokens[0] not in ("v", "f"):
+                continue
+            try:
+                if tokens[0] == "v":
+                    if len(tokens) < 4:
+                        raise ValueError
+                    vertices.append([float(x) for x in tokens[1:4]])
+                    continue
+                face = [int(x.split("/")[0]) for x in tokens[1:]]
+            except ValueError:
+                raise MeshFileError(name, f"line {number}: malformed '{tokens[0]}' record {line.strip()!r}; "
+                                          "fix or re-export the file") from None
+            if len(face) < 3 or 0 in face:
+                raise MeshFileError(name, f"line {number}: face {line.strip()!r} needs 3 or more nonzero vertex "
+                                          "indices; fix or re-export the file")
+            conn += [i - 1 if i > 0 else len(vertices) + i for i in face]  # negative: relative to vertices so far
+            sizes.append(len(face))
+            face_lines.append(number)
+    conn = np.array(conn, dtype=np.int64)
+    bad = (conn < 0) | (conn >= len(vertices))
+    if bad.any():
+        face = np.searchsorted(np.cumsum(sizes), np.flatnonzero(bad)[0], side="right")
+        raise MeshFileError(name, f"line {face_lines[face]}: face references a vertex outside 1..{len(vertices)}; "
+                                  "fix or re-export the file")
+    tris, _ = fan_triangles(np.concatenate([[0], np.cumsum(sizes)]), conn)
+    return make_mesh(path, name, np.array(vertices).reshape(-1, 3), tris)
+
+
+def write_obj(path, vertices_mm, faces) -> None:
+    """Write a triangulated surface (mm) as OBJ: `v` then 1-based `f` records."""
+    vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
+    with open(output_path(path), "w", encoding="ascii") as f:
+        f.write("# rv_parcellation\n")
+        np.savetxt(f, vertices, fmt="v %.17g %.17g %.17g")
+        np.savetxt(f, faces + 1, fmt="f %d %d %d")

@@ -1,6 +1,10 @@
 """Step 2 (paper §2.1): tetrahedral mesh of the cavity enclosed by the surface (fTetWild)."""
 from __future__ import annotations
 
+import os
+import tempfile
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +42,21 @@ class VolumeMesh:
         return VolumeMesh(points, tets)
 
 
+_CWD_LOCK = threading.Lock()
+
+
+@contextmanager
+def _in_scratch_folder():
+    """Run in a temporary working folder: fTetWild writes '__tracked_surface.stl' into the current one."""
+    with _CWD_LOCK, tempfile.TemporaryDirectory(prefix="rvparc-tetwild-") as scratch:
+        previous = os.getcwd()
+        os.chdir(scratch)
+        try:
+            yield
+        finally:
+            os.chdir(previous)
+
+
 def tetrahedralise(
     vertices_mm: np.ndarray,
     faces: np.ndarray,
@@ -54,14 +73,15 @@ def tetrahedralise(
     """
     import pytetwild
 
-    points, tets = pytetwild.tetrahedralize(
-        np.ascontiguousarray(vertices_mm, dtype=np.float64),
-        np.ascontiguousarray(faces, dtype=np.int32),
-        edge_length_fac=edge_length_fraction,
-        epsilon=envelope_fraction,
-        optimize=optimize,
-        quiet=True,
-    )
+    with _in_scratch_folder():
+        points, tets = pytetwild.tetrahedralize(
+            np.ascontiguousarray(vertices_mm, dtype=np.float64),
+            np.ascontiguousarray(faces, dtype=np.int32),
+            edge_length_fac=edge_length_fraction,
+            epsilon=envelope_fraction,
+            optimize=optimize,
+            quiet=True,
+        )
     tets = np.asarray(tets, dtype=np.int64)
     if len(tets) == 0:
         raise ValueError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")

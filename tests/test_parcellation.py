@@ -80,3 +80,12 @@ def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere)
     cosine = np.clip(p @ apex / (np.linalg.norm(p, axis=1) * 30.0), -1, 1)
     great_circle = 30.0 * np.arccos(cosine)
     np.testing.assert_allclose(result.fields[nodes, 2], great_circle, atol=0.6)
+
+
+def test_tetrahedralisation_leaves_the_working_folder_alone(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    vertices, faces = uv_sphere(10.0, 12, 6)
+    mesh = tetrahedralise(vertices, faces)
+    assert mesh.volume_ml > 0
+    assert list(tmp_path.iterdir()) == []  # fTetWild's own '__tracked_surface.stl' went to a scratch folder
+    assert np.all(np.isin(np.arange(len(mesh.points_mm)), mesh.tets))  # no unused points

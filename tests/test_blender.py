@@ -1,0 +1,553 @@
+"""The Blender extension (rv_addon, blender_manifest.toml, tools/build_extension.py) under bpy, headless.
+
+Blender's user folders point at a pytest temporary folder before ``bpy`` is imported, so no user
+preferences, add-ons or extensions leak in or out. ``bpy`` can be imported once per process: every
+test here shares the module-scoped ``blender`` fixture.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+if importlib.util.find_spec("bpy") is None:
+    pytest.skip("bpy (Blender as a Python module: pip install bpy==5.0.1 'numpy<2') is not installed",
+                allow_module_level=True)
+
+ROOT = Path(__file__).resolve().parents[1]
+DEV_REPO = "rv_dev"  # user extension repository whose folder holds rv_parcellation -> this checkout
+DEV_MODULE = f"bl_ext.{DEV_REPO}.rv_parcellation"
+INSTALLED_MODULE = "bl_ext.user_default.rv_parcellation"
+OPERATOR_CLASS = "RV_PARCELLATION_OT_parcellate"
+PANEL_CLASS = "RV_PARCELLATION_PT_panel"
+WHEEL_MODULES = ("scipy", "skfem", "pygeodesic", "pytetwild")
+NETWORK_ERRORS = ("Failed to establish a new connection", "Temporary failure in name resolution",
+                  "Network is unreachable", "Could not fetch URL", "ConnectionError", "Read timed out")
+
+
+@pytest.fixture(scope="module")
+def blender(tmp_path_factory):
+    if "bpy" in sys.modules:
+        pytest.fail("bpy was imported before tests/test_blender.py could point Blender's user folders at a "
+                    "temporary folder: import bpy only through this module's fixture")
+    home = tmp_path_factory.mktemp("blender_user")
+    for kind in ("RESOURCES", "CONFIG", "SCRIPTS", "EXTENSIONS", "DATAFILES"):
+        os.environ[f"BLENDER_USER_{kind}"] = str(home / kind.lower())
+    try:
+        import bpy
+    except ImportError as error:
+        pytest.skip(f"bpy is installed but does not import ({error})")
+    assert Path(bpy.utils.user_resource("EXTENSIONS")).is_relative_to(home)
+
+    # The extension's module name is its folder's name, so link the checkout (any folder name) as
+    # rv_parcellation inside a local user repository.
+    repo_dir = home / "dev_repo"
+    repo_dir.mkdir()
+    try:
+        (repo_dir / "rv_parcellation").symlink_to(ROOT, target_is_directory=True)
+    except OSError:  # no symlink rights (Windows): a copy of the sources will do
+        shutil.copytree(ROOT, repo_dir / "rv_parcellation",
+                        ignore=shutil.ignore_patterns(".git", "wheels", "dist", "__pycache__"))
+    bpy.context.preferences.extensions.repos.new(
+        name="rv_parcellation source", module=DEV_REPO, custom_directory=str(repo_dir), source="USER"
+    )
+    yield SimpleNamespace(bpy=bpy, home=home)
+    for module in (DEV_MODULE, INSTALLED_MODULE):
+        if bpy.context.preferences.addons.get(module) is not None:
+            bpy.ops.preferences.addon_disable(module=module)
+    # Blender put the extensions' wheel folder on sys.path: later tests import from the environment.
+    sys.path[:] = [p for p in sys.path if not Path(p).is_relative_to(home)]
+
+
+def _enable(bpy, module: str):
+    if bpy.context.preferences.addons.get(module) is None:
+        assert bpy.ops.preferences.addon_enable(module=module) == {"FINISHED"}
+    assert bpy.context.preferences.addons.get(module) is not None, f"{module} did not enable"
+    return importlib.import_module(module)
+
+
+def _disable(bpy, module: str) -> None:
+    if bpy.context.preferences.addons.get(module) is not None:
+        assert bpy.ops.preferences.addon_disable(module=module) == {"FINISHED"}
+
+
+@pytest.fixture
+def dev_addon(blender):
+    """The extension enabled from the source folder (and the installed copy, if any, disabled)."""
+    _disable(blender.bpy, INSTALLED_MODULE)
+    return _enable(blender.bpy, DEV_MODULE)
+
+
+# --- test surfaces --------------------------------------------------------------------------------
+
+def _uv_sphere(radius_mm=30.0, n_lon=36, n_lat=18):
+    theta = np.linspace(0, np.pi, n_lat + 1)[1:-1]
+    phi = np.arange(n_lon) * 2 * np.pi / n_lon
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.column_stack([np.sin(t).ravel() * np.cos(p).ravel(), np.sin(t).ravel() * np.sin(p).ravel(),
+                            np.cos(t).ravel()])
+    vertices = radius_mm * np.vstack([[0, 0, 1], ring, [0, 0, -1]])
+    idx = lambda i, j: 1 + i * n_lon + (j % n_lon)  # noqa: E731
+    faces = [(0, idx(0, j), idx(0, j + 1)) for j in range(n_lon)]
+    for i in range(n_lat - 2):
+        for j in range(n_lon):
+            a, b, c, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
+            faces += [(a, b, c), (a, c, d)]
+    south = len(vertices) - 1
+    faces += [(south, idx(n_lat - 2, j + 1), idx(n_lat - 2, j)) for j in range(n_lon)]
+    # Three sets of three equator vertices, 120 degrees apart: each region is about a third.
+    row = n_lat // 2 - 1
+    sets = [np.array([idx(row, k * n_lon // 3 + d) for d in (-1, 0, 1)]) for k in range(3)]
+    return vertices, np.array(faces, dtype=np.int64), dict(zip(("apex", "tricuspid", "pulmonary"), sets))
+
+
+def _rv_surface(kind: str):
+    """(vertices_mm, faces, {landmark name: vertex indices}) of the UV sphere or core's phantom RV."""
+    if kind == "sphere":
+        return _uv_sphere()
+    if importlib.util.find_spec("rv_parcellation.core.phantom") is None:
+        pytest.skip("rv_parcellation.core.phantom does not exist yet")
+    from rv_parcellation.core.phantom import make_phantom
+
+    try:
+        phantom = make_phantom()
+    except Exception as error:  # its own tests cover it; here it is only a realistic input
+        pytest.skip(f"core.phantom.make_phantom() fails ({type(error).__name__}: {error})")
+    sets = {name: np.asarray(getattr(phantom.landmarks, name)) for name in ("apex", "tricuspid", "pulmonary")}
+    return phantom.ed_vertices_mm, phantom.faces, sets
+
+
+def _mesh_object(bpy, name, vertices, faces, groups: dict[str, np.ndarray]):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(np.asarray(vertices, dtype=np.float64), [], np.asarray(faces))
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    for group, indices in groups.items():
+        obj.vertex_groups.new(name=group).add([int(i) for i in indices], 1.0, "REPLACE")
+    return obj
+
+
+def _landmark_groups(sets: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {f"rv_{name}": indices for name, indices in sets.items()}
+
+
+def _make_active(bpy, obj) -> None:
+    for other in bpy.context.view_layer.objects:
+        other.select_set(False)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+
+
+def _mesh_arrays(obj):
+    mesh = obj.data
+    mesh.calc_loop_triangles()
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tris)
+    return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3)
+
+
+def _relative(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
+# --- (1) enable from the source folder --------------------------------------------------------------
+
+def test_extension_enables_from_the_source_folder(blender, dev_addon):
+    bpy = blender.bpy
+    assert dev_addon.__name__ == DEV_MODULE
+    assert Path(dev_addon.__file__).resolve() == (ROOT / "__init__.py").resolve()
+    operator = getattr(bpy.types, OPERATOR_CLASS)
+    panel = getattr(bpy.types, PANEL_CLASS)
+    assert operator.bl_idname == "rv_parcellation.parcellate" and operator.is_registered
+    assert panel.is_registered and panel.bl_space_type == "VIEW_3D" and panel.bl_region_type == "UI"
+    assert panel.bl_category == "RV"
+    assert hasattr(bpy.ops.rv_parcellation, "parcellate")
+    # The add-on imports core relatively: the extension's own copy, not the pip-installed package.
+    assert f"{DEV_MODULE}.rv_addon.operators" in sys.modules
+
+
+# --- (2) Parcellate: regions, materials, volumes ---------------------------------------------------
+
+@pytest.mark.parametrize("kind", ["sphere", "phantom"])
+def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_addon, monkeypatch, kind):
+    from rv_parcellation.core.clipping import REGION_LABELS, REGIONS
+    from rv_parcellation.core.landmarks import Landmarks
+    from rv_parcellation.core.parcellation import parcellate
+    from rv_parcellation.core.tetrahedralise import VolumeMesh
+    from rv_parcellation.core.volume import enclosed_volume_ml
+
+    bpy = blender.bpy
+    vertices, faces, sets = _rv_surface(kind)
+    name = f"RV {kind}"
+    source = _mesh_object(bpy, name, vertices, faces, _landmark_groups(sets))
+    source.location = (12.0, -5.0, 3.0)
+    source.rotation_euler = (0.3, -0.2, 0.9)
+    bpy.context.view_layer.update()
+    _make_active(bpy, source)
+
+    # fTetWild is not deterministic between runs: record the volume mesh the operator's core call
+    # makes, so that core can be run again on the very same tetrahedra.
+    ext_parcellation = importlib.import_module(f"{DEV_MODULE}.core.parcellation")
+    made = []
+    tetrahedralise = ext_parcellation.tetrahedralise
+    monkeypatch.setattr(ext_parcellation, "tetrahedralise",
+                        lambda *args, **kwargs: made.append(tetrahedralise(*args, **kwargs)) or made[-1])
+
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    assert len(made) == 1
+
+    # The arrays the operator gave core: world-space vertices, triangles, landmarks from the groups.
+    bridge = importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge")
+    world_mm, tris = bridge.surface_from_object(source)
+    matrix = np.array(source.matrix_world)
+    expected = vertices.astype(np.float32).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    np.testing.assert_allclose(world_mm, expected, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(tris, faces)
+    landmarks = bridge.landmarks_from_vertex_groups(source)
+    for landmark, indices in sets.items():
+        np.testing.assert_array_equal(np.sort(getattr(landmarks, landmark)), np.sort(indices))
+
+    reference = parcellate(
+        world_mm, tris, Landmarks(landmarks.apex, landmarks.tricuspid, landmarks.pulmonary),
+        volume_mesh=VolumeMesh(made[0].points_mm, made[0].tets),
+    )
+    stored = source["rv_volumes_ml"].to_dict()
+    summary = source["rv_parcellation"].to_dict()
+    assert sorted(stored) == sorted(REGIONS)
+    for region in REGIONS:
+        assert _relative(stored[region], reference.volumes_ml[region]) <= 1e-9, region
+    assert _relative(summary["total_ml"], reference.volume_mesh_volume_ml) <= 1e-9
+    assert _relative(summary["enclosed_volume_ml"], reference.enclosed_volume_ml) <= 1e-9
+    assert abs(summary["relative_volume_difference"] - reference.relative_volume_difference) <= 1e-12
+    assert _relative(sum(stored.values()), summary["total_ml"]) <= 1e-9
+    assert summary["n_vertices"] == len(vertices)
+    if kind == "sphere":
+        for region in REGIONS:
+            assert _relative(stored[region], summary["total_ml"] / 3) < 0.05, region
+
+    # Three region objects in "<object> regions", in world space, fixed materials and colours.
+    results = importlib.import_module(f"{DEV_MODULE}.rv_addon.results")
+    collection = bpy.data.collections[f"{name} regions"]
+    assert collection.name in bpy.context.scene.collection.children
+    names = {region: f"{name} {REGION_LABELS[region]}" for region in REGIONS}
+    assert sorted(o.name for o in collection.objects) == sorted(names.values())
+    for region, object_name in names.items():
+        obj = collection.objects[object_name]
+        assert obj.type == "MESH" and obj.get("rv_region") == region
+        assert np.allclose(np.array(obj.matrix_world), np.eye(4))
+        assert [m.name for m in obj.data.materials] == [f"RV {REGION_LABELS[region]}"]
+        np.testing.assert_allclose(obj.data.materials[0].diffuse_color, results.REGION_COLOURS[region], atol=1e-6)
+        # Each stored volume is the volume its region mesh encloses (mesh coordinates are float32).
+        assert _relative(enclosed_volume_ml(*_mesh_arrays(obj)), stored[region]) <= 1e-5, region
+    np.testing.assert_allclose(results.REGION_COLOURS["inlet"][:3], (0.10, 0.30, 0.90))
+
+    # Running again replaces the outputs, never the source; nothing accumulates.
+    counts = (len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.materials), len(bpy.data.collections))
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    assert len(made) == 2
+    assert (len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.materials), len(bpy.data.collections)) == counts
+    assert sorted(o.name for o in collection.objects) == sorted(names.values())
+    assert bpy.data.objects.get(name) is source and len(source.data.vertices) == len(vertices)
+    assert set(g.name for g in source.vertex_groups) == set(_landmark_groups(sets))
+
+
+def test_mirrored_object_keeps_the_surface_outward(blender, dev_addon):
+    from rv_parcellation.core.volume import enclosed_volume_ml
+
+    bpy = blender.bpy
+    vertices, faces, _ = _uv_sphere(n_lon=12, n_lat=6)
+    obj = _mesh_object(bpy, "mirrored", vertices, faces, {})
+    bridge = importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge")
+    plain = enclosed_volume_ml(*bridge.surface_from_object(obj))
+    obj.scale = (-2.0, 1.0, 1.0)
+    bpy.context.view_layer.update()
+    assert plain > 0
+    assert _relative(enclosed_volume_ml(*bridge.surface_from_object(obj)), 2 * plain) <= 1e-6
+    bpy.data.objects.remove(obj)
+
+
+class _Layout:
+    """Records what a panel's draw() puts in its layout (there is no UI to draw into headless)."""
+
+    def __init__(self, lines):
+        self.lines = lines
+
+    def label(self, text="", icon="NONE"):
+        self.lines.append(("label", text, icon))
+
+    def operator(self, idname, **kwargs):
+        self.lines.append(("operator", idname, kwargs.get("icon", "NONE")))
+
+    def box(self):
+        return self
+
+    def row(self, **kwargs):
+        return self
+
+    def column(self, **kwargs):
+        return self
+
+
+def test_panel_shows_landmark_groups_and_stored_volumes(blender, dev_addon):
+    bpy = blender.bpy
+    vertices, faces, sets = _uv_sphere(n_lon=12, n_lat=6)
+    groups = _landmark_groups(sets)
+    del groups["rv_apex"]
+    obj = _mesh_object(bpy, "panel", vertices, faces, groups)
+    _make_active(bpy, obj)
+    panel = getattr(bpy.types, PANEL_CLASS)
+
+    def draw():
+        lines = []
+        panel.draw(SimpleNamespace(layout=_Layout(lines)), bpy.context)
+        return lines
+
+    lines = draw()
+    assert ("label", "rv_apex", "ERROR") in lines and ("label", "rv_tricuspid", "CHECKMARK") in lines
+    assert any("Ctrl+G" in line[1] for line in lines)
+    assert ("operator", "rv_parcellation.parcellate", "MOD_EXPLODE") in lines
+    assert not any(line[1] == "Inlet" for line in lines)  # no volumes yet
+
+    results = importlib.import_module(f"{DEV_MODULE}.rv_addon.results")
+    fake = SimpleNamespace(volumes_ml={"inlet": 40.0, "outflow": 25.5, "apical": 20.25},
+                           volume_mesh_volume_ml=85.75, enclosed_volume_ml=86.0,
+                           relative_volume_difference=-0.25 / 86.0, timings_s={"all": 1.0})
+    results.store_volumes(obj, fake, len(vertices))
+    texts = [line[1] for line in draw()]
+    for label, value in (("Inlet", "40.00 ml"), ("RVOT", "25.50 ml"), ("Apical", "20.25 ml"),
+                         ("Total", "85.75 ml"), ("Enclosed", "86.00 ml"), ("Difference", "-0.291 %")):
+        assert texts[texts.index(label) + 1] == value, label
+    assert "Mesh changed since: run again" not in texts
+    bpy.data.objects.remove(obj)
+
+
+# --- (3) errors ------------------------------------------------------------------------------------
+
+def _state(bpy):
+    return (sorted(bpy.data.objects.keys()), sorted(bpy.data.meshes.keys()), sorted(bpy.data.collections.keys()))
+
+
+def _execute_directly(bpy):
+    """Call the operator's execute with a stand-in for self: its return value and its reports."""
+    reports = []
+    stub = SimpleNamespace(report=lambda kind, message: reports.append((set(kind), message)))
+    return getattr(bpy.types, OPERATOR_CLASS).execute(stub, bpy.context), reports
+
+
+def test_missing_vertex_group_cancels_and_says_how_to_make_it(blender, dev_addon):
+    bpy = blender.bpy
+    vertices, faces, sets = _uv_sphere(n_lon=12, n_lat=6)
+    groups = _landmark_groups(sets)
+    del groups["rv_pulmonary"]
+    obj = _mesh_object(bpy, "no pulmonary", vertices, faces, groups)
+    _make_active(bpy, obj)
+    before = _state(bpy)
+
+    with pytest.raises(RuntimeError, match="rv_pulmonary") as raised:
+        bpy.ops.rv_parcellation.parcellate()
+    assert "Ctrl+G" in str(raised.value)
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"}
+    assert len(reports) == 1 and reports[0][0] == {"ERROR"}
+    assert "'rv_pulmonary'" in reports[0][1] and "Ctrl+G" in reports[0][1]
+    assert _state(bpy) == before
+    assert "rv_volumes_ml" not in obj
+
+    # A group that exists but has no vertices is named too.
+    obj.vertex_groups.new(name="rv_pulmonary")
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and "'rv_pulmonary'" in reports[0][1] and "no vertices" in reports[0][1]
+    assert _state(bpy) == before
+
+    # A vertex in two landmark groups is refused by core's landmark validation.
+    obj.vertex_groups["rv_pulmonary"].add([int(sets["apex"][0])], 1.0, "REPLACE")
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and "share vertices" in reports[0][1]
+    assert _state(bpy) == before
+    bpy.data.objects.remove(obj)
+
+
+def test_core_error_is_reported_and_cancels(blender, dev_addon):
+    bpy = blender.bpy
+    # Two separate closed surfaces: vertices of the second cannot be reached from the landmarks.
+    v1, f1, sets = _uv_sphere(n_lon=12, n_lat=6)
+    v2, f2, _ = _uv_sphere(radius_mm=5.0, n_lon=12, n_lat=6)
+    vertices = np.vstack([v1, v2 + [100.0, 0.0, 0.0]])
+    faces = np.vstack([f1, f2 + len(v1)])
+    obj = _mesh_object(bpy, "two pieces", vertices, faces, _landmark_groups(sets))
+    _make_active(bpy, obj)
+    before = _state(bpy)
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"}
+    assert reports and reports[0][0] == {"ERROR"} and "not reachable" in reports[0][1]
+    assert _state(bpy) == before and "rv_volumes_ml" not in obj
+    bpy.data.objects.remove(obj)
+
+
+def test_operator_polls_only_for_a_mesh_in_object_mode(blender, dev_addon):
+    bpy = blender.bpy
+    empty = bpy.data.objects.new("empty", None)
+    bpy.context.scene.collection.objects.link(empty)
+    _make_active(bpy, empty)
+    assert not bpy.ops.rv_parcellation.parcellate.poll()
+    bpy.data.objects.remove(empty)
+
+
+# --- (4) undo --------------------------------------------------------------------------------------
+
+def test_operator_is_undoable(blender, dev_addon):
+    # Blender has no undo stack in background mode, so the flag is what can be checked here.
+    operator = getattr(blender.bpy.types, OPERATOR_CLASS)
+    assert {"REGISTER", "UNDO"} <= set(operator.bl_options)
+
+
+# --- (5) unregister --------------------------------------------------------------------------------
+
+def test_disable_unregisters_every_class(blender, dev_addon):
+    bpy = blender.bpy
+    classes = dev_addon.rv_addon.CLASSES
+    _disable(bpy, DEV_MODULE)
+    for cls in classes:
+        assert not cls.is_registered, cls.__name__
+    assert not hasattr(bpy.types, OPERATOR_CLASS) and not hasattr(bpy.types, PANEL_CLASS)
+    assert [name for name in dir(bpy.ops.rv_parcellation) if not name.startswith("_")] == []
+    # Enabling again works (register after unregister is clean).
+    _enable(bpy, DEV_MODULE)
+    assert hasattr(bpy.types, OPERATOR_CLASS) and hasattr(bpy.ops.rv_parcellation, "parcellate")
+
+
+# --- (6) the built zip -----------------------------------------------------------------------------
+
+def _build_tool():
+    spec = importlib.util.spec_from_file_location("build_extension", ROOT / "tools" / "build_extension.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_manifest_wheels_cover_every_platform_without_numpy(blender):
+    tool = _build_tool()
+    manifest = tool.read_manifest()
+    assert manifest["blender_version_min"] == "4.2.0" and manifest["type"] == "add-on"
+    assert len(manifest["tagline"]) <= 64 and manifest["tagline"][-1].isalnum()
+    assert "linux-x64" in manifest["platforms"]
+    used = set()
+    for platform in manifest["platforms"]:
+        wheels = tool.wheels_for(manifest, platform)  # raises unless each package is there once
+        assert sorted(w.name for w in wheels) == sorted(tool.REQUIRED)
+        used.update(w.path for w in wheels)
+    assert used == set(manifest["wheels"])  # no wheel that no platform uses
+    excluded = manifest["build"]["paths_exclude_pattern"]
+    for pattern in ("/tests/", "/tools/", "/benchmarks/", "/wheels/", "__pycache__/", "*.egg-info/"):
+        assert pattern in excluded
+
+
+def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path):
+    bpy = blender.bpy
+    tool = _build_tool()
+    manifest = tool.read_manifest()
+    platform = tool.this_platform()
+    if platform not in manifest["platforms"]:
+        pytest.skip(f"this machine ({platform}) is not a supported extension platform")
+    wheels = tool.wheels_for(manifest, platform)
+    offline = all((tool.WHEEL_DIR / w.filename).is_file() for w in wheels)
+    command = [sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", platform,
+               "--output-dir", str(tmp_path / "dist")] + (["--offline"] if offline else [])
+    run = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    if run.returncode != 0 and not offline and any(e in run.stderr for e in NETWORK_ERRORS):
+        pytest.skip(f"the wheels are not cached in wheels/ and the package index is not reachable:\n{run.stderr[-1500:]}")
+    assert run.returncode == 0, run.stdout + run.stderr
+    archive = tmp_path / "dist" / f"rv_parcellation-{manifest['version']}-{platform.replace('-', '_')}.zip"
+    assert f"built and validated: {archive}" in run.stdout
+
+    validate = subprocess.run([sys.executable, str(tool.blender_ext_script()), "validate", str(archive)],
+                              capture_output=True, text=True)
+    assert validate.returncode == 0, validate.stdout + validate.stderr
+
+    with zipfile.ZipFile(archive) as zf:
+        names = zf.namelist()
+        import tomllib
+
+        packed = tomllib.loads(zf.read("blender_manifest.toml").decode())
+    assert packed["platforms"] == [platform] and packed["wheels"] == [w.path for w in wheels]
+    assert sorted(n for n in names if n.startswith("wheels/")) == sorted(f"wheels/{w.filename}" for w in wheels)
+    assert not any(n.lower().startswith("wheels/numpy") for n in names)
+    for required in ("__init__.py", "rv_addon/__init__.py", "rv_addon/operators.py", "core/parcellation.py"):
+        assert required in names
+    for top in ("tests/", "tools/", "benchmarks/", ".git/", ".ci/", "dist/"):
+        assert not any(n.startswith(top) for n in names), top
+    assert not any("__pycache__" in n or ".egg-info" in n for n in names)
+
+    # Install it into the user repository like "Install from Disk", with its wheels, and enable it.
+    _disable(bpy, DEV_MODULE)
+    result = bpy.ops.extensions.package_install_files(filepath=str(archive), repo="user_default",
+                                                      enable_on_install=True)
+    assert result == {"FINISHED"}
+    installed = _enable(bpy, INSTALLED_MODULE)
+    extensions = Path(bpy.utils.user_resource("EXTENSIONS"))
+    package_dir = extensions / "user_default" / "rv_parcellation"
+    assert Path(installed.__file__).resolve() == (package_dir / "__init__.py").resolve()
+    assert hasattr(bpy.types, OPERATOR_CLASS) and hasattr(bpy.ops.rv_parcellation, "parcellate")
+    importlib.import_module(f"{INSTALLED_MODULE}.core.parcellation")
+    vertices, faces, sets = _uv_sphere(n_lon=12, n_lat=6)
+    obj = _mesh_object(bpy, "installed", vertices, faces, _landmark_groups(sets))
+    _make_active(bpy, obj)
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    assert len(bpy.data.collections["installed regions"].objects) == 3
+    assert f"{INSTALLED_MODULE}.rv_addon.operators" in sys.modules
+    site = extensions / ".local" / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "site-packages"
+    for module in WHEEL_MODULES:
+        assert (site / module).is_dir(), f"{module} was not installed from the extension's wheels"
+
+    # In a fresh interpreter whose path starts with the extension's site-packages and repository
+    # (as in Blender, which has no scipy of its own), the wheels import and run core.
+    probe = f"""
+import json, sys
+sys.path[:0] = [{str(site)!r}, {str(package_dir.parent)!r}]
+import numpy, scipy, skfem, pygeodesic, pytetwild
+import rv_parcellation
+from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.landmarks import Landmarks
+import numpy as np
+n_lon, n_lat = 12, 6
+theta = np.linspace(0, np.pi, n_lat + 1)[1:-1]; phi = np.arange(n_lon) * 2 * np.pi / n_lon
+t, p = np.meshgrid(theta, phi, indexing="ij")
+v = 30 * np.vstack([[0, 0, 1], np.column_stack([np.sin(t).ravel() * np.cos(p).ravel(),
+                    np.sin(t).ravel() * np.sin(p).ravel(), np.cos(t).ravel()]), [0, 0, -1]])
+i = lambda a, b: 1 + a * n_lon + (b % n_lon)
+f = [(0, i(0, j), i(0, j + 1)) for j in range(n_lon)]
+f += [x for a in range(n_lat - 2) for j in range(n_lon)
+      for x in ((i(a, j), i(a + 1, j), i(a + 1, j + 1)), (i(a, j), i(a + 1, j + 1), i(a, j + 1)))]
+f += [(len(v) - 1, i(n_lat - 2, j + 1), i(n_lat - 2, j)) for j in range(n_lon)]
+row = n_lat // 2 - 1
+r = parcellate(v, np.array(f), Landmarks(*(np.array([i(row, k * n_lon // 3)]) for k in range(3))))
+print(json.dumps({{"files": {{m.__name__: m.__file__ for m in (numpy, scipy, skfem, pygeodesic, pytetwild,
+                                                            rv_parcellation)}},
+                  "volumes": r.volumes_ml}}))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    for module in WHEEL_MODULES:
+        assert Path(report["files"][module]).is_relative_to(site), (module, report["files"][module])
+    assert Path(report["files"]["rv_parcellation"]).is_relative_to(package_dir)
+    assert not Path(report["files"]["numpy"]).is_relative_to(site)  # Blender's numpy, not a bundled one
+    assert all(v > 0 for v in report["volumes"].values())
+
+    _disable(bpy, INSTALLED_MODULE)
+    assert not hasattr(bpy.types, OPERATOR_CLASS)

@@ -10,7 +10,7 @@ import numpy as np
 from .clipping import REGIONS, PartitionedMesh, partition_volume
 from .geodesics import SurfaceDistances, landmark_distances
 from .harmonic import harmonic_extension, surface_values_at
-from .landmarks import Landmarks
+from .landmarks import Landmarks, validate_landmarks
 from .tetrahedralise import VolumeMesh, tetrahedralise
 from .volume import MM3_PER_ML, enclosed_volume_ml, tetra_volumes_mm3
 
@@ -97,6 +97,11 @@ def parcellate(
     vertices_mm = np.asarray(vertices_mm, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     clock = _Stopwatch()
+    if landmarks is not None:
+        validate_landmarks(landmarks, len(vertices_mm))
+    elif len(distances.apex_mm) != len(vertices_mm):
+        raise ValueError(f"the carried distances are for {len(distances.apex_mm)} vertices, this frame has "
+                         f"{len(vertices_mm)}: frames must share the ED topology")
     if distances is None:
         with clock.stage("geodesics"):
             distances = landmark_distances(vertices_mm, faces, landmarks)

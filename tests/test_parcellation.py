@@ -89,3 +89,17 @@ def test_tetrahedralisation_leaves_the_working_folder_alone(tmp_path, monkeypatc
     assert mesh.volume_ml > 0
     assert list(tmp_path.iterdir()) == []  # fTetWild's own '__tracked_surface.stl' went to a scratch folder
     assert np.all(np.isin(np.arange(len(mesh.points_mm)), mesh.tets))  # no unused points
+
+
+def test_bad_landmarks_and_mismatched_distances_are_refused(sphere):
+    from rv_parcellation.core.landmarks import LandmarkError, Landmarks
+
+    vertices, faces, landmarks, result = sphere
+    empty = Landmarks(apex=np.array([], dtype=int), tricuspid=landmarks.tricuspid, pulmonary=landmarks.pulmonary)
+    with pytest.raises(LandmarkError, match="apex"):
+        parcellate(vertices, faces, empty)
+    too_far = Landmarks(apex=np.array([len(vertices)]), tricuspid=landmarks.tricuspid, pulmonary=landmarks.pulmonary)
+    with pytest.raises(LandmarkError, match=str(len(vertices))):
+        parcellate(vertices, faces, too_far)
+    with pytest.raises(ValueError, match="share the ED topology"):
+        parcellate(vertices[:-1], faces[:-5], distances=result.distances)

@@ -11,6 +11,7 @@ from .clipping import REGIONS, PartitionedMesh, partition_volume
 from .geodesics import SurfaceDistances, landmark_distances
 from .harmonic import harmonic_extension, surface_values_at
 from .landmarks import Landmarks, validate_landmarks
+from .repair import check_closed_outward
 from .tetrahedralise import VolumeMesh, tetrahedralise
 from .volume import MM3_PER_ML, enclosed_volume_ml, tetra_volumes_mm3
 
@@ -102,6 +103,7 @@ def parcellate(
     elif len(distances.apex_mm) != len(vertices_mm):
         raise ValueError(f"the carried distances are for {len(distances.apex_mm)} vertices, this frame has "
                          f"{len(vertices_mm)}: frames must share the ED topology")
+    check_closed_outward(vertices_mm, faces)
     if distances is None:
         with clock.stage("geodesics"):
             distances = landmark_distances(vertices_mm, faces, landmarks)

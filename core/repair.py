@@ -87,6 +87,25 @@ def check_frame_correspondence(ed_vertex_count: int, frame_vertices_mm: np.ndarr
     return v
 
 
+def check_closed_outward(vertices_mm: np.ndarray, faces: np.ndarray) -> None:
+    """SurfaceError unless the surface is closed, consistently oriented and encloses a positive volume.
+
+    The method's input contract (METHOD.md §1); :func:`repair_surface` makes such a surface when it can.
+    """
+    f = _check_faces(faces, len(vertices_mm))
+    edges = _Edges(f)
+    directed = _row_keys(np.column_stack([edges.tails, edges.heads]))
+    open_edges = int(np.sum(edges.counts != 2))
+    if open_edges or len(np.unique(directed)) != len(directed):
+        problem = f"{open_edges} edges are not shared by exactly two faces" if open_edges else \
+            "neighbouring faces have opposite windings"
+        raise SurfaceError(f"the surface is not a closed, consistently oriented surface ({problem}): "
+                           "repair it first (repair_surface, or rvparc parcellate, which repairs and reports)")
+    if enclosed_volume_ml(vertices_mm, f) <= 0:
+        raise SurfaceError("the surface is oriented inward (negative enclosed volume): repair it first "
+                           "(repair_surface flips it), or reverse the face winding")
+
+
 def carry_frame_mm(repaired: RepairedSurface, frame_vertices_mm: np.ndarray, name: str = "frame") -> np.ndarray:
     """Output-numbered coordinates (mm) of another frame in vertex correspondence with the repaired input.
 

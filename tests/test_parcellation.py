@@ -102,4 +102,14 @@ def test_bad_landmarks_and_mismatched_distances_are_refused(sphere):
     with pytest.raises(LandmarkError, match=str(len(vertices))):
         parcellate(vertices, faces, too_far)
     with pytest.raises(ValueError, match="share the ED topology"):
-        parcellate(vertices[:-1], faces[:-5], distances=result.distances)
+        parcellate(*uv_sphere(30.0, 24, 12), distances=result.distances)
+
+
+def test_open_or_inward_surfaces_are_refused_with_the_fix(sphere):
+    from rv_parcellation.core.repair import SurfaceError
+
+    vertices, faces, landmarks, _ = sphere
+    with pytest.raises(SurfaceError, match=r"not a closed.*\(4 edges.*repair it first"):
+        parcellate(vertices, faces[2:], landmarks)
+    with pytest.raises(SurfaceError, match="oriented inward"):
+        parcellate(vertices, faces[:, ::-1], landmarks)

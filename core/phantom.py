@@ -1,0 +1,655 @@
+"""A deterministic RV-like phantom: closed ED and ES surfaces with valve caps and landmarks.
+
+The project's demo default and test fixture. Frame (mm): z is the long axis (apex at the origin, base
+up), x runs from the outflow side (-) to the inlet side (+), y from the free wall (-) to the septum (+).
+
+The smooth wall is the unit sphere carried by a chain of diffeomorphisms of R^3 (ellipsoid scaling, a
+flatter base, an apical taper, a parabolic shear that wraps the free wall round a convex septum, and a
+lift of the pulmonary region along the outflow axis that is monotone along that axis), so it is embedded.
+Each orifice is a plane cut of that surface (planar annulus, area-equivalent diameter by bisection),
+closed by a planar disc of valve faces. The wall triangulation is the convex hull of parameter points
+(annulus edges kept as Gabriel edges), relaxed in the final geometry: area-weighted tangential smoothing
+pulled back through the map, and Delaunay edge flips. End systole is a smooth radial contraction towards
+the LV axis (strongest at the apex, weakest in the outflow tract) with long-axis shortening towards the
+base.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull
+
+from .landmarks import Landmarks
+
+
+@dataclass(frozen=True)
+class PhantomShape:
+    """Shape and motion parameters (lengths in mm, fractions unitless); directions need not be unit."""
+
+    half_width_mm: float = 38.0  # ellipsoid semi-axis along x (inlet-outflow)
+    outflow_widening: float = 0.3  # in [0, 1): the outflow half is (1 + w/2), the inlet half (1 - w/2) wide
+    half_depth_mm: float = 21.0  # semi-axis along y (free wall-septum)
+    half_length_mm: float = 46.0  # semi-axis along z (apex-base)
+    apical_taper: float = 0.6  # section scale at the apex relative to the base
+    base_flatness: float = 0.8  # in [0, 1): 0 ellipsoidal dome, towards 1 a flat base
+    crescent: float = 1.5  # septal bulge: horn rise / half-depth at the equator (>1: crescent)
+    tricuspid_normal: tuple[float, float, float] = (1.4, -0.1, 1.0)  # outward orifice normals
+    pulmonary_normal: tuple[float, float, float] = (-0.7, -0.3, 1.0)  # also the RVOT lift direction
+    tricuspid_diameter_mm: float = 37.0  # area-equivalent orifice diameter
+    pulmonary_diameter_mm: float = 23.0
+    outflow_lift_mm: float = 22.0
+    outflow_core_radius_mm: float = 8.0  # fully lifted within this distance of the RVOT axis
+    outflow_flare_radius_mm: float = 28.0  # not lifted beyond
+    lv_radius_mm: float = 32.0  # ES contraction keeps this circle round the LV axis
+    # fractions of the distance beyond the LV circle lost at ES, blended smoothly between the regions
+    radial_contraction_inlet: float = 0.38
+    radial_contraction_outflow: float = 0.10
+    radial_contraction_apex: float = 0.65
+    long_axis_shortening: float = 0.08  # fraction of the base-apex distance
+
+
+@dataclass(frozen=True)
+class Phantom:
+    """ED and ES surfaces in vertex correspondence (mm), outward faces, valve-cap flags and landmarks.
+
+    Landmarks: apex = the apex vertex; tricuspid / pulmonary = annulus ring plus cap vertices.
+    """
+
+    name: str
+    ed_vertices_mm: np.ndarray
+    es_vertices_mm: np.ndarray
+    faces: np.ndarray
+    valve_faces: np.ndarray
+    landmarks: Landmarks
+    tricuspid_ring: np.ndarray  # annulus vertex indices in order round the orifice
+    pulmonary_ring: np.ndarray
+
+
+@dataclass(frozen=True)
+class Subdivision:
+    """Result of a midpoint subdivision: old vertices keep their indices, edge midpoints are appended."""
+
+    vertices_mm: np.ndarray
+    faces: np.ndarray
+    valve_faces: np.ndarray | None  # face k of the input is split into faces k, k+m, k+2m, k+3m
+    parents: np.ndarray  # (k, 2) the two old vertices of each appended midpoint, sorted by edge
+
+    def carry(self, values: np.ndarray) -> np.ndarray:
+        """Extend a per-vertex array (old vertices first) to the new vertices by averaging the parents."""
+        values = np.asarray(values)
+        return np.concatenate([values, values[self.parents].mean(axis=1)])
+
+    def __iter__(self):
+        """Unpacks as (vertices_mm, faces, valve_faces, parents)."""
+        return iter((self.vertices_mm, self.faces, self.valve_faces, self.parents))
+
+    def __getitem__(self, index):
+        return tuple(self)[index]
+
+    def midpoint(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """New vertex index of the midpoint of each old edge (a, b)."""
+        n_old = len(self.vertices_mm) - len(self.parents)
+        keys = self.parents[:, 0] * n_old + self.parents[:, 1]
+        a, b = np.asarray(a), np.asarray(b)
+        return n_old + np.searchsorted(keys, np.minimum(a, b) * n_old + np.maximum(a, b))
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _smoothstep(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _orthonormal_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors orthogonal to ``axis`` and to each other (rows: one pair per axis)."""
+    axis = np.atleast_2d(axis)
+    helper = np.where(np.abs(axis[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e1 = _unit(np.cross(axis, helper))
+    return e1, np.cross(axis, e1)
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def _polygon_area_centroid(points: np.ndarray) -> tuple[float, np.ndarray]:
+    """Area (mm^2) and area centroid of a closed, nearly planar polygon."""
+    centre = points.mean(axis=0)
+    a, b = points - centre, np.roll(points, -1, axis=0) - centre
+    cross = np.cross(a, b)
+    weight = np.linalg.norm(cross, axis=1)
+    area = 0.5 * np.linalg.norm(cross.sum(axis=0))
+    return float(area), centre + ((a + b) / 3.0 * weight[:, None]).sum(axis=0) / weight.sum()
+
+
+# ------------------------------------------------------------------------------------------ the shape
+
+
+class _Body:
+    """The smooth embedding R^3 -> R^3 applied to the unit parameter sphere (mm out)."""
+
+    LIFT_RAMP_MM = (-35.0, -5.0)  # along the outflow axis from its foot: not lifted below, fully above
+
+    def __init__(self, shape: PhantomShape):
+        self.s = shape
+        a, b, c = shape.half_width_mm, shape.half_depth_mm, shape.half_length_mm
+        self.scale = np.array([a, b, c])
+        tau_equator = 1.0 - (1.0 - shape.apical_taper) * 0.25
+        self.shear = shape.crescent * b / (a * a * tau_equator)  # y += shear * x^2 (1/mm)
+        self.outflow = _unit(np.asarray(shape.pulmonary_normal, dtype=float))
+        self.probe = _fibonacci_sphere(20000)
+        e1, e2 = _orthonormal_basis(self.probe)
+        jac = self.jacobian(self.probe, e1, e2, self.before_lift)
+        normal = np.cross(jac[:, :, 0], jac[:, :, 1])
+        self.outflow_axis_point = self.before_lift(self.probe[np.argmax(_unit(normal) @ self.outflow)][None])[0]
+
+    def before_lift(self, u: np.ndarray) -> np.ndarray:
+        """Ellipsoid, flattened base, apical taper and the crescent shear (apex at the origin)."""
+        s = self.s
+        p = u * self.scale
+        p[:, 0] -= 0.5 * s.outflow_widening * s.half_width_mm * u[:, 0] ** 2  # monotone for |u_x| <= 1
+        up = np.clip(u[:, 2], 0.0, None)
+        p[:, 2] += s.half_length_mm * s.base_flatness * up * up * (1.0 - up)  # monotone in z
+        t = (p[:, 2] + s.half_length_mm) / (2.0 * s.half_length_mm)  # 0 at the apex
+        tau = 1.0 - (1.0 - s.apical_taper) * (1.0 - np.clip(t, 0.0, 1.0)) ** 2
+        x, y = tau * p[:, 0], tau * p[:, 1]
+        return np.column_stack([x, y + self.shear * x * x, p[:, 2] + s.half_length_mm])
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        """Surface points (mm) of parameter points ``u``; the RVOT lift is monotone along its axis."""
+        s = self.s
+        p = self.before_lift(u)
+        rel = p - self.outflow_axis_point
+        along = rel @ self.outflow
+        across = np.linalg.norm(rel - along[:, None] * self.outflow, axis=1)
+        core, flare = s.outflow_core_radius_mm, s.outflow_flare_radius_mm
+        lo, hi = self.LIFT_RAMP_MM
+        lift = (1.0 - _smoothstep((across - core) / (flare - core))) * _smoothstep((along - lo) / (hi - lo))
+        return p + (s.outflow_lift_mm * lift)[:, None] * self.outflow
+
+    def jacobian(self, u: np.ndarray, e1: np.ndarray, e2: np.ndarray, f=None, eps: float = 1e-5) -> np.ndarray:
+        """(n, 3, 2) derivative of ``f`` (default: the map) along tangents e1, e2 (central differences)."""
+        f = self if f is None else f
+        d1 = (f(u + eps * e1) - f(u - eps * e1)) / (2 * eps)
+        d2 = (f(u + eps * e2) - f(u - eps * e2)) / (2 * eps)
+        return np.stack([d1, d2], axis=2)
+
+
+def _polar(centre: np.ndarray, radius: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Parameter points at angular distance ``radius`` from unit ``centre`` in azimuths ``beta``."""
+    e1, e2 = _orthonormal_basis(centre)
+    radius = np.asarray(radius)[..., None]
+    direction = np.cos(beta)[..., None] * e1 + np.sin(beta)[..., None] * e2
+    return np.cos(radius) * centre + np.sin(radius) * direction
+
+
+def _polar_coordinates(centre: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e1, e2 = _orthonormal_basis(centre)
+    radius = np.arccos(np.clip(u @ centre, -1.0, 1.0))
+    return radius, np.mod(np.arctan2(u @ e2[0], u @ e1[0]), 2 * np.pi)
+
+
+@dataclass(frozen=True)
+class _Orifice:
+    """A plane {x . normal = level} cutting off a dome of the surface round parameter point ``centre``."""
+
+    centre: np.ndarray
+    normal: np.ndarray
+    level: float
+    beta: np.ndarray  # the cut in polar coordinates round ``centre`` (rad)
+    radius: np.ndarray
+
+    def inside(self, u: np.ndarray, margin: float) -> np.ndarray:
+        radius, beta = _polar_coordinates(self.centre, u)
+        return radius < np.interp(beta, self.beta, self.radius, period=2 * np.pi) + margin
+
+
+def _section_radii(body: _Body, centre, normal, level, beta, refine: int = 30, n_r: int = 80) -> np.ndarray:
+    """Angular distance from ``centre`` along each azimuth to where the surface first crosses the plane.
+
+    Bracketed on a grid, interpolated linearly, then ``refine`` bisection steps.
+    """
+    r = np.linspace(0.0, 1.6, n_r)
+    grid = _polar(centre, np.broadcast_to(r, (len(beta), n_r)), beta[:, None]).reshape(-1, 3)
+    g = (body(grid) @ normal - level).reshape(len(beta), n_r)
+    below = g < 0
+    if below[:, 0].any() or not below.any(axis=1).all():
+        if refine == 0:
+            return np.full(len(beta), np.nan)
+        raise ValueError("an orifice plane does not cut a dome off the surface")
+    k = np.argmax(below, axis=1)
+    rows = np.arange(len(beta))
+    lo, hi = r[k - 1], r[k]
+    if refine == 0:
+        g0, g1 = g[rows, k - 1], g[rows, k]
+        return lo + (hi - lo) * g0 / (g0 - g1)
+    for _ in range(refine):
+        mid = 0.5 * (lo + hi)
+        above = body(_polar(centre, mid, beta)) @ normal > level
+        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _orifice(body: _Body, normal, diameter_mm: float, n_beta: int = 512) -> _Orifice:
+    """The plane with the given outward normal cutting an orifice of the given area-equivalent diameter."""
+    normal = _unit(np.asarray(normal, dtype=float))
+    height = body(body.probe) @ normal
+    centre = body.probe[np.argmax(height)]
+    coarse = np.linspace(0.0, 2 * np.pi, 128, endpoint=False)
+    lo, hi = 0.0, 60.0  # depth of the plane below the top (mm)
+    for _ in range(30):
+        depth = 0.5 * (lo + hi)
+        radii = _section_radii(body, centre, normal, height.max() - depth, coarse, refine=0)
+        ok = not np.isnan(radii).any()
+        area = _polygon_area_centroid(body(_polar(centre, radii, coarse)))[0] if ok else np.inf
+        lo, hi = (depth, hi) if 2.0 * np.sqrt(area / np.pi) < diameter_mm else (lo, depth)
+    level = height.max() - 0.5 * (lo + hi)
+    beta = np.linspace(0.0, 2 * np.pi, n_beta, endpoint=False)
+    return _Orifice(centre, normal, level, beta, _section_radii(body, centre, normal, level, beta))
+
+
+def _ring_parameters(body: _Body, orifice: _Orifice, n: int) -> np.ndarray:
+    """Parameter points of ``n`` annulus vertices, equally spaced in arc length (mm) along the cut."""
+    fine = body(_polar(orifice.centre, orifice.radius, orifice.beta))
+    step = np.linalg.norm(np.roll(fine, -1, axis=0) - fine, axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    beta = np.interp(np.arange(n) / n * arc[-1], arc, np.append(orifice.beta, 2 * np.pi))
+    radius = _section_radii(body, orifice.centre, orifice.normal, orifice.level, beta)
+    return _polar(orifice.centre, radius, beta)
+
+
+def _perimeter_mm(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1).sum())
+
+
+# ------------------------------------------------------------------------------------------ meshing
+
+
+def _zip_rings(outer: np.ndarray, t_outer: np.ndarray, inner: np.ndarray, t_inner: np.ndarray) -> np.ndarray:
+    """Triangles joining two closed vertex rings ordered alike, ``t`` their increasing positions in [0, 1)."""
+    n1, n2 = len(outer), len(inner)
+    is_inner = np.concatenate([np.zeros(n1, bool), np.ones(n2, bool)])
+    w = is_inner[np.lexsort((is_inner, np.concatenate([t_outer, t_inner])))]
+    c1 = np.cumsum(~w) - ~w  # outer events before this one
+    c2 = np.cumsum(w) - w
+    i_cur, i_new = outer[(c1 - 1) % n1], outer[c1 % n1]
+    j_cur, j_new = inner[(c2 - 1) % n2], inner[c2 % n2]
+    return np.where(w[:, None], np.column_stack([i_cur, j_new, j_cur]), np.column_stack([i_cur, i_new, j_cur]))
+
+
+def _half_edges(faces: np.ndarray, n: int):
+    """Per half-edge (face-major): origin, destination, opposite vertex, undirected edge key."""
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    c = np.roll(faces, -2, axis=1).ravel()
+    return a, b, c, np.minimum(a, b) * n + np.maximum(a, b)
+
+
+def _angle(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Angle (rad) at p of the triangles (p, q, r)."""
+    u, v = q - p, r - p
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
+
+
+def _flip_pass(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray) -> int:
+    """One round of independent Delaunay edge flips (in place); returns how many were made.
+
+    Never flips boundary edges, never joins two ``ring_vertex`` vertices, never folds a triangle pair.
+    """
+    n = len(x)
+    a, b, c, key = _half_edges(faces, n)
+    order = np.argsort(key, kind="stable")
+    same = key[order][1:] == key[order][:-1]
+    h1, h2 = order[:-1][same], order[1:][same]
+    ea, eb, ec, ed = a[h1], b[h1], c[h1], c[h2]
+    score = _angle(x[ec], x[ea], x[eb]) + _angle(x[ed], x[ea], x[eb]) - np.pi
+    new_key = np.minimum(ec, ed) * n + np.maximum(ec, ed)
+    n_old = np.cross(x[eb] - x[ea], x[ec] - x[ea]) + np.cross(x[ea] - x[eb], x[ed] - x[eb])
+    n1 = np.cross(x[ed] - x[ea], x[ec] - x[ea])
+    n2 = np.cross(x[ec] - x[eb], x[ed] - x[eb])
+    ok = (
+        (score > 1e-9)
+        & (ec != ed)
+        & ~(ring_vertex[ec] & ring_vertex[ed])
+        & ~np.isin(new_key, key)
+        & (np.einsum("ij,ij->i", n1, n_old) > 0)
+        & (np.einsum("ij,ij->i", n2, n_old) > 0)
+    )
+    f1, f2 = h1 // 3, h2 // 3
+    best = np.full(len(faces), -np.inf)
+    np.maximum.at(best, f1[ok], score[ok])
+    np.maximum.at(best, f2[ok], score[ok])
+    chosen = np.flatnonzero(ok & (score == best[f1]) & (score == best[f2]))
+    used = np.bincount(np.concatenate([f1[chosen], f2[chosen]]), minlength=len(faces))
+    chosen = chosen[(used[f1[chosen]] == 1) & (used[f2[chosen]] == 1)]
+    chosen = chosen[np.unique(new_key[chosen], return_index=True)[1]]
+    faces[f1[chosen]] = np.column_stack([ea[chosen], ed[chosen], ec[chosen]])
+    faces[f2[chosen]] = np.column_stack([eb[chosen], ec[chosen], ed[chosen]])
+    return len(chosen)
+
+
+def _delaunay_flips(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray, max_passes: int = 50) -> None:
+    for _ in range(max_passes):
+        if _flip_pass(x, faces, ring_vertex) == 0:
+            return
+
+
+def _centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted mean of the incident face centroids, per vertex (mm)."""
+    tri = x[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    idx = faces.ravel()
+    weighted = np.repeat(area[:, None] * tri.mean(axis=1), 3, axis=0)
+    den = np.bincount(idx, weights=np.repeat(area, 3), minlength=len(x))
+    num = np.column_stack([np.bincount(idx, weights=weighted[:, k], minlength=len(x)) for k in range(3)])
+    return num / np.maximum(den, 1e-300)[:, None]
+
+
+def _smooth_wall(body: _Body, u: np.ndarray, faces: np.ndarray, movable: np.ndarray, step: float) -> np.ndarray:
+    """Move parameter points so that their images go towards their centroid targets (pulled back)."""
+    x = body(u)
+    dx = (_centroid_targets(x, faces) - x)[movable]
+    um = u[movable]
+    e1, e2 = _orthonormal_basis(um)
+    jac = body.jacobian(um, e1, e2)
+    normal_matrix, rhs = np.einsum("nki,nkj->nij", jac, jac), np.einsum("nki,nk->ni", jac, dx)
+    du = np.linalg.solve(normal_matrix, rhs[..., None])[..., 0]  # least squares in the tangent plane
+    out = u.copy()
+    out[movable] = _unit(um + step * (du[:, :1] * e1 + du[:, 1:] * e2))
+    return out
+
+
+def _drop_valence3(faces: np.ndarray, movable: np.ndarray, ring: np.ndarray | None = None):
+    """Remove movable vertices of valence 3 (no flip can improve them): their three faces become one.
+
+    Not when all three neighbours are ``ring`` vertices (the new face would lie across an orifice).
+    Returns the new faces (old numbering) and a mask of the vertices kept.
+    """
+    n = len(movable)
+    drop = (np.bincount(faces.ravel(), minlength=n) == 3) & movable
+    hits = drop[faces].sum(axis=1)
+    drop[faces[hits > 1].ravel()] = False  # neighbouring candidates wait for the next round
+    if ring is not None:
+        one = faces[drop[faces].sum(axis=1) == 1]
+        on_ring = np.bincount(one[drop[one]], weights=ring[one].sum(axis=1), minlength=n)
+        drop &= on_ring < 6  # each neighbour is counted in two of the three faces
+    hits = drop[faces].sum(axis=1)
+    own = np.flatnonzero(hits == 1)
+    rolled = faces[own]
+    shift = np.argmax(drop[rolled], axis=1)  # rotate so that the dropped vertex comes first
+    rolled = np.take_along_axis(rolled, (shift[:, None] + np.arange(3)) % 3, axis=1)
+    order = np.argsort(rolled[:, 0], kind="stable")
+    trio = rolled[order].reshape(-1, 3, 3)  # the three faces of each dropped vertex
+    x0, y0 = trio[:, 0, 1], trio[:, 0, 2]
+    others = trio[:, 1:, 1:].reshape(-1, 4)
+    z = np.where((others != x0[:, None]) & (others != y0[:, None]), others, -1).max(axis=1)
+    kept_faces = np.delete(faces, own, axis=0)
+    return np.vstack([kept_faces, np.column_stack([x0, y0, z])]), ~drop
+
+
+def _compact(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Renumber faces after dropping the vertices not in ``keep``."""
+    return (np.cumsum(keep) - 1)[faces]
+
+
+def _cap(ring_xyz: np.ndarray, spacing_mm: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Planar disc closing a planar annulus (local indices, ring first): interior vertices (mm), faces."""
+    n = len(ring_xyz)
+    area, centre = _polygon_area_centroid(ring_xyz)
+    n_rings = max(1, int(round(np.sqrt(area / np.pi) / (0.87 * spacing_mm))))
+    closed = np.vstack([ring_xyz, ring_xyz[:1]])
+    arc = np.linspace(0.0, 1.0, n + 1)
+    verts, faces = [ring_xyz], []
+    outer, t_outer, nxt = np.arange(n), arc[:-1], n
+    for j in range(1, n_rings):
+        s = 1.0 - j / n_rings
+        m = max(6, int(round(n * s)))
+        t_inner = (np.arange(m) + 0.5 * (j % 2)) / m
+        on_ring = np.column_stack([np.interp(t_inner, arc, closed[:, k]) for k in range(3)])
+        verts.append(centre + s * (on_ring - centre))
+        inner = np.arange(nxt, nxt + m)
+        faces.append(_zip_rings(outer, t_outer, inner, t_inner))
+        outer, t_outer, nxt = inner, t_inner, nxt + m
+    verts.append(centre[None])
+    faces.append(np.column_stack([outer, np.roll(outer, -1), np.full(len(outer), nxt)]))
+    x, faces = np.vstack(verts), np.vstack(faces)
+    ring_vertex = np.arange(len(x)) < n
+    for _ in range(iterations):
+        faces, keep = _drop_valence3(faces, np.arange(len(x)) >= n)
+        x, faces = x[keep], _compact(faces, keep)
+        ring_vertex = np.arange(len(x)) < n
+        _delaunay_flips(x, faces, ring_vertex)
+        x[~ring_vertex] += 0.8 * (_centroid_targets(x, faces) - x)[~ring_vertex]
+    _delaunay_flips(x, faces, ring_vertex)
+    return x[n:], faces
+
+
+def _wall_faces(faces: np.ndarray, n: int, rings: list[np.ndarray], seed_vertex: int) -> np.ndarray:
+    """The faces on the seed's side of the annulus loops (face adjacency never crosses an annulus edge)."""
+    a, b, _, key = _half_edges(faces, n)
+    cut = np.concatenate([np.minimum(r, np.roll(r, -1)) * n + np.maximum(r, np.roll(r, -1)) for r in rings])
+    order = np.argsort(key, kind="stable")
+    same = (key[order][1:] == key[order][:-1]) & ~np.isin(key[order][1:], cut)
+    f1, f2 = order[:-1][same] // 3, order[1:][same] // 3
+    graph = coo_matrix((np.ones(len(f1)), (f1, f2)), shape=(len(faces), len(faces)))
+    _, label = connected_components(graph, directed=False)
+    wall = label == label[np.flatnonzero((faces == seed_vertex).any(axis=1))[0]]
+    boundary = np.unique(_half_edges(faces[wall], n)[3], return_counts=True)
+    if len(faces) - wall.sum() != sum(len(r) - 2 for r in rings) or not np.array_equal(
+        np.sort(boundary[0][boundary[1] == 1]), np.sort(cut)
+    ):
+        raise RuntimeError("the annuli are not clean loops of the wall triangulation")
+    return faces[wall]
+
+
+def _margin(ring_u: np.ndarray) -> float:
+    """Half the mean annulus edge on the parameter sphere (rad): how far wall points keep off a cut dome."""
+    return 0.5 * float(np.mean(np.linalg.norm(np.roll(ring_u, -1, axis=0) - ring_u, axis=1)))
+
+
+def _wall_parameters(body: _Body, orifices: list[_Orifice], rings_u: list[np.ndarray], spacing_mm: float):
+    """Wall parameter points: Fibonacci probes picked with density proportional to the mapped area,
+    off the cut domes, off the apex, and off the annulus edges' diametral caps (so that those edges
+    are edges of the convex hull)."""
+    probe = body.probe
+    e1, e2 = _orthonormal_basis(probe)
+    jac = body.jacobian(probe, e1, e2)
+    density = np.linalg.norm(np.cross(jac[:, :, 0], jac[:, :, 1]), axis=1)  # mm^2 per parameter area
+    keep = probe[:, 2] > -np.cos(0.5 * spacing_mm / np.sqrt(density[np.argmin(probe[:, 2])]))
+    for orifice, ring in zip(orifices, rings_u):
+        keep &= ~orifice.inside(probe, _margin(ring))
+        mid = _unit(ring + np.roll(ring, -1, axis=0))
+        half = np.arccos(np.clip(np.einsum("ij,ij->i", mid, ring), -1.0, 1.0))
+        keep &= (probe @ mid.T < np.cos(1.3 * half)).all(axis=1)
+    weight = density * keep
+    n_wall = int(round(4 * np.pi * weight.mean() / (0.866 * spacing_mm**2)))  # equilateral triangles
+    cumulative = np.cumsum(weight)
+    return probe[np.unique(np.searchsorted(cumulative, (np.arange(n_wall) + 0.5) * cumulative[-1] / n_wall))]
+
+
+# ------------------------------------------------------------------------------------------ end systole
+
+
+def _end_systole(x: np.ndarray, shape: PhantomShape, base_z_mm: float) -> np.ndarray:
+    """ED -> ES (mm): the distance beyond the LV circle shrinks by a fraction (radial), z towards the base.
+
+    Both are diffeomorphisms: the fraction depends only on height and on the angle round the LV axis.
+    """
+    septum_y = shape.half_depth_mm * (1.0 - (1.0 - shape.apical_taper) * 0.25)  # septum at mid-height
+    axis_xy = np.array([0.0, septum_y + shape.lv_radius_mm])
+    rel = x[:, :2] - axis_xy
+    d = np.linalg.norm(rel, axis=1)
+    height = x[:, 2] / base_z_mm
+    apical = 1.0 - _smoothstep(height / 0.6)
+    outflow = _smoothstep((-rel[:, 0] / d - 0.2) / 0.6) * _smoothstep((height - 0.4) / 0.5)
+    inlet_or_outflow = outflow * shape.radial_contraction_outflow + (1 - outflow) * shape.radial_contraction_inlet
+    eps = apical * shape.radial_contraction_apex + (1 - apical) * inlet_or_outflow
+    r = shape.lv_radius_mm
+    y = x.copy()
+    y[:, :2] = axis_xy + rel * ((r + (d - r) * (1.0 - eps)) / d)[:, None]
+    y[:, 2] = base_z_mm + (x[:, 2] - base_z_mm) * (1.0 - shape.long_axis_shortening)
+    return y
+
+
+# ------------------------------------------------------------------------------------------ public API
+
+
+def make_phantom(
+    resolution: int = 36,
+    shape: PhantomShape = PhantomShape(),
+    relax_iterations: int = 12,
+    name: str = "phantom",
+) -> Phantom:
+    """Deterministic RV-like phantom; ``resolution`` = vertices on the tricuspid annulus.
+
+    Target edge length = tricuspid annulus perimeter / resolution (mm); the vertex count grows as
+    resolution^2 (36: ~1,550 vertices, 46: ~2,500; 16 is about the least the default shape allows).
+    """
+    if resolution < 8:
+        raise ValueError("resolution must be at least 8")
+    body = _Body(shape)
+    orifices = [
+        _orifice(body, shape.tricuspid_normal, shape.tricuspid_diameter_mm),
+        _orifice(body, shape.pulmonary_normal, shape.pulmonary_diameter_mm),
+    ]
+    fine = [body(_polar(o.centre, o.radius, o.beta)) for o in orifices]
+    spacing = _perimeter_mm(fine[0]) / resolution
+    counts = [resolution, max(8, int(round(_perimeter_mm(fine[1]) / spacing)))]
+    rings_u = [_ring_parameters(body, o, k) for o, k in zip(orifices, counts)]
+    gap_mm = np.linalg.norm(fine[0][:, None] - fine[1][None], axis=2).min()
+    if gap_mm < 2 * spacing:
+        raise ValueError(
+            f"the orifices are {gap_mm:.1f} mm apart, less than two edges ({2 * spacing:.1f} mm):"
+            " raise the resolution or move them apart"
+        )
+
+    tri_ring = np.arange(counts[0])
+    pul_ring = np.arange(counts[0], counts[0] + counts[1])
+    apex = counts[0] + counts[1]
+    u = np.vstack([rings_u[0], rings_u[1], [[0.0, 0.0, -1.0]], _wall_parameters(body, orifices, rings_u, spacing)])
+    ring_vertex = np.arange(len(u)) < apex
+
+    # wall: the hull, oriented outward, without the faces inside the two annuli; then relaxed
+    faces = ConvexHull(u).simplices.astype(np.int64)
+    normal = np.cross(u[faces[:, 1]] - u[faces[:, 0]], u[faces[:, 2]] - u[faces[:, 0]])
+    flip = np.einsum("ij,ij->i", normal, u[faces].sum(axis=1)) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    faces = _wall_faces(faces, len(u), [tri_ring, pul_ring], apex)
+    margins = [_margin(r) for r in rings_u]
+    for _ in range(relax_iterations):
+        faces, keep = _drop_valence3(faces, np.arange(len(u)) > apex, ring_vertex)
+        u, faces = u[keep], _compact(faces, keep)
+        ring_vertex, movable = np.arange(len(u)) < apex, np.arange(len(u)) > apex
+        _delaunay_flips(body(u), faces, ring_vertex)
+        moved = _smooth_wall(body, u, faces, movable, 0.8)
+        bad = np.any([o.inside(moved, 0.5 * m) for o, m in zip(orifices, margins)], axis=0)
+        u = np.where(bad[:, None], u, moved)
+    x = body(u)
+    for ring, orifice in zip((tri_ring, pul_ring), orifices):  # remove the root-finding residue (~1e-9 mm)
+        x[ring] -= (x[ring] @ orifice.normal - orifice.level)[:, None] * orifice.normal
+    _delaunay_flips(x, faces, ring_vertex)
+
+    # valve caps: planar discs facing outward (+normal)
+    all_x, all_faces, cap_vertices = [x], [faces], []
+    nxt = len(x)
+    for ring, orifice in zip((tri_ring, pul_ring), orifices):
+        inner, local = _cap(x[ring], spacing)
+        cap = np.concatenate([ring, np.arange(nxt, nxt + len(inner))])[local]
+        xyz = np.vstack([x[ring], inner])[local]
+        if np.cross(xyz[:, 1] - xyz[:, 0], xyz[:, 2] - xyz[:, 0]).sum(axis=0) @ orifice.normal < 0:
+            cap = cap[:, ::-1]
+        all_x.append(inner)
+        all_faces.append(cap)
+        cap_vertices.append(np.arange(nxt, nxt + len(inner)))
+        nxt += len(inner)
+    ed = np.vstack(all_x)
+    faces = np.vstack(all_faces).astype(np.int64)
+    valve_faces = np.arange(len(faces)) >= len(all_faces[0])
+    base_z = float(ed[tri_ring, 2].mean())
+    es = _end_systole(ed, shape, base_z)
+    landmarks = Landmarks(
+        apex=np.array([apex], dtype=np.int64),
+        tricuspid=np.concatenate([tri_ring, cap_vertices[0]]).astype(np.int64),
+        pulmonary=np.concatenate([pul_ring, cap_vertices[1]]).astype(np.int64),
+    )
+    return Phantom(
+        name=name,
+        ed_vertices_mm=ed,
+        es_vertices_mm=es,
+        faces=faces,
+        valve_faces=valve_faces,
+        landmarks=landmarks,
+        tricuspid_ring=tri_ring.astype(np.int64),
+        pulmonary_ring=pul_ring.astype(np.int64),
+    )
+
+
+def subdivide_midpoint(
+    vertices_mm: np.ndarray, faces: np.ndarray, valve_faces: np.ndarray | None = None
+) -> Subdivision:
+    """Split every triangle into 4 at shared, flat edge midpoints (the geometry is unchanged)."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    a, b, _, key = _half_edges(f, n)
+    unique_keys, edge_of = np.unique(key, return_inverse=True)
+    parents = np.column_stack([unique_keys // n, unique_keys % n])
+    mid = (n + edge_of).reshape(-1, 3)  # midpoint of edge (k, k+1) of each face
+    v0, v1, v2 = f.T
+    m01, m12, m20 = mid.T
+    new_faces = np.concatenate(
+        [
+            np.column_stack([v0, m01, m20]),
+            np.column_stack([v1, m12, m01]),
+            np.column_stack([v2, m20, m12]),
+            np.column_stack([m01, m12, m20]),
+        ]
+    )
+    new_valve = None if valve_faces is None else np.tile(np.asarray(valve_faces, bool), 4)
+    return Subdivision(
+        vertices_mm=np.concatenate([v, v[parents].mean(axis=1)]),
+        faces=new_faces,
+        valve_faces=new_valve,
+        parents=parents,
+    )
+
+
+def subdivide_phantom(phantom: Phantom, levels: int = 1) -> Phantom:
+    """Midpoint-subdivide both frames ``levels`` times (flat: volumes unchanged).
+
+    Apex keeps its vertex; each valve landmark becomes all the vertices of its valve faces, each ring
+    gains its edge midpoints in order.
+    """
+    p = phantom
+    for _ in range(levels):
+        sub = subdivide_midpoint(p.ed_vertices_mm, p.faces, p.valve_faces)
+        valves, rings = [], []
+        pairs = ((p.landmarks.tricuspid, p.tricuspid_ring), (p.landmarks.pulmonary, p.pulmonary_ring))
+        for landmark, ring in pairs:
+            own = p.valve_faces & np.isin(p.faces, landmark).all(axis=1)
+            valves.append(np.unique(sub.faces[np.tile(own, 4)]))
+            rings.append(np.column_stack([ring, sub.midpoint(ring, np.roll(ring, -1))]).ravel())
+        p = Phantom(
+            name=f"{p.name}-subdivided",
+            ed_vertices_mm=sub.vertices_mm,
+            es_vertices_mm=sub.carry(p.es_vertices_mm),
+            faces=sub.faces,
+            valve_faces=sub.valve_faces,
+            landmarks=Landmarks(p.landmarks.apex, valves[0], valves[1]),
+            tricuspid_ring=rings[0],
+            pulmonary_ring=rings[1],
+        )
+    return p

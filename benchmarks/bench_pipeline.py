@@ -68,12 +68,10 @@ def tomtec_figures(repeats: int) -> None:
 
 def large_case() -> dict:
     """Run in a child process: the 40k-vertex subdivided phantom, wall time and peak memory."""
-    from rv_parcellation.core.phantom import make_phantom, subdivide_midpoint
+    from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
 
-    phantom = make_phantom()
+    phantom = subdivide_phantom(make_phantom(resolution=46), levels=2)  # 40,738 vertices
     vertices, faces = phantom.ed_vertices_mm, phantom.faces
-    while len(vertices) < 40_000:
-        vertices, faces = subdivide_midpoint(vertices, faces)[:2]
     start = time.perf_counter()
     result = parcellate(vertices, faces, phantom.landmarks)
     wall = time.perf_counter() - start

@@ -170,6 +170,7 @@ def repair_surface(
     _check_manifold_edges(v, edges)
     _check_single_component(v, f, edges, tol)
     f = _orient_consistently(f, edges, report)
+    edges = _Edges(f)  # the boundary loops follow the re-oriented half-edges
 
     f_closed, v_closed, holes = _cap_holes(v, f, edges, report)
     volume_ml = enclosed_volume_ml(v_closed, f_closed)

@@ -1,0 +1,99 @@
+"""The command line end to end: outputs, refusals, repairs and landmark choices, exit codes."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from rv_parcellation.core.cli import main
+from rv_parcellation.core.io import write_obj, write_vtk_polydata
+from rv_parcellation.core.phantom import make_phantom
+
+
+@pytest.fixture(scope="module")
+def phantom():
+    return make_phantom()
+
+
+def run(capsys, *argv):
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_demo_prints_regional_volumes_and_ef(capsys):
+    status, out, err = run(capsys, "demo")
+    assert status == 0
+    assert "Inlet" in out and "RVOT" in out and "Apical" in out and "EF (%)" in out
+    ef_row = [line for line in out.splitlines() if line.startswith("EF (%)")][0]
+    ef = [float(x) for x in ef_row.split()[2:]]
+    assert len(ef) == 4 and all(0 < e < 100 for e in ef)
+
+
+def test_pair_writes_tables_and_meshes_and_never_overwrites(tmp_path, capsys, phantom):
+    ed, es = tmp_path / "ed.vtk", tmp_path / "es.vtk"
+    write_vtk_polydata(ed, phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(es, phantom.es_vertices_mm, phantom.faces)
+    landmarks = tmp_path / "landmarks.json"
+    landmarks.write_text(json.dumps({k: getattr(phantom.landmarks, k).tolist() for k in ("apex", "tricuspid", "pulmonary")}))
+    out_dir = tmp_path / "out"
+    status, out, err = run(capsys, "parcellate", ed, es, "--landmarks", landmarks, "--out", out_dir)
+    assert status == 0, err
+    rows = list(csv.DictReader(open(out_dir / "volumes.csv")))
+    assert [r["frame"] for r in rows] == ["ed", "es"]
+    for r in rows:
+        regions = sum(float(r[f"{k}_ml"]) for k in ("inlet", "outflow", "apical"))
+        assert regions == pytest.approx(float(r["sum_ml"]), rel=1e-12)
+        assert regions == pytest.approx(float(r["enclosed_ml"]), rel=2e-3)
+    summary = json.loads((out_dir / "result.json").read_text())
+    ed_ml, es_ml = (float(rows[i]["inlet_ml"]) for i in (0, 1))
+    assert summary["ejection_fraction_percent"]["inlet"] == pytest.approx(100 * (ed_ml - es_ml) / ed_ml, rel=1e-9)
+    assert (out_dir / "es_apical.vtk").stat().st_size > 0
+    before = (out_dir / "volumes.csv").read_bytes()
+    status, out, err = run(capsys, "parcellate", ed, es, "--landmarks", landmarks, "--out", out_dir)
+    assert status == 2 and "--overwrite" in err and "Traceback" not in err
+    assert (out_dir / "volumes.csv").read_bytes() == before
+
+
+def test_open_valves_are_capped_and_landmarks_found(tmp_path, capsys, phantom):
+    """A CMR-style export: the valve faces removed, the seam duplicated and windings mixed."""
+    keep = phantom.faces[~phantom.valve_faces]
+    used, faces = np.unique(keep, return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    faces[::7] = faces[::7, ::-1]  # disagreeing windings
+    path = tmp_path / "open.obj"
+    write_obj(path, phantom.ed_vertices_mm[used], faces)
+    status, out, err = run(capsys, "parcellate", path)
+    assert status == 0, err
+    assert "capped" in err and "tricuspid" in err
+    ed_row = [line for line in out.splitlines() if line.startswith("ed (ml)")][0]
+    total = float(ed_row.split()[-2])
+    assert total == pytest.approx(float(ed_row.split()[-1]), rel=2e-3)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing", "does not exist"),
+    ("nan", "NaN"),
+    ("es_count", "ES frame"),
+    ("landmarks", "automatic"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, phantom, case, message):
+    ed = tmp_path / "ed.vtk"
+    vertices = phantom.ed_vertices_mm.copy()
+    args = [ed]
+    write_vtk_polydata(ed, vertices, phantom.faces)
+    if case == "nan":  # our writers refuse NaN: write the file by hand
+        ed = tmp_path / "nan.obj"
+        vertices[5, 1] = np.nan
+        lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in phantom.faces]
+        ed.write_text("\n".join(lines) + "\n")
+        args = [ed]
+    if case == "missing":
+        args = [tmp_path / "nowhere.vtk"]
+    if case == "es_count":
+        es = tmp_path / "es.obj"
+        write_obj(es, phantom.es_vertices_mm[:-1], phantom.faces[phantom.faces.max(axis=1) < len(vertices) - 1])
+        args += [es, "--landmarks", "auto"]
+    status, out, err = run(capsys, "parcellate", *args)
+    assert status == 2
+    assert err.startswith("rvparc: error:") and message in err and err.count("\n") == 1

@@ -113,3 +113,17 @@ def test_open_or_inward_surfaces_are_refused_with_the_fix(sphere):
         parcellate(vertices, faces[2:], landmarks)
     with pytest.raises(SurfaceError, match="oriented inward"):
         parcellate(vertices, faces[:, ::-1], landmarks)
+
+
+def test_a_subdivided_copy_changes_regional_volumes_by_less_than_half_a_percent():
+    from rv_parcellation.core.phantom import make_phantom, subdivide_midpoint
+
+    phantom = make_phantom(resolution=24)
+    fine = subdivide_midpoint(phantom.ed_vertices_mm, phantom.faces)  # same geometry, old vertices keep their index
+    coarse_result = parcellate(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks)
+    fine_result = parcellate(fine.vertices_mm, fine.faces, phantom.landmarks)
+    assert len(fine.faces) == 4 * len(phantom.faces)
+    np.testing.assert_allclose(volumes(fine_result), volumes(coarse_result), rtol=5e-3)
+    # Exact geodesics on the same polyhedron: the old vertices' distances do not change.
+    n = len(phantom.ed_vertices_mm)
+    np.testing.assert_allclose(fine_result.distances.as_columns()[:n], coarse_result.distances.as_columns(), atol=1e-6)

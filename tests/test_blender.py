@@ -19,6 +19,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from shapes import uv_sphere
 
 if importlib.util.find_spec("bpy") is None:
     pytest.skip("bpy (Blender as a Python module: pip install bpy==5.0.1 'numpy<2') is not installed",
@@ -91,24 +92,12 @@ def dev_addon(blender):
 # --- test surfaces --------------------------------------------------------------------------------
 
 def _uv_sphere(radius_mm=30.0, n_lon=36, n_lat=18):
-    theta = np.linspace(0, np.pi, n_lat + 1)[1:-1]
-    phi = np.arange(n_lon) * 2 * np.pi / n_lon
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    ring = np.column_stack([np.sin(t).ravel() * np.cos(p).ravel(), np.sin(t).ravel() * np.sin(p).ravel(),
-                            np.cos(t).ravel()])
-    vertices = radius_mm * np.vstack([[0, 0, 1], ring, [0, 0, -1]])
-    idx = lambda i, j: 1 + i * n_lon + (j % n_lon)  # noqa: E731
-    faces = [(0, idx(0, j), idx(0, j + 1)) for j in range(n_lon)]
-    for i in range(n_lat - 2):
-        for j in range(n_lon):
-            a, b, c, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
-            faces += [(a, b, c), (a, c, d)]
-    south = len(vertices) - 1
-    faces += [(south, idx(n_lat - 2, j + 1), idx(n_lat - 2, j)) for j in range(n_lon)]
-    # Three sets of three equator vertices, 120 degrees apart: each region is about a third.
+    """shapes.uv_sphere with three sets of three equator vertices 120 degrees apart (regions ~ thirds)."""
+    vertices, faces = uv_sphere(radius_mm, n_lon, n_lat)
     row = n_lat // 2 - 1
-    sets = [np.array([idx(row, k * n_lon // 3 + d) for d in (-1, 0, 1)]) for k in range(3)]
-    return vertices, np.array(faces, dtype=np.int64), dict(zip(("apex", "tricuspid", "pulmonary"), sets))
+    idx = lambda j: 1 + row * n_lon + (j % n_lon)  # noqa: E731
+    sets = [np.array([idx(k * n_lon // 3 + d) for d in (-1, 0, 1)]) for k in range(3)]
+    return vertices, faces, dict(zip(("apex", "tricuspid", "pulmonary"), sets))
 
 
 def _rv_surface(kind: str):
@@ -150,13 +139,8 @@ def _make_active(bpy, obj) -> None:
 
 
 def _mesh_arrays(obj):
-    mesh = obj.data
-    mesh.calc_loop_triangles()
-    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", co)
-    tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
-    mesh.loop_triangles.foreach_get("vertices", tris)
-    return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3)
+    bridge = importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge")
+    return bridge.surface_from_object(obj)
 
 
 def _relative(a: float, b: float) -> float:

@@ -296,6 +296,19 @@ def test_two_holes_capped_with_diameters():
     assert enclosed_volume_ml(result.vertices_mm, result.faces) == pytest.approx(expected_ml, rel=0.02)
 
 
+def test_holes_capped_when_windings_disagree():
+    """Boundary loops must follow the re-oriented faces, not the input windings."""
+    v, f, _ = sphere_with_holes()
+    mixed = f.copy()
+    mixed[::5] = mixed[::5, ::-1]
+    reference, result = repair_surface(v, f), repair_surface(v, mixed)
+    assert len(result.holes) == 2
+    assert any("opposite" in line or "flipped" in line for line in result.report)
+    assert np.all(edge_counts(result.faces) == 2)
+    assert enclosed_volume_ml(result.vertices_mm, result.faces) == pytest.approx(
+        enclosed_volume_ml(reference.vertices_mm, reference.faces), rel=1e-12)
+
+
 def test_open_inward_surface_capped_then_flipped():
     v, f, _ = sphere_with_holes()
     result = repair_surface(v, f[:, [0, 2, 1]])

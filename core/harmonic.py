@@ -95,7 +95,10 @@ def stiffness_matrix(mesh: VolumeMesh):
     """P1 Laplace stiffness matrix (scipy CSR) of a tetrahedral mesh, assembled by scikit-fem.
 
     Tetrahedra that are flat to rounding (fTetWild leaves some when its optimisation is off) have no
-    measure, so they add nothing to the Dirichlet energy and are left out of the assembly.
+    measure: they add nothing to the Dirichlet energy and are left out of the assembly. A point used
+    only by flat tetrahedra would then be unattached, so the mesh's graph Laplacian, scaled to 1e-10
+    of the stiffness, is added: such a point takes the mean of its neighbours, every other value moves
+    by about 1e-10 relative.
     """
     from skfem import Basis, ElementTetP1, MeshTet
     from skfem.models.poisson import laplace
@@ -104,7 +107,19 @@ def stiffness_matrix(mesh: VolumeMesh):
     edge = np.linalg.norm(p[t[:, 1]] - p[t[:, 0]], axis=1).mean()
     solid = tetra_volumes_mm3(p, t) > 1e-12 * edge**3
     basis = Basis(MeshTet(np.ascontiguousarray(p.T), np.ascontiguousarray(t[solid].T)), ElementTetP1())
-    return laplace.assemble(basis).tocsr()
+    K = laplace.assemble(basis).tocsr()
+    return (K + 1e-10 * np.median(K.diagonal()) * _graph_laplacian(t, len(p))).tocsr()
+
+
+def _graph_laplacian(tets: np.ndarray, n_points: int):
+    """Graph Laplacian (unit weights) of the edges of a tetrahedral mesh."""
+    from scipy.sparse import coo_matrix, diags
+
+    tails, heads = tets[:, [0, 0, 0, 1, 1, 2]].ravel(), tets[:, [1, 2, 3, 2, 3, 3]].ravel()
+    rows, cols = np.concatenate([tails, heads]), np.concatenate([heads, tails])
+    adjacency = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_points, n_points)).tocsr()
+    adjacency.data[:] = 1.0  # an edge shared by several tetrahedra counts once
+    return diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:

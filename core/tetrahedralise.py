@@ -69,7 +69,9 @@ def tetrahedralise(
     ``edge_length_fraction``: target edge length as a fraction of the bounding-box diagonal;
     ``envelope_fraction``: how far (fraction of the diagonal) the mesh boundary may lie from the
     surface. fTetWild does not keep the input vertices. ``optimize=False`` skips its quality
-    optimisation: several times faster, and the P1 fields and region volumes do not need it.
+    optimisation: several times faster, and the P1 fields and region volumes do not need it. Its
+    surface simplification is off: on finely subdivided surfaces it takes minutes (158 s of 171 s on
+    a 40k-vertex surface) and it is slower on 1k-vertex ones too.
     """
     import pytetwild
 
@@ -80,6 +82,7 @@ def tetrahedralise(
             edge_length_fac=edge_length_fraction,
             epsilon=envelope_fraction,
             optimize=optimize,
+            simplify=False,
             quiet=True,
         )
     tets = np.asarray(tets, dtype=np.int64)

@@ -43,7 +43,7 @@ def _add_output_options(p: argparse.ArgumentParser) -> None:
 
 
 def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], out: Path | None, overwrite: bool,
-         times_ms: dict | None = None) -> str:
+         times_ms: dict | None = None, valve_faces=None) -> str:
     """Parcellate ED (and ES), write the outputs, return the table."""
     times_ms = times_ms or {}
     _progress(f"{name}: parcellating {' and '.join(frames_mm)}")
@@ -59,8 +59,9 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], out: P
                    "landmarks": {k: getattr(landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
                    "ejection_fraction_percent": beat.ejection_fraction_percent if beat else None,
                    "timings_s": {f: r.timings_s for f, r in results.items()}}
-        written = write_outputs(out, results, frames_mm, faces, summary, times_ms)
-        table += f"\nwrote {len(written)} files to {out}"
+        written = write_outputs(out, results, frames_mm, faces, summary, times_ms, valve_faces)
+        table += (f"\nwrote {len(written)} files to {out} (pictures: *_regions.png, inlet blue, RVOT orange, "
+                  "apical green, valves grey)")
     return table
 
 
@@ -89,7 +90,8 @@ def _parcellate_command(args) -> str:
     if subject.es_vertices_mm is not None:
         frames["es"] = subject.es_vertices_mm
     times = {"ed": subject.ed_time_ms, "es": subject.es_time_ms}
-    return _run(frames, subject.faces, subject.landmarks, subject.name, subject.report, args.out, args.overwrite, times)
+    return _run(frames, subject.faces, subject.landmarks, subject.name, subject.report, args.out, args.overwrite, times,
+                subject.valve_faces)
 
 
 def _demo_command(args) -> str:
@@ -99,7 +101,8 @@ def _demo_command(args) -> str:
     frames = {"ed": phantom.ed_vertices_mm, "es": phantom.es_vertices_mm}
     report = [f"phantom RV: {len(phantom.ed_vertices_mm)} vertices, {len(phantom.faces)} faces"]
     _progress(report[0])
-    return _run(frames, phantom.faces, phantom.landmarks, "phantom", report, args.out, args.overwrite)
+    return _run(frames, phantom.faces, phantom.landmarks, "phantom", report, args.out, args.overwrite,
+                valve_faces=phantom.valve_faces)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ import numpy as np
 
 from .clipping import REGION_LABELS, REGIONS
 from .ejection import EjectionResult
+from .figure import render_regions, write_png
 from .io import write_vtk_polydata, write_vtk_tetra
 from .parcellation import Parcellation
 
@@ -44,13 +45,14 @@ def outputs_for(out_dir: Path, frames) -> list[Path]:
     """The files :func:`write_outputs` writes into ``out_dir``."""
     names = ["volumes.csv", "result.json"]
     for frame in frames:
-        names += [f"{frame}_surface_distances.vtk"] + [f"{frame}_{r}.vtk" for r in REGIONS]
+        names += [f"{frame}_regions.png", f"{frame}_surface_distances.vtk"] + [f"{frame}_{r}.vtk" for r in REGIONS]
     return [Path(out_dir) / n for n in names]
 
 
 def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict[str, np.ndarray], faces: np.ndarray,
-                  summary: dict, times_ms: dict[str, float | None]) -> list[Path]:
-    """Write volumes.csv, result.json and, per frame, the surface with its distances and the region meshes."""
+                  summary: dict, times_ms: dict[str, float | None], valve_faces: np.ndarray | None = None) -> list[Path]:
+    """Write volumes.csv, result.json and, per frame, a picture of the regions on the surface, the
+    surface with its distances and the region meshes."""
     out_dir = Path(out_dir)
     rows = frame_rows(frames, times_ms)
     with open(out_dir / "volumes.csv", "w", newline="") as f:
@@ -61,6 +63,7 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
     (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
     for frame, r in frames.items():
         d = r.distances
+        write_png(out_dir / f"{frame}_regions.png", render_regions(surfaces[frame], faces, d.as_columns(), valve_faces))
         write_vtk_polydata(out_dir / f"{frame}_surface_distances.vtk", surfaces[frame], faces,
                            point_data={"d_tricuspid_mm": d.tricuspid_mm, "d_pulmonary_mm": d.pulmonary_mm,
                                        "d_apex_mm": d.apex_mm, "region": np.argmin(d.as_columns(), axis=1)})

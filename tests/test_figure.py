@@ -1,0 +1,53 @@
+"""The region picture: a valid PNG, the regions where the method puts them, apex at the bottom."""
+import struct
+import zlib
+
+import numpy as np
+
+from rv_parcellation.core.figure import REGION_RGB, VALVE_RGB, render_regions, write_png
+from rv_parcellation.core.geodesics import landmark_distances
+from rv_parcellation.core.phantom import make_phantom
+
+
+def read_png(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    chunks, at = {}, 8
+    while at < len(data):
+        (length,), kind = struct.unpack(">I", data[at:at + 4]), data[at + 4:at + 8]
+        body = data[at + 8:at + 8 + length]
+        assert struct.unpack(">I", data[at + 8 + length:at + 12 + length])[0] == zlib.crc32(kind + body)
+        chunks[kind] = chunks.get(kind, b"") + body
+        at += 12 + length
+    w, h = struct.unpack(">II", chunks[b"IHDR"][:8])
+    rows = np.frombuffer(zlib.decompress(chunks[b"IDAT"]), dtype=np.uint8).reshape(h, 1 + 3 * w)
+    assert np.all(rows[:, 0] == 0)
+    return rows[:, 1:].reshape(h, w, 3)
+
+
+def hue_mask(image, rgb):
+    """Pixels whose colour is a shade of rgb (flat shading scales all channels alike)."""
+    rgb = np.array(rgb, dtype=float)
+    px = image.astype(float)
+    scale = (px @ rgb) / (rgb @ rgb)
+    painted = ~np.all(image == 255, axis=-1)
+    return (np.abs(px - scale[..., None] * rgb).max(axis=-1) < 3) & (scale > 0.3) & painted  # not borders
+
+
+def test_phantom_picture_shows_three_regions_valves_and_the_apex_at_the_bottom(tmp_path):
+    phantom = make_phantom(resolution=24)
+    d = landmark_distances(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks).as_columns()
+    image = render_regions(phantom.ed_vertices_mm, phantom.faces, d, phantom.valve_faces, height_px=200)
+    assert image.shape[0] == 200 and image.dtype == np.uint8
+    assert np.all(image[0, 0] == 255)  # background
+    masks = {name: hue_mask(image, rgb) for name, rgb in REGION_RGB.items()}
+    painted = ~np.all(image == 255, axis=-1)
+    for name, mask in masks.items():
+        assert mask.sum() > 0.1 * painted.sum(), name
+    assert hue_mask(image, VALVE_RGB).sum() > 0.02 * painted.sum()
+    unflagged = render_regions(phantom.ed_vertices_mm, phantom.faces, d, None, height_px=200)
+    assert hue_mask(unflagged, VALVE_RGB).sum() == 0
+    rows = np.arange(image.shape[0])[:, None]
+    assert (rows * masks["apical"]).sum() / masks["apical"].sum() > (rows * masks["inlet"]).sum() / masks["inlet"].sum()
+    written = read_png(write_png(tmp_path / "regions.png", image))
+    assert np.array_equal(written, image)

@@ -229,6 +229,22 @@ def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
     return load_landmarks_json(path, n_vertices=n_vertices)
 
 
+def preset_valve_faces(name: str, n_faces: int) -> np.ndarray | None:
+    """Boolean mask of the faces a preset marks as valve (not myocardium), or None if it marks none.
+
+    LandmarkError if the preset is for a mesh with another face count.
+    """
+    data = json.loads((PRESET_DIR / f"{name}.json").read_text())
+    if "valve_faces" not in data:
+        return None
+    if data.get("n_faces", n_faces) != n_faces:
+        raise LandmarkError(f"landmark preset '{name}' is for a {data['n_faces']}-face topology, "
+                            f"this mesh has {n_faces} faces")
+    mask = np.zeros(n_faces, dtype=bool)
+    mask[np.asarray(data["valve_faces"], dtype=np.int64)] = True
+    return mask
+
+
 def detect_landmarks(vertices_mm: np.ndarray, faces: np.ndarray, holes: Sequence["CappedHole"]) -> DetectedLandmarks:
     """Landmarks of a surface whose two valve orifices were open and capped by the repair.
 

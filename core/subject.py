@@ -13,7 +13,7 @@ import numpy as np
 from .ejection import pick_ed_es
 from .io import read_mesh, read_tomtec_zip
 from .landmarks import (LandmarkError, Landmarks, available_presets, detect_landmarks, landmarks_preset,
-                        read_landmarks_json, remap_landmarks, validate_landmarks)
+                        preset_valve_faces, read_landmarks_json, remap_landmarks, validate_landmarks)
 from .repair import carry_frame_mm, check_frame_correspondence, repair_surface
 from .volume import enclosed_volume_ml
 
@@ -22,7 +22,10 @@ TOMTEC_PRESET = "tomtec_rv_938"
 
 @dataclass(frozen=True)
 class Subject:
-    """One beat ready to parcellate: ED (and optionally ES) vertices (mm) on shared faces."""
+    """One beat ready to parcellate: ED (and optionally ES) vertices (mm) on shared faces.
+
+    valve_faces: faces that are valve, not myocardium (caps added by the repair, or marked by a preset).
+    """
 
     name: str
     ed_vertices_mm: np.ndarray
@@ -66,15 +69,16 @@ def _read_frames(mesh: Path, es_mesh: Path | None, report: list[str]):
     return ed_data.vertices_mm, es_vertices, ed_data.faces, None, None
 
 
-def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, report: list[str]) -> Landmarks:
-    """Landmarks on the repaired surface from a JSON file, a preset name, or 'auto' (None = auto)."""
+def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, report: list[str]):
+    """(Landmarks on the repaired surface, preset name or None) from a JSON file, a preset name, or
+    'auto' (None = auto)."""
     n_input = len(input_vertices_mm)
     spec = spec or "auto"
     if spec == "auto":
         if len(surface.holes) == 2:
             detected = detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
             report.extend(detected.report)
-            return detected.landmarks
+            return detected.landmarks, None
         if n_input == 938:
             spec = "tomtec"
             report.append("the surface has 938 vertices: using the TomTec RV topology preset")
@@ -85,7 +89,8 @@ def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, 
                 "--landmarks FILE.json with 'apex', 'tricuspid' and 'pulmonary' vertex indices")
     if spec == "tomtec":
         spec = TOMTEC_PRESET
-    if spec in available_presets():
+    preset = spec if spec in available_presets() else None
+    if preset:
         landmarks = landmarks_preset(spec, n_vertices=n_input)
         report.append(f"landmarks: preset {spec}")
     elif Path(spec).suffix.lower() == ".json":
@@ -98,7 +103,17 @@ def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, 
                             f"({', '.join(available_presets())})")
     landmarks = remap_landmarks(landmarks, surface.vertex_map)
     validate_landmarks(landmarks, len(surface.vertices_mm))
-    return landmarks
+    return landmarks, preset
+
+
+def _valve_faces(surface, preset: str | None, n_input_faces: int) -> np.ndarray:
+    """Cap faces added by the repair, and the faces a preset marks as valves (carried by face_map)."""
+    valve = surface.valve_faces.copy()
+    marked = preset_valve_faces(preset, n_input_faces) if preset else None
+    if marked is not None:
+        kept = surface.face_map[marked]
+        valve[kept[kept >= 0]] = True
+    return valve
 
 
 def load_subject(mesh, es_mesh=None, landmarks: str | None = None) -> Subject:
@@ -116,8 +131,8 @@ def load_subject(mesh, es_mesh=None, landmarks: str | None = None) -> Subject:
     ed, es, faces, ed_time, es_time = _read_frames(mesh, es_mesh, report)
     surface = repair_surface(ed, faces)
     report.extend(surface.report)
-    chosen = _choose_landmarks(landmarks, surface, ed, report)
+    chosen, preset = _choose_landmarks(landmarks, surface, ed, report)
     es_vertices = carry_frame_mm(surface, es, "ES frame") if es is not None else None
     name = mesh.name.split(".")[0]
-    return Subject(name, surface.vertices_mm, es_vertices, surface.faces, surface.valve_faces, chosen,
-                   ed_time, es_time, report)
+    return Subject(name, surface.vertices_mm, es_vertices, surface.faces, _valve_faces(surface, preset, len(faces)),
+                   chosen, ed_time, es_time, report)

@@ -56,3 +56,18 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
     ef = result.ejection_fraction_percent
     expected = [100 * (a - b) / a for a, b in zip(REFERENCE_ML["ed"], REFERENCE_ML["es"])]
     np.testing.assert_allclose([ef[r] for r in REGIONS], expected, atol=2.5)
+
+
+def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
+    from conftest import SHARED_DATA
+    from rv_parcellation.core.landmarks import LandmarkError, preset_valve_faces
+    from rv_parcellation.core.subject import load_subject
+
+    subject = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic.UCD.data.zip")
+    assert (subject.ed_time_ms, subject.es_time_ms) == (0.0, 350.0)
+    assert np.array_equal(np.flatnonzero(subject.valve_faces), np.arange(1701, 1872))
+    # the valve faces are the faces closing the two annulus rings: all their vertices are valve vertices
+    ring = np.concatenate([subject.landmarks.tricuspid, subject.landmarks.pulmonary])
+    assert np.isin(subject.faces[subject.valve_faces], ring).any(axis=1).all()
+    with pytest.raises(LandmarkError, match="1872-face"):
+        preset_valve_faces("tomtec_rv_938", 1870)

@@ -66,8 +66,11 @@ def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(
     subject = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic.UCD.data.zip")
     assert (subject.ed_time_ms, subject.es_time_ms) == (0.0, 350.0)
     assert np.array_equal(np.flatnonzero(subject.valve_faces), np.arange(1701, 1872))
-    # the valve faces are the faces closing the two annulus rings: all their vertices are valve vertices
+    # the valve faces close the two annulus rings: the border of the valve patches is the rings
+    patch = subject.faces[subject.valve_faces]
+    edges = np.sort(np.concatenate([patch[:, [0, 1]], patch[:, [1, 2]], patch[:, [2, 0]]]), axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
     ring = np.concatenate([subject.landmarks.tricuspid, subject.landmarks.pulmonary])
-    assert np.isin(subject.faces[subject.valve_faces], ring).any(axis=1).all()
+    assert set(unique[counts == 1].ravel().tolist()) == set(ring.tolist())
     with pytest.raises(LandmarkError, match="1872-face"):
         preset_valve_faces("tomtec_rv_938", 1870)

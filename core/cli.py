@@ -46,12 +46,18 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], out: P
          times_ms: dict | None = None, valve_faces=None) -> str:
     """Parcellate ED (and ES), write the outputs, return the table."""
     times_ms = times_ms or {}
-    _progress(f"{name}: parcellating {' and '.join(frames_mm)}")
+    _progress(f"{name}: parcellating {' and '.join(frames_mm)} ({len(frames_mm['ed'])} vertices)")
+
+    def done(frame, result):
+        stages = ", ".join(f"{stage} {s:.2f}" for stage, s in result.timings_s.items())
+        _progress(f"{name}: {frame} done in {sum(result.timings_s.values()):.1f} s ({stages})")
+
     if "es" in frames_mm:
-        beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks)
+        beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks, progress=done)
         results = {"ed": beat.ed, "es": beat.es}
     else:
         beat, results = None, {"ed": parcellate(frames_mm["ed"], faces, landmarks)}
+        done("ed", results["ed"])
     table = format_table(results, beat)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

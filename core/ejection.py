@@ -1,6 +1,7 @@
 """Step 5 (paper §2.1, last paragraph): end-systole by correspondence and regional ejection fraction."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,10 +39,18 @@ def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
 
 
 def parcellate_ed_es(
-    ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, **options
+    ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+    progress: Callable[[str, Parcellation], None] | None = None, **options
 ) -> EjectionResult:
-    """Parcellate ED with the landmarks, then ES with the ED distances carried by correspondence."""
+    """Parcellate ED with the landmarks, then ES with the ED distances carried by correspondence.
+
+    ``progress('ed' | 'es', result)`` is called as each frame is done; ``options`` go to parcellate.
+    """
     es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
     ed = parcellate(ed_vertices_mm, faces, landmarks, **options)
+    if progress:
+        progress("ed", ed)
     es = parcellate(es_vertices_mm, faces, distances=ed.distances, **options)
+    if progress:
+        progress("es", es)
     return EjectionResult(ed, es)

@@ -1,17 +1,15 @@
 """Step 4 (paper eq. 3): exact partition of a P1 volume mesh into the three regions.
 
-Inside a tetrahedron the interpolated fields are linear, so each region is a convex polytope bounded
-by the planes u_t = u_p and min(u_t, u_p) = u_a. Every tetrahedron is cut exactly (new vertices on the
-cut planes) in two vectorised passes:
-
-1. cut by g1 = u_t - u_p: the side g1 < 0 is nearer the tricuspid than the pulmonary valve;
-2. cut by g2 = min(u_t, u_p) - u_a (linear in every piece of pass 1): g2 < 0 is inlet or outflow
-   (by the side of pass 1), g2 >= 0 is apical.
+Inside a tetrahedron the interpolated fields are linear, so region k = {u_k <= u_j for both other
+fields j} is the intersection of two half-spaces. For each region, a tetrahedron whose four vertices
+all lie in it is kept whole (the region is convex there); one that it touches is cut exactly by the
+region's two bisector planes (new vertices on the planes), vectorised over all tetrahedra.
 
 A cut of a tetrahedron leaves a tetrahedron and a prism, or two prisms; prisms are split into three
 tetrahedra with the diagonal of each quadrilateral through its lowest-numbered vertex (Dompierre et
-al. 1999), and cut points are shared by the tetrahedra around an edge, so the result is a conforming
-tetrahedral mesh and each region's boundary is a closed surface.
+al. 1999), and a cut point is made once per (edge, bisector) and shared by all tetrahedra around the
+edge, so the pieces conform and each region's boundary is a closed surface. A whole tetrahedron's faces
+are never crossed by its region's bisectors, so whole and cut tetrahedra conform too.
 """
 from __future__ import annotations
 
@@ -37,7 +35,7 @@ _PRISM_SPLIT_B = np.array([[0, 1, 2, 4], [0, 4, 2, 5], [0, 4, 5, 3]])  # diagona
 
 @dataclass(frozen=True)
 class PartitionedMesh:
-    """Conforming tetrahedral mesh of the cavity cut along the region borders.
+    """Tetrahedral mesh of the cavity cut along the region borders (each region's part conforming).
 
     points_mm (k, 3); fields (k, c) the interpolated fields at the points; tets (t, 4) positively
     oriented; region (t,) index into REGIONS for each tetrahedron.

@@ -51,7 +51,7 @@ def test_rigid_motion_changes_nothing(sphere):
     np.testing.assert_allclose(volumes(same_mesh), volumes(result), rtol=1e-9)
     # A fresh tetrahedralisation of the moved surface agrees to the discretisation error.
     fresh = parcellate(moved, faces, landmarks)
-    np.testing.assert_allclose(volumes(fresh), volumes(result), rtol=5e-3)
+    np.testing.assert_allclose(volumes(fresh), volumes(result), rtol=1e-3)
 
 
 def test_result_reports_stages_and_closed_region_meshes(sphere):

@@ -51,7 +51,7 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     return np.stack([1 - v - w, v, w], axis=-1)
 
 
-def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, candidates: int = 8) -> ClosestPoints:
+def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, candidates: int = 32) -> ClosestPoints:
     """Exact closest points on a triangle surface.
 
     Candidates come from the nearest face centroids; a query is settled once no face whose centroid

@@ -23,6 +23,7 @@ from rv_parcellation.core.ejection import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.landmarks import landmarks_preset
 from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.tetrahedralise import tetrahedralise
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
@@ -58,12 +59,15 @@ def tomtec_figures(repeats: int) -> None:
         err = 100 * (np.median(v, axis=0) / REFERENCE_ML[frame] - 1)
         spread = 100 * (v.max(axis=0) - v.min(axis=0)) / np.median(v, axis=0)
         print(f"{frame}: median regional volumes {np.round(np.median(v, axis=0), 3).tolist()} ml vs reference "
-              f"{list(REFERENCE_ML[frame])}: {np.round(err, 2).tolist()} %; run-to-run spread {np.round(spread, 2).tolist()} %")
-    fine = [parcellate(ed.vertices_mm, ed.faces, landmarks, edge_length_fraction=0.025) for _ in range(3)]
+              f"{list(REFERENCE_ML[frame])}: {np.round(err, 2).tolist()} %; run-to-run spread {np.round(spread, 4).tolist()} %")
+    # fTetWild refines towards its target edge length only when it optimises, so the finer reference
+    # meshes are optimised ones; the default mesh is not.
     coarse_v = np.median([vols(r) for r in singles], axis=0)
-    fine_v = np.median([vols(r) for r in fine], axis=0)
-    print(f"half the edge length ({len(fine[0].volume_mesh.tets)} vs {len(singles[0].volume_mesh.tets)} tetrahedra): "
-          f"regional change {np.round(100 * (coarse_v / fine_v - 1), 3).tolist()} %")
+    for fraction, label in ((0.05, "the same"), (0.025, "half the")):
+        mesh = tetrahedralise(ed.vertices_mm, ed.faces, edge_length_fraction=fraction, optimize=True)
+        fine_v = vols(parcellate(ed.vertices_mm, ed.faces, landmarks, volume_mesh=mesh))
+        print(f"vs an optimised mesh with {label} edge length ({len(mesh.tets)} vs {len(singles[0].volume_mesh.tets)} "
+              f"tetrahedra): regional change {np.round(100 * (coarse_v / fine_v - 1), 3).tolist()} %")
 
 
 def large_case() -> dict:

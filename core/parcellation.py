@@ -86,12 +86,14 @@ def parcellate(
     volume_mesh: VolumeMesh | None = None,
     edge_length_fraction: float = 0.05,
     envelope_fraction: float = 1e-3,
+    optimize_tetrahedra: bool = False,
 ) -> Parcellation:
     """Parcellate one closed, outward-oriented surface (mm) into inlet, outflow and apical volumes.
 
     Give ``landmarks`` to compute the surface distances on this surface (an ED frame), or
     ``distances`` carried from another frame by vertex correspondence (METHOD.md §5). A
-    ``volume_mesh`` of this surface may be given to skip the tetrahedralisation.
+    ``volume_mesh`` of this surface may be given to skip the tetrahedralisation; otherwise the last
+    three options go to :func:`.tetrahedralise.tetrahedralise`.
     """
     if (landmarks is None) == (distances is None):
         raise ValueError("give either landmarks (distances computed here) or distances (carried from ED)")
@@ -109,7 +111,7 @@ def parcellate(
             distances = landmark_distances(vertices_mm, faces, landmarks)
     if volume_mesh is None:
         with clock.stage("tetrahedralise"):
-            volume_mesh = tetrahedralise(vertices_mm, faces, edge_length_fraction, envelope_fraction)
+            volume_mesh = tetrahedralise(vertices_mm, faces, edge_length_fraction, envelope_fraction, optimize_tetrahedra)
     with clock.stage("boundary_values"):
         nodes = volume_mesh.boundary_nodes()
         values = surface_values_at(volume_mesh.points_mm[nodes], vertices_mm, faces, distances.as_columns())

@@ -69,7 +69,8 @@ def tetrahedralise(
 ) -> VolumeMesh:
     """fTetWild tetrahedra of the volume enclosed by a closed surface.
 
-    ``edge_length_fraction``: target edge length as a fraction of the bounding-box diagonal;
+    ``edge_length_fraction``: target edge length as a fraction of the bounding-box diagonal (fTetWild
+    refines towards it only when it optimises; otherwise the surface sets the size);
     ``envelope_fraction``: how far (fraction of the diagonal) the mesh boundary may lie from the
     surface. fTetWild does not keep the input vertices. ``optimize=False`` skips its quality
     optimisation: several times faster, and the P1 fields and region volumes do not need it. Its

@@ -229,6 +229,16 @@ def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
     return load_landmarks_json(path, n_vertices=n_vertices)
 
 
+def presets_for_topology(n_vertices: int, n_faces: int) -> list[str]:
+    """Names of the presets made for a mesh with this many vertices and faces."""
+    matching = []
+    for name in available_presets():
+        data = json.loads((PRESET_DIR / f"{name}.json").read_text())
+        if data.get("n_vertices") == n_vertices and data.get("n_faces", n_faces) == n_faces:
+            matching.append(name)
+    return matching
+
+
 def preset_valve_faces(name: str, n_faces: int) -> np.ndarray | None:
     """Boolean mask of the faces a preset marks as valve (not myocardium), or None if it marks none.
 

@@ -13,7 +13,8 @@ import numpy as np
 from .ejection import pick_ed_es
 from .io import read_mesh, read_tomtec_zip
 from .landmarks import (LandmarkError, Landmarks, available_presets, detect_landmarks, landmarks_preset,
-                        preset_valve_faces, read_landmarks_json, remap_landmarks, validate_landmarks)
+                        preset_valve_faces, presets_for_topology, read_landmarks_json, remap_landmarks,
+                        validate_landmarks)
 from .repair import carry_frame_mm, check_frame_correspondence, repair_surface
 from .volume import enclosed_volume_ml
 
@@ -69,7 +70,8 @@ def _read_frames(mesh: Path, es_mesh: Path | None, report: list[str]):
     return ed_data.vertices_mm, es_vertices, ed_data.faces, None, None
 
 
-def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, report: list[str]):
+def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, n_input_faces: int,
+                      report: list[str]):
     """(Landmarks on the repaired surface, preset name or None) from a JSON file, a preset name, or
     'auto' (None = auto)."""
     n_input = len(input_vertices_mm)
@@ -79,14 +81,15 @@ def _choose_landmarks(spec: str | None, surface, input_vertices_mm: np.ndarray, 
             detected = detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
             report.extend(detected.report)
             return detected.landmarks, None
-        if n_input == 938:
-            spec = "tomtec"
-            report.append("the surface has 938 vertices: using the TomTec RV topology preset")
-        else:
+        matching = presets_for_topology(n_input, n_input_faces)
+        if len(matching) != 1:
             raise LandmarkError(
                 f"cannot choose landmarks automatically: the surface had {len(surface.holes)} open valve "
-                f"holes (automatic detection needs 2) and is not the 938-vertex TomTec topology; give "
-                "--landmarks FILE.json with 'apex', 'tricuspid' and 'pulmonary' vertex indices")
+                f"holes (automatic detection needs 2) and its {n_input} vertices and {n_input_faces} faces "
+                f"match {len(matching)} presets; give --landmarks FILE.json with 'apex', 'tricuspid' and "
+                "'pulmonary' vertex indices")
+        spec = matching[0]
+        report.append(f"the surface has {n_input} vertices and {n_input_faces} faces, the topology of preset {spec}")
     if spec == "tomtec":
         spec = TOMTEC_PRESET
     preset = spec if spec in available_presets() else None
@@ -119,8 +122,8 @@ def _valve_faces(surface, preset: str | None, n_input_faces: int) -> np.ndarray:
 def load_subject(mesh, es_mesh=None, landmarks: str | None = None) -> Subject:
     """Read a surface (or a TomTec zip, or an ED/ES pair), repair it and find its landmarks.
 
-    ``landmarks``: a JSON file, 'auto' (two open valve holes → detected; 938 vertices → TomTec preset),
-    'tomtec', or a preset name.
+    ``landmarks``: a JSON file, 'auto' (two open valve holes → detected; a mesh with the topology of
+    a preset, e.g. the 938-vertex TomTec one → that preset), 'tomtec', or a preset name.
     """
     mesh = Path(mesh)
     es_mesh = Path(es_mesh) if es_mesh is not None else None
@@ -131,7 +134,7 @@ def load_subject(mesh, es_mesh=None, landmarks: str | None = None) -> Subject:
     ed, es, faces, ed_time, es_time = _read_frames(mesh, es_mesh, report)
     surface = repair_surface(ed, faces)
     report.extend(surface.report)
-    chosen, preset = _choose_landmarks(landmarks, surface, ed, report)
+    chosen, preset = _choose_landmarks(landmarks, surface, ed, len(faces), report)
     es_vertices = carry_frame_mm(surface, es, "ES frame") if es is not None else None
     name = mesh.name.split(".")[0]
     return Subject(name, surface.vertices_mm, es_vertices, surface.faces, _valve_faces(surface, preset, len(faces)),

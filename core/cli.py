@@ -29,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("es_mesh", type=Path, nargs="?", help="ES surface in vertex correspondence with MESH")
     p.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec",
                    help="landmark JSON file, 'tomtec' (938-vertex TomTec topology) or 'auto' (default: two open "
-                        "valve holes are detected; a 938-vertex surface uses the TomTec preset)")
+                        "valve holes are detected; a surface with a preset's topology, e.g. TomTec's, uses that preset)")
     _add_output_options(p)
     d = commands.add_parser("demo", help="run the whole method on a generated phantom ventricle (no data needed)",
                             description="Parcellate the built-in phantom RV at ED and ES and print the table.")

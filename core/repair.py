@@ -16,6 +16,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
+from .topology import row_keys
 from .volume import enclosed_volume_ml
 
 DEFAULT_MERGE_TOLERANCE = 1e-6
@@ -94,7 +95,7 @@ def check_closed_outward(vertices_mm: np.ndarray, faces: np.ndarray) -> None:
     """
     f = _check_faces(faces, len(vertices_mm))
     edges = _Edges(f)
-    directed = _row_keys(np.column_stack([edges.tails, edges.heads]))
+    directed = row_keys(np.column_stack([edges.tails, edges.heads]))
     open_edges = int(np.sum(edges.counts != 2))
     if open_edges or len(np.unique(directed)) != len(directed):
         problem = f"{open_edges} edges are not shared by exactly two faces" if open_edges else \
@@ -213,23 +214,10 @@ class _Edges:
         self.tails, self.heads = tails, heads
         pairs = np.column_stack([np.minimum(tails, heads), np.maximum(tails, heads)])
         _, first, self.of_half, self.counts = np.unique(
-            _row_keys(pairs), return_index=True, return_inverse=True, return_counts=True
+            row_keys(pairs), return_index=True, return_inverse=True, return_counts=True
         )
         self.pairs = pairs[first]
         self.half_count = self.counts[self.of_half]
-
-
-def _row_keys(rows: np.ndarray) -> np.ndarray:
-    """One int64 per row of a non-negative int array, equal for equal rows (1-D unique is much faster)."""
-    if rows.size == 0:
-        return np.zeros(rows.shape[0], dtype=np.int64)
-    base = int(rows.max()) + 1
-    if base ** rows.shape[1] >= 2**63:
-        return np.unique(rows, axis=0, return_inverse=True)[1].ravel()
-    keys = np.zeros(rows.shape[0], dtype=np.int64)
-    for column in rows.T:
-        keys = keys * base + column
-    return keys
 
 
 def _n(count: int, singular: str, plural: str) -> str:
@@ -282,7 +270,7 @@ def _drop_degenerate_and_duplicate_faces(v: np.ndarray, f: np.ndarray, tol: floa
     area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
     flat = ~repeated & (area <= 0.5 * tol**2)
     keep = ~(repeated | flat)
-    _, first = np.unique(_row_keys(np.sort(f[keep], axis=1)), return_index=True)
+    _, first = np.unique(row_keys(np.sort(f[keep], axis=1)), return_index=True)
     unique = np.zeros(f.shape[0], dtype=bool)
     unique[np.flatnonzero(keep)[first]] = True
     n_duplicate = int(np.count_nonzero(keep & ~unique))

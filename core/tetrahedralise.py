@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .topology import row_keys
 from .volume import MM3_PER_ML, tetra_volumes_mm3
 
 
@@ -28,10 +29,7 @@ class VolumeMesh:
         t = self.tets
         # Faces opposite each vertex, ordered so that their normals point away from that vertex.
         faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
-        s = np.sort(faces, axis=1)
-        n = np.int64(s.max() + 1)
-        keys = (s[:, 0] * n + s[:, 1]) * n + s[:, 2] if n < 2**21 else np.unique(s, axis=0, return_inverse=True)[1]
-        _, inverse, counts = np.unique(keys.reshape(-1), return_inverse=True, return_counts=True)
+        _, inverse, counts = np.unique(row_keys(np.sort(faces, axis=1)), return_inverse=True, return_counts=True)
         return faces[counts[inverse.reshape(-1)] == 1]
 
     def boundary_nodes(self) -> np.ndarray:

@@ -5,14 +5,23 @@ One module per step of the method (Bernardino, Hodzic et al., Medical Image Anal
 ``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF). Input: ``io`` (files), ``repair``
 (checks and repairs), ``landmarks``; ``subject`` joins them; ``phantom`` makes a test ventricle.
 """
-from .clipping import REGION_LABELS, REGIONS
-from .ejection import EjectionResult, parcellate_ed_es
-from .io import read_mesh, read_tomtec_zip
-from .landmarks import Landmarks, landmarks_preset, load_landmarks_json
-from .parcellation import Parcellation, parcellate
-from .repair import repair_surface
-from .subject import load_subject
+from importlib import import_module
 
-__all__ = ["REGIONS", "REGION_LABELS", "EjectionResult", "Landmarks", "Parcellation", "landmarks_preset",
-           "load_landmarks_json", "load_subject", "parcellate", "parcellate_ed_es", "read_mesh", "read_tomtec_zip",
-           "repair_surface"]
+# Public names and the module each comes from; imported on first use, so that importing one step
+# (as the Blender add-on does) does not load them all (scipy and the mesh libraries).
+_EXPORTS = {
+    "REGIONS": "clipping", "REGION_LABELS": "clipping",
+    "EjectionResult": "ejection", "parcellate_ed_es": "ejection",
+    "read_mesh": "io", "read_tomtec_zip": "io",
+    "Landmarks": "landmarks", "landmarks_preset": "landmarks", "load_landmarks_json": "landmarks",
+    "Parcellation": "parcellation", "parcellate": "parcellation",
+    "repair_surface": "repair",
+    "load_subject": "subject",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -43,3 +43,12 @@ def test_installed_package_maps_to_this_checkout_and_ships_presets():
 def test_console_command_runs():
     done = subprocess.run([sys.executable, "-m", "rv_parcellation.core.cli", "--help"], capture_output=True, text=True)
     assert done.returncode == 0 and "parcellate" in done.stdout and "demo" in done.stdout
+
+
+def test_public_names_resolve_and_load_lazily():
+    code = ("import sys, rv_parcellation.core as core, rv_parcellation.core.clipping\n"
+            "assert 'scipy' not in sys.modules, 'importing one step loaded scipy'\n"
+            "missing = [n for n in core.__all__ if getattr(core, n, None) is None]\n"
+            "assert not missing, missing\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

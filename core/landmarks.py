@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from .errors import LandmarkError
+
 if TYPE_CHECKING:
     from .repair import CappedHole
 
@@ -24,10 +26,6 @@ surface vertices ~2-4 mm apart: a point farther than this is in other units or a
 rounding of a vertex position."""
 _SIMILAR_DIAMETERS = 1.1  # tricuspid/pulmonary diameter ratio below which detection warns
 _SHOW = 5
-
-
-class LandmarkError(ValueError):
-    """Landmarks are missing, malformed or do not fit the mesh."""
 
 
 @dataclass(frozen=True)

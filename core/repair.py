@@ -16,6 +16,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
+from .errors import SurfaceError
 from .topology import row_keys
 from .volume import enclosed_volume_ml
 
@@ -23,10 +24,6 @@ DEFAULT_MERGE_TOLERANCE = 1e-6
 """Default merge tolerance, as a fraction of the bounding-box diagonal."""
 
 _SHOW = 3  # how many offending items an error message lists
-
-
-class SurfaceError(ValueError):
-    """The input surface cannot be used as it is and cannot be repaired safely."""
 
 
 @dataclass(frozen=True)

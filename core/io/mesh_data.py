@@ -6,6 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import MeshFileError, SurfaceError
+
+__all__ = ["MeshData", "MeshFileError", "make_mesh", "output_path", "checked_cells"]
+
 TRUNCATED = "the file is truncated; re-export it"
 
 
@@ -18,14 +22,6 @@ class MeshData:
     point_data: dict[str, np.ndarray] = field(default_factory=dict)
     cell_data: dict[str, np.ndarray] = field(default_factory=dict)
     source: str = ""
-
-
-class MeshFileError(ValueError):
-    """A mesh file that cannot be read; the message names the file, where it stops and what to do."""
-
-    def __init__(self, source: str, message: str):
-        self.source = source
-        super().__init__(f"{source}: {message}")
 
 
 def fan_triangles(offsets: np.ndarray, conn: np.ndarray, cells=None) -> tuple[np.ndarray, np.ndarray]:
@@ -95,16 +91,16 @@ def output_path(path) -> Path:
 
 
 def checked_cells(points, cells, width: int, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """Points (n,3) float64 and cells (m,width) int64 for a writer, or a one-line ValueError."""
+    """Points (n,3) float64 and cells (m,width) int64 for a writer, or a one-line SurfaceError."""
     points = np.asarray(points, dtype=np.float64)
     cells = np.asarray(cells)
     if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"points have shape {points.shape}, expected (n, 3); pass an (n, 3) array in mm")
+        raise SurfaceError(f"points have shape {points.shape}, expected (n, 3); pass an (n, 3) array in mm")
     if not np.isfinite(points).all():
-        raise ValueError("points contain NaN or infinity; fix or remove those vertices before writing")
+        raise SurfaceError("points contain NaN or infinity; fix or remove those vertices before writing")
     if cells.ndim != 2 or cells.shape[1] != width or cells.dtype.kind not in "iu":
-        raise ValueError(f"{what} have shape {cells.shape} and dtype {cells.dtype}, expected (m, {width}) integers")
+        raise SurfaceError(f"{what} have shape {cells.shape} and dtype {cells.dtype}, expected (m, {width}) integers")
     if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
-        raise ValueError(f"{what} reference vertices outside 0..{len(points) - 1}; "
+        raise SurfaceError(f"{what} reference vertices outside 0..{len(points) - 1}; "
                          "pass 0-based indices into the points")
     return points, cells.astype(np.int64)

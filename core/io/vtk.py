@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SurfaceError
 from .mesh_data import (TRUNCATED, MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, normalized,
                         output_path, strip_triangles)
 
@@ -304,7 +305,7 @@ def _arrays(what, data, count):
     for name, values in (data or {}).items():
         values = np.asarray(values)
         if values.ndim not in (1, 2) or len(values) != count:
-            raise ValueError(f"{what} '{name}' has shape {values.shape}, expected ({count},) or ({count}, k); "
+            raise SurfaceError(f"{what} '{name}' has shape {values.shape}, expected ({count},) or ({count}, k); "
                              "pass one row per point (point_data) or per cell (cell_data)")
         if values.dtype.kind in "biu":
             values = values.astype(np.int64)
@@ -313,5 +314,5 @@ def _arrays(what, data, count):
         elif values.dtype.kind == "f":
             out.append((_encode(name), values.astype(np.float64), "double", "%.17g"))
         else:
-            raise ValueError(f"{what} '{name}' has dtype {values.dtype}; convert it to integers or floats")
+            raise SurfaceError(f"{what} '{name}' has dtype {values.dtype}; convert it to integers or floats")
     return out

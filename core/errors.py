@@ -12,7 +12,7 @@ from __future__ import annotations
 
 __all__ = [
     "RVParcellationError", "MeshFileError", "SurfaceError", "LandmarkError", "FrameError", "MeshingError",
-    "OutputError", "OptionError", "quoted",
+    "OutputError", "OptionError", "quoted", "counted", "listed", "listed_points",
 ]
 
 QUOTE_CHARS = 100
@@ -59,8 +59,26 @@ class OptionError(RVParcellationError):
 
 
 def quoted(text, limit: int = QUOTE_CHARS) -> str:
-    """``repr`` of ``text`` cut to about ``limit`` characters, for quoting a bad line in a message."""
+    """``repr`` of ``text``, cut to at most about ``limit`` characters (after escaping), for a message."""
     text = str(text)
-    if len(text) <= limit:
-        return repr(text)
-    return repr(text[:limit]) + f"... ({len(text):,} characters)"
+    shown = repr(text)
+    if len(shown) <= limit + 2:
+        return shown
+    return shown[:limit] + f"... ({len(text):,} characters)"
+
+
+def counted(count: int, singular: str, plural: str) -> str:
+    """'1 face', '3 faces'."""
+    return f"{count} {singular if count == 1 else plural}"
+
+
+def listed(items, show: int = 3) -> str:
+    """The first few of some indices or names, '4, 7, 9, ...'."""
+    shown = ", ".join(str(i.item() if hasattr(i, "item") else i) for i in list(items[:show]))
+    return shown + (", ..." if len(items) > show else "")
+
+
+def listed_points(points_mm, show: int = 3) -> str:
+    """The first few of some points, '(1.0, 2.0, 3.0), (...), ... mm'."""
+    shown = ", ".join("(" + ", ".join(f"{round(float(c), 1) + 0.0:.1f}" for c in p) + ")" for p in points_mm[:show])
+    return shown + (", ..." if len(points_mm) > show else "") + " mm"

@@ -1,13 +1,21 @@
 """Mesh readers and writers: round trips, hand-written fixtures of each format flavour, the shared TomTec data,
 and the error messages for truncated or malformed files."""
+import re
 import struct
+import time
 import zipfile
 
 import numpy as np
 import pytest
-
-from rv_parcellation.core.io import (MeshFileError, read_mesh, read_tomtec_zip, write_obj, write_ply,
-                                     write_vtk_polydata, write_vtk_tetra)
+from rv_parcellation.core.io import (
+    MeshFileError,
+    read_mesh,
+    read_tomtec_zip,
+    write_obj,
+    write_ply,
+    write_vtk_polydata,
+    write_vtk_tetra,
+)
 from rv_parcellation.core.io.vtk import read_vtk_cells
 from rv_parcellation.core.volume import enclosed_volume_ml
 
@@ -349,3 +357,339 @@ def test_writers_need_the_folder_and_touch_only_the_path(tmp_path, write):
     assert [p.name for p in tmp_path.iterdir()] == ["s.out"] and (tmp_path / "s.out").read_bytes() != b"old"
     with pytest.raises(ValueError, match="reference vertices outside 0..7"):
         write(tmp_path / "s.out", CUBE, TRIS + 1)
+
+
+# --- malformed files: one clean MeshFileError each ----------------------------------------------------------
+
+BIG = str(2**64)  # beyond int64
+
+
+def refused(path, data, pattern, reader=read_mesh):
+    """Write data to path, read it, and check that the one-line MeshFileError matches pattern."""
+    path.write_bytes(data if isinstance(data, bytes) else data.encode("latin-1"))
+    with pytest.raises(MeshFileError, match=pattern) as info:
+        reader(path)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 1000
+    return str(info.value)
+
+
+def vtk_ascii(body: str, version="4.2") -> str:
+    return f"# vtk DataFile Version {version}\nx\nASCII\nDATASET POLYDATA\n{body}"
+
+
+def vtk_binary(body: bytes) -> bytes:
+    return b"# vtk DataFile Version 4.2\nx\nBINARY\nDATASET POLYDATA\n" + body
+
+
+VTK_POINTS = "POINTS 8 double\n" + "\n".join(" ".join(map(str, p)) for p in CUBE) + "\n"
+VTK_POLYS = "POLYGONS 6 30\n" + "\n".join(f"4 {' '.join(map(str, q))}" for q in QUADS) + "\n"
+
+
+@pytest.mark.parametrize("body, pattern", [
+    (f"POINTS {BIG} float\n0 0 0\n", rf"line 5: POINTS count '{BIG}' is more than the file can hold \(\d+ at most\)"),
+    ("POINTS -3 float\n", r"line 5: POINTS count '-3' is not a whole number >= 0"),
+    (VTK_POINTS + f"POLYGONS 1 {BIG}\n3 0 1 2\n", rf"line 14: POLYGONS size '{BIG}' is more than the file can hold"),
+    (VTK_POINTS + "POLYGONS 100000000000 4\n3 0 1 2\n", r"line 14: POLYGONS count '100000000000' is more than the"),
+    (VTK_POINTS + f"POLYGONS 1 4\n3 0 1 {BIG}\n", rf"line 15: POLYGONS value '{BIG}' is not an integer \(64-bit\)"),
+    (VTK_POINTS + "POLYGONS 2 8\n-1 0 1 2\n3 0 1 2\n", r"line 14: POLYGONS cell 1 has -1 points"),
+    (VTK_POINTS + "POLYGONS 1 4\n3 0 1.5 2\n", r"line 15: POLYGONS value '1.5' is not an integer"),
+    (VTK_POINTS.replace("0.1 0.1 0.1", "0.1 nan 0.1") + VTK_POLYS, r"line 6: POINTS value nan is not a finite number"),
+    (VTK_POINTS.replace("0.1 0.1 0.1", "0.1 1e999 0.1") + VTK_POLYS, r"line 6: POINTS value inf is not a finite"),
+    (VTK_POINTS.replace("10.1 0.1 0.1", "10.1 x 0.1") + VTK_POLYS, r"line 7: POINTS value 'x' is not a number"),
+    (VTK_POINTS + VTK_POLYS + "POINT_DATA 8\nSCALARS s float 0\n",
+     r"line 22: SCALARS component count '0' is not a whole number >= 1"),
+    (VTK_POINTS + VTK_POLYS + "POINT_DATA 8\nSCALARS s float -2\n", r"line 22: SCALARS component count '-2' is not a"),
+    (VTK_POINTS + VTK_POLYS + f"POINT_DATA 8\nLOOKUP_TABLE t {BIG}\n", r"line 22: LOOKUP_TABLE size '\d+' is more"),
+    (VTK_POINTS + VTK_POLYS + "POINT_DATA 8\nLOOKUP_TABLE t 100\n0 0 0 1\n",
+     r"line 22: ASCII LOOKUP_TABLE 't' block needs 400 values but only 8 bytes follow: the file is truncated"),
+    (VTK_POINTS + VTK_POLYS + "POINT_DATA 8\nCOLOR_SCALARS c 100000000\n",
+     r"line 22: COLOR_SCALARS component count '100000000' is more than the file"),
+    (VTK_POINTS + VTK_POLYS + "CELL_DATA 6\nFIELD f 1\na 10 6 int\n1 2\n",
+     r"line 23: ASCII FIELD array 'a' block needs 60 values but only 4 bytes follow: the file is truncated"),
+    (VTK_POINTS + VTK_POLYS + "CELL_DATA 6\nFIELD f 1\na 2 6 int\n" + "10 " * 11,
+     r"line 23: ASCII FIELD array 'a' block has 11 of 12 values when the file ends at line 24: the file is truncated"),
+    (VTK_POINTS + VTK_POLYS + "CELL_DATA 6\nFIELD f 1\na 0 6 int\n", r"line 23: FIELD array 'a' component count '0'"),
+    (VTK_POINTS + VTK_POLYS + "CELL_DATA 6\nFIELD f 1e9\n", r"line 22: FIELD array count '1e9' is not a whole number"),
+    (VTK_POINTS + "POLYGONS 7 24\nOFFSETS float\n0 4 8 12 16 20 24\nCONNECTIVITY int\n" + "0 1 2 3 " * 6 + "\n",
+     r"line 15: POLYGONS OFFSETS has data type 'float'; cells need an integer type"),
+])
+def test_vtk_ascii_malformed(tmp_path, body, pattern):
+    refused(tmp_path / "m.vtk", vtk_ascii(body), r"m\.vtk: " + pattern)
+
+
+def test_vtk_binary_counts_beyond_the_file(tmp_path):
+    points = b"POINTS 8 float\n" + CUBE.astype(">f4").tobytes() + b"\n"
+    n = 2**63 // 12 + 1  # 3 n * 4 bytes overflows int64
+    refused(tmp_path / "a.vtk", vtk_binary(f"POINTS {n} float\n".encode() + b"\0" * 96),
+            rf"a\.vtk: byte \d+: POINTS count '{n}' is more than the file can hold")
+    refused(tmp_path / "b.vtk", vtk_binary(points + b"POLYGONS 5 4\nOFFSETS vtktypeint64\n" + b"\0" * 16),
+            r"b\.vtk: byte \d+: binary POLYGONS OFFSETS block ends at byte \d+, 40 bytes expected")
+    refused(tmp_path / "c.vtk", vtk_binary(points + b"POLYGONS 2 8\n" + np.array([-5, 0, 1, 2] * 2, ">i4").tobytes()),
+            r"c\.vtk: byte \d+: POLYGONS cell 1 has -5 points")
+    big = np.array([3, 0, 1, 2**63 - 1], ">u8").tobytes()
+    refused(tmp_path / "d.vtk", vtk_binary(points + b"POLYGONS 2 3\nOFFSETS int\n" + np.array([0, 3], ">i4").tobytes()
+                                           + b"\nCONNECTIVITY vtktypeuint64\n" + big[8:]),
+            r"d\.vtk: a face references vertex 9223372036854775807 but the file has 8 vertices")
+    nan = CUBE.astype(">f4")
+    nan[2, 1] = np.nan
+    refused(tmp_path / "e.vtk", vtk_binary(b"POINTS 8 float\n" + nan.tobytes() + b"\n"),
+            r"e\.vtk: byte 96: POINTS value nan is not a finite number")
+
+
+def test_vtk_long_lines_are_quoted_short(tmp_path):
+    message = refused(tmp_path / "l.vtk", vtk_ascii("X" * 2_000_000 + "\n"), r"l\.vtk: line 5: unknown section 'X")
+    assert "(2,000,000 characters)" in message and len(message) < 300
+    data = vtk_ascii("").replace("ASCII", "A" * 100_000)
+    message = refused(tmp_path / "m.vtk", data, r"m\.vtk: line 3 is 'AAAA.*\(100,000 characters\), expected ASCII")
+    assert len(message) < 300
+
+
+def test_vtk_many_small_sections_read_in_linear_time(tmp_path):
+    """Each ASCII block splits only a window of the file, not all that follows it (was quadratic)."""
+    arrays = "".join(f"SCALARS s{k} float 1\n0.5\n" for k in range(50_000))
+    write_vtk_polydata(tmp_path / "c.vtk", CUBE, TRIS)
+    data = (tmp_path / "c.vtk").read_text() + "POINT_DATA 1\n" + arrays
+    (tmp_path / "many.vtk").write_text(data)
+    start = time.perf_counter()
+    cells = read_vtk_cells(tmp_path / "many.vtk")
+    assert len(cells.point_data) == 50_000 and time.perf_counter() - start < 5
+
+
+@pytest.mark.parametrize("lines, pattern", [
+    (f"f 1 2 {BIG}", r"line 4: face references a vertex outside 1\.\.3"),
+    (f"f 1 2 -{BIG}", r"line 4: face references a vertex outside 1\.\.3"),
+    ("f 1 2 1e3", r"line 4: malformed 'f' record 'f 1 2 1e3'"),
+    ("v 1 2 \x003", r"line 4: malformed 'v' record 'v 1 2 \\x003'"),
+    ("f 1 2 3\nv nan 0 0", r"line 5: vertex 4 has a coordinate that is not a finite number \(nan, 0, 0\)"),
+    ("f 1 2 3\nv 1e999 0 0", r"line 5: vertex 4 has a coordinate that is not a finite number \(inf, 0, 0\)"),
+    ("f " + "1 " * 100_000 + "x", r"line 4: malformed 'f' record 'f 1 1 .*\(200,003 characters\); fix or re-export"),
+])
+def test_obj_malformed(tmp_path, lines, pattern):
+    message = refused(tmp_path / "m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + lines + "\n", r"m\.obj: " + pattern)
+    assert len(message) < 300
+
+
+def test_obj_one_face_of_a_million_indices_is_linear(tmp_path):
+    (tmp_path / "big.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf " + "1 2 3 " * 333_334 + "\n")
+    start = time.perf_counter()
+    assert read_mesh(tmp_path / "big.obj").faces.shape == (1_000_000, 3)
+    assert time.perf_counter() - start < 10
+
+
+def ply_text(header: str, body: str, fmt="ascii") -> bytes:
+    return (f"ply\nformat {fmt} 1.0\n{header}end_header\n").encode() + body.encode()
+
+
+PLY_HEAD = ("element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 1\nproperty list uchar int vertex_indices\n")
+PLY_BODY = "0 0 0\n1 0 0\n0 1 0\n"
+
+
+@pytest.mark.parametrize("header, body, pattern", [
+    (PLY_HEAD, PLY_BODY + "3 0 1 1e20\n", r"line 13: face element row 1: vertex_indices value 1e\+20 does not fit"),
+    (PLY_HEAD, PLY_BODY + "3 0 1 1.5\n", r"line 13: face element row 1: vertex_indices value 1\.5 does not fit"),
+    (PLY_HEAD, PLY_BODY + "3 0 1 nan\n", r"line 13: face element row 1: vertex_indices value nan does not"),
+    (PLY_HEAD, PLY_BODY + "300 0 1 2\n",
+     r"line 13: face element row 1 has a list of length 300, which is not a count of type 'uchar'"),
+    (PLY_HEAD, PLY_BODY + "-1 0 1 2\n", r"line 13: face element row 1 has a list of length -1"),
+    (PLY_HEAD, "0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", r"line 11: vertex element row 2: 'x' is not a number"),
+    (PLY_HEAD, "0 0 0\n1 1e999 0\n0 1 0\n3 0 1 2\n", r"vertex 2 has a coordinate that is not a finite number"),
+    (PLY_HEAD.replace("float x", "uchar x"), "0 0 0\n256 0 0\n0 1 0\n3 0 1 2\n",
+     r"line 11: vertex element row 2: x value 256 does not fit its type 'uchar'"),
+    (PLY_HEAD.replace("float x", "float x\nproperty float x"), "",
+     r"header line 5 'property float x' declares property 'x' of element 'vertex' a second time"),
+    (PLY_HEAD + "element vertex 2\n", "", r"header line 9 'element vertex 2' declares element 'vertex' a second"),
+    (PLY_HEAD.replace("vertex 3", "vertex -1"), "", r"header line 3 'element vertex -1' has a negative count"),
+    (PLY_HEAD.replace("face 1", "face 1e30"), "", r"header line 7 'element face 1e30' is not valid PLY"),
+    (PLY_HEAD.replace("list uchar", "list float"), "",
+     r"header line 8 .* has a list count of type 'float'; a count must be an integer type"),
+    (PLY_HEAD.replace("face 1", f"face {BIG}"), PLY_BODY + "3 0 1 2\n",
+     rf"ASCII face element ends at line 14 in row 2 of {BIG}: the file is truncated"),
+])
+def test_ply_malformed(tmp_path, header, body, pattern):
+    refused(tmp_path / "m.ply", ply_text(header, body), r"m\.ply: " + pattern)
+
+
+def test_ply_binary_counts_beyond_the_file(tmp_path):
+    head = PLY_HEAD.replace("list uchar int", "list uint int")
+    verts = np.zeros((3, 3), "<f4").tobytes()
+    refused(tmp_path / "a.ply", ply_text(head.replace("vertex 3", f"vertex {2**61}"), "", "binary_little_endian")
+            + verts, rf"a\.ply: binary vertex element ends at byte \d+ in row 4 of {2**61}: the file is truncated")
+    refused(tmp_path / "b.ply", ply_text(head, "", "binary_little_endian") + verts + struct.pack("<I", 2**32 - 1),
+            r"b\.ply: binary face element ends at byte \d+ in row 1 of 1: the file is truncated")
+
+
+def test_ply_mixed_lists_read_in_linear_time(tmp_path):
+    """Faces of alternating sizes are laid out row by row with plain integers, then gathered vectorised."""
+    n = 100_000
+    head = PLY_HEAD.replace("face 1", f"face {2 * n}")
+    body = PLY_BODY + "3 0 1 2\n4 0 1 2 0\n" * n
+    (tmp_path / "mixed.ply").write_bytes(ply_text(head, body))
+    start = time.perf_counter()
+    assert read_mesh(tmp_path / "mixed.ply").faces.shape == (3 * n, 3)
+    assert time.perf_counter() - start < 10
+
+
+def stl_ascii_text(corner: str) -> str:
+    return ("solid x\nfacet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex " + corner
+            + "\n  vertex 0 1 0\n endloop\nendfacet\nendsolid\n")
+
+
+def test_stl_malformed(tmp_path):
+    refused(tmp_path / "a.stl", stl_ascii_text("1 0 1e999"),
+            r"a\.stl: line 5: corner 2 of triangle 1 has a coordinate that is not a finite number \(1, 0, inf\)")
+    refused(tmp_path / "b.stl", stl_ascii_text("1 0 x"),
+            r"b\.stl: line 5: ASCII STL vertex '1 0 x' has a coordinate that is not a number")
+    message = refused(tmp_path / "c.stl", stl_ascii_text("1 0 " + "9" * 100_000 + "x"), r"c\.stl: line 5: ASCII STL")
+    assert len(message) < 300
+    data = bytearray(stl_binary(b"binary"))
+    data[84 + 50 * 3 + 12 + 12 + 4:84 + 50 * 3 + 12 + 12 + 8] = struct.pack("<f", np.inf)
+    refused(tmp_path / "d.stl", bytes(data), r"d\.stl: byte 258: corner 2 of triangle 4 has a coordinate that is not "
+                                             r"a finite number \(\S+, inf, \S+\)")
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    (lambda t: t.replace("8 12 2 0 0", f"{BIG} 12 2 0 0"), rf"line 2: node count '{BIG}' is more than the file can"),
+    (lambda t: t.replace("8 12 2 0 0", "8 12 -2 0 0"), r"line 2: node-data count '-2' is not a whole number >= 0"),
+    (lambda t: t.replace("8 12 2 0 0", "8 12 99999999 0 0"), r"line 2: node-data count '99999999' is more than"),
+    (lambda t: t.replace("8 12 2 0 0", "8 12 3 0 0"), r"line 23: node-data sizes '1 1' do not add up to 3 values"),
+    (lambda t: t.replace("\n3\t", f"\n{BIG}\t"), rf"line 6: node id '{BIG}' is not an integer \(64-bit\)"),
+    (lambda t: t.replace("tri 0 3 2", f"tri 0 3 {BIG}"), rf"line 11: cell node id '{BIG}' is not an integer"),
+    (lambda t: t.replace("0.1\t0.1\t0.1", "0.1\tnan\t0.1", 1),
+     r"line 3: vertex 1 has a coordinate that is not a finite number \(0\.1, nan, 0\.1\)"),
+    (lambda t: t.replace("10.1\t0.1\t0.1", "10.1\t0.1\t" + "7" * 10_000 + "x", 1),
+     r"line 4: node coordinate '7777.*\(10,001 characters\) is not a number"),
+    (lambda t: t.replace("2 1 1\n", "\n\n# note\n   \n2 1 1\n").replace("\n7 1.75", "\n77 1.75"),
+     r"line 30: node id 77 is not defined"),
+])
+def test_ucd_malformed(tmp_path, edit, pattern):
+    text = edit(ucd_text(np.arange(8), np.arange(8)).replace("\r\n", "\n"))
+    message = refused(tmp_path / "m.ucd", text, r"m\.ucd: " + pattern)
+    assert len(message) < 300
+
+
+def test_ucd_blank_line_flood_is_fast(tmp_path):
+    """Blank and comment lines anywhere are skipped, at regex speed, and line numbers stay exact."""
+    text = ucd_text(np.arange(8), np.arange(8)).replace("\r\n", "\n")
+    text = text.replace("2 1 1\n", "\n" * 5_000_000 + "  \n" * 100_000 + "# c\n" * 100_000 + "2 1 1\n")
+    (tmp_path / "flood.ucd").write_text(text)
+    start = time.perf_counter()
+    assert read_mesh(tmp_path / "flood.ucd").faces.shape == (12, 3)
+    assert time.perf_counter() - start < 5
+    refused(tmp_path / "bad.ucd", text.replace("\n7 1.75", "\n77 1.75"), r"bad\.ucd: line 5200026: node id 77 is not "
+                                                                          r"defined")
+
+
+@pytest.mark.parametrize("data", [b"", b"\n\n  \n", b"\xff\xfe\x00garbage\x00" * 100])
+@pytest.mark.parametrize("suffix", [".vtk", ".obj", ".ply", ".stl", ".ucd"])
+def test_empty_and_binary_garbage_files(tmp_path, suffix, data):
+    refused(tmp_path / f"g{suffix}", data, rf"g{re.escape(suffix)}: ")
+
+
+def test_a_folder_is_an_os_error(tmp_path):
+    for suffix in (".vtk", ".obj", ".ply", ".stl", ".ucd"):
+        (tmp_path / f"d{suffix}").mkdir()
+        with pytest.raises(OSError):
+            read_mesh(tmp_path / f"d{suffix}")
+    (tmp_path / "d.UCD.data.zip").mkdir()
+    with pytest.raises(OSError):
+        read_tomtec_zip(tmp_path / "d.UCD.data.zip")
+
+
+# --- malformed TomTec zips ------------------------------------------------------------------------------------
+
+TWO_FRAMES = "# General\nNumber of frames\t2\nEnddiastole time\t0\nEndsystole time\t300\n# Timestamps\n0\n300\n"
+
+
+def two_frames(path, header=TWO_FRAMES, method=zipfile.ZIP_DEFLATED, names=("p_00.ucd", "p_01.ucd")):
+    ids = np.arange(8)
+    with zipfile.ZipFile(path, "w", method) as z:
+        z.writestr("p_header.txt", header)
+        for name in names:
+            z.writestr(name, ucd_text(ids, ids))
+    return path
+
+
+def patched_headers(data: bytes, local: int, central: int, patch) -> bytes:
+    """Apply patch(bytearray, offset) to a field of every local and central zip header."""
+    out = bytearray(data)
+    for signature, offset in ((b"PK\x03\x04", local), (b"PK\x01\x02", central)):
+        i = out.find(signature)
+        while i >= 0:
+            patch(out, i + offset)
+            i = out.find(signature, i + 4)
+    return bytes(out)
+
+
+def test_tomtec_zip_corrupt_files(tmp_path):
+    good = two_frames(tmp_path / "good.zip").read_bytes()
+    for name, data in [("cut", good[:len(good) // 2]), ("text", b"not a zip at all"), ("empty", b"")]:
+        refused(tmp_path / f"{name}.UCD.data.zip", data, rf"{name}\.UCD\.data\.zip: is not a readable zip file \('File "
+                                                         r"is not a zip file'\): it is truncated or corrupt",
+                read_tomtec_zip)
+    stored = bytearray(two_frames(tmp_path / "s.zip", method=zipfile.ZIP_STORED).read_bytes())
+    stored[stored.index(b"0.1\t0.1") + 2] ^= 1  # a data byte: the CRC no longer matches
+    refused(tmp_path / "crc.UCD.data.zip", bytes(stored), r"crc\.UCD\.data\.zip/p_00\.ucd: cannot be read from the zip "
+                                                          r"\(\"Bad CRC-32 for file 'p_00\.ucd'\"\)", read_tomtec_zip)
+    deflated = bytearray(good)
+    deflated[deflated.index(b"p_00.ucd") + 12] ^= 0xFF  # the deflate stream
+    refused(tmp_path / "z.UCD.data.zip", bytes(deflated), r"z\.UCD\.data\.zip/p_00\.ucd: cannot be read from the zip "
+                                                          r"\(.*\): the zip is truncated or corrupt", read_tomtec_zip)
+
+    def method(out, at):
+        out[at:at + 2] = struct.pack("<H", 99)
+
+    def encrypted(out, at):
+        out[at] |= 1
+    refused(tmp_path / "m.UCD.data.zip", patched_headers(good, 8, 10, method),
+            r"m\.UCD\.data\.zip/p_header\.txt: uses zip compression method 99, which cannot be read", read_tomtec_zip)
+    refused(tmp_path / "e.UCD.data.zip", patched_headers(good, 6, 8, encrypted),
+            r"e\.UCD\.data\.zip/p_header\.txt: is encrypted; export the sequence without a password", read_tomtec_zip)
+
+
+def test_tomtec_zip_bomb_is_capped(tmp_path):
+    import tracemalloc
+    path = two_frames(tmp_path / "bomb.UCD.data.zip", names=("p_00.ucd",))
+    with zipfile.ZipFile(path, "a", zipfile.ZIP_DEFLATED) as z, z.open("p_01.ucd", "w", force_zip64=True) as f:
+        for _ in range(100):  # 100 MiB of zeros in about 100 KB
+            f.write(bytes(1 << 20))
+    assert path.stat().st_size < 1 << 20
+    tracemalloc.start()
+    try:
+        refused(path, path.read_bytes(), r"bomb\.UCD\.data\.zip/p_01\.ucd: inflates to more than 64 MiB, far more than "
+                                         r"any frame: the zip is corrupt \(or a zip bomb\)", read_tomtec_zip)
+        assert tracemalloc.get_traced_memory()[1] < 400 << 20
+    finally:
+        tracemalloc.stop()
+
+
+def test_tomtec_zip_total_cap(tmp_path, monkeypatch):
+    from rv_parcellation.core.io import ucd
+    path = two_frames(tmp_path / "t.UCD.data.zip")
+    monkeypatch.setattr(ucd, "TOTAL_CAP", 1000)
+    refused(path, path.read_bytes(), r"t\.UCD\.data\.zip/p_01\.ucd: inflates to more than what is left of the 1000 "
+                                     r"bytes that all members may inflate to together", read_tomtec_zip)
+
+
+@pytest.mark.parametrize("header, names, pattern", [
+    (TWO_FRAMES.replace("\n300\n", "\nnan\n"), None, r"p_header\.txt: line 7: timestamp 'nan' is not a finite number"),
+    (TWO_FRAMES.replace("\n300\n", "\n1e999\n"), None, r"p_header\.txt: line 7: timestamp '1e999' is not a finite"),
+    (TWO_FRAMES.replace("Endsystole time\t300", "Endsystole time\tinf"), None,
+     r"z\.UCD\.data\.zip: header property 'Endsystole time' is 'inf', not a finite number"),
+    (TWO_FRAMES.replace("Number of frames\t2", "Number of frames\tNaN"), None, r"'Number of frames' is 'NaN', not a"),
+    (TWO_FRAMES, ("p_1.ucd", "p_01.ucd"), r"z\.UCD\.data\.zip: holds two frames numbered '1': 'p_01\.ucd' and 'p_1"),
+])
+def test_tomtec_zip_bad_header_or_names(tmp_path, header, names, pattern):
+    path = two_frames(tmp_path / "z.UCD.data.zip", header, names=names or ("p_00.ucd", "p_01.ucd"))
+    refused(path, path.read_bytes(), pattern, read_tomtec_zip)
+
+
+def test_tomtec_zip_odd_but_readable(tmp_path):
+    """Undecodable header bytes and duplicated properties are tolerated; frame numbers of any length sort as
+    numbers; member names are never used as paths."""
+    header = TWO_FRAMES.replace("# General\n", "# General\nK\xe9y \xff\tv\nNumber of frames\t2\n")
+    names = ("../../etc/p_" + "0" * 5000 + "1.ucd", "/abs/p_0.ucd")
+    before = sorted(tmp_path.rglob("*"))
+    seq = read_tomtec_zip(two_frames(tmp_path / "o.UCD.data.zip", header, names=names))
+    assert seq.frame_names == (names[1], names[0]) and seq.frames_mm.shape == (2, 8, 3)
+    assert sorted(tmp_path.rglob("*")) == sorted(before + [tmp_path / "o.UCD.data.zip"])

@@ -6,11 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MeshFileError, SurfaceError
+from ..errors import MeshFileError, SurfaceError, quoted
 
-__all__ = ["MeshData", "MeshFileError", "make_mesh", "output_path", "checked_cells"]
+__all__ = ["MeshData", "MeshFileError", "checked_cells", "first_bad", "kind_of", "make_mesh", "output_path",
+           "parse_count", "to_numbers"]
 
 TRUNCATED = "the file is truncated; re-export it"
+INT64_MAX = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -56,11 +58,14 @@ def normalized(values) -> np.ndarray:
     return values.astype(np.float64 if values.dtype.kind in "fc" else np.int64)
 
 
-def make_mesh(path, name: str, vertices, tris, owner=None, ncells=None, point_data=None, cell_data=None) -> MeshData:
+def make_mesh(path, name: str, vertices, tris, owner=None, ncells=None, point_data=None, cell_data=None,
+              where=None) -> MeshData:
     """Check a parsed surface and build MeshData; cell_data has one row per file cell (ncells), and owner
-    maps each triangle to its file cell (default: the triangles are the cells)."""
+    maps each triangle to its file cell (default: the triangles are the cells). ``where(k)``, if given, names
+    the place of vertex k in the file (such as ``"line 12"``) for the message about a non-finite coordinate."""
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    check_finite(name, vertices, where)
     if len(tris) == 0:
         raise MeshFileError(name, "holds no triangles; export the surface as triangles or polygons")
     if tris.min() < 0 or tris.max() >= len(vertices):
@@ -74,10 +79,74 @@ def make_mesh(path, name: str, vertices, tris, owner=None, ncells=None, point_da
     return MeshData(vertices, tris, point, cell, str(path))
 
 
+def check_finite(name: str, vertices: np.ndarray, where=None) -> None:
+    """Refuse a vertex with a NaN or infinite coordinate; ``where(k)`` names the place of vertex k in the file."""
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        place = f"{where(k)}: " if where else ""
+        coords = ", ".join(f"{x:g}" for x in vertices[k])
+        raise MeshFileError(name, f"{place}vertex {k + 1} has a coordinate that is not a finite number ({coords}); "
+                                  "fix or re-export the file")
+
+
+def parse_count(token, what: str, most: int, fail, least: int = 0) -> int:
+    """``token`` (str or bytes) as a count from ``least`` to ``most``, else ``fail(message)`` (which raises).
+
+    Parameters
+    ----------
+    token : str or bytes
+        The text of the count, as read from the file.
+    what : str
+        What the count counts, for the message (such as ``"POINTS count"``).
+    most : int
+        The largest count the file can possibly hold (such as its size in bytes): checking it before allocating
+        anything keeps a corrupt count from asking for terabytes.
+    fail : callable
+        Raises the reader's MeshFileError (with its line or byte) for a message.
+    least : int
+        The smallest count that makes sense (1 for a number of components).
+    """
+    try:
+        value = int(token)
+    except ValueError:  # also for more than sys.get_int_max_str_digits() digits
+        value = least - 1
+    text = token.decode("latin-1") if isinstance(token, bytes) else str(token)
+    if value < least:
+        fail(f"{what} {quoted(text)} is not a whole number >= {least}; the file is corrupt; re-export it")
+    if value > most:
+        fail(f"{what} {quoted(text)} is more than the file can hold ({most:,} at most): the file is truncated or "
+             "corrupt; re-export it")
+    return value
+
+
+def to_numbers(tokens, dtype) -> np.ndarray | None:
+    """``tokens`` (a list of str or bytes) as an int64 or float64 array; None if one of them is not a number
+    of that kind (or an integer beyond 64 bits)."""
+    try:
+        return np.array(tokens, dtype=dtype)
+    except (ValueError, OverflowError, TypeError):
+        return None
+
+
+def first_bad(tokens, dtype) -> int:
+    """The index of the first token that ``to_numbers`` refuses (there must be one); O(len(tokens)) by halving."""
+    lo, hi = 0, len(tokens)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if to_numbers(tokens[lo:mid], dtype) is None else (mid, hi)
+    return lo
+
+
+def kind_of(dtype) -> str:
+    """'an integer' or 'a number', for messages about a token that does not parse as ``dtype``."""
+    return "an integer (64-bit)" if np.dtype(dtype).kind in "iu" else "a number"
+
+
 def _sized(name, kind, key, values, count):
     values = normalized(values)
     if len(values) != count:
-        raise MeshFileError(name, f"{kind} data '{key}' has {len(values)} rows for {count} {kind}s: "
+        raise MeshFileError(name, f"{kind} data {quoted(key)} has {len(values)} rows for {count} {kind}s: "
                                   "the file is inconsistent; re-export it")
     return values
 

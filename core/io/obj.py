@@ -5,7 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh_data import MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, output_path
+from ..errors import quoted
+from .mesh_data import INT64_MAX, MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, output_path
 
 
 def read_obj(path) -> MeshData:
@@ -25,22 +26,42 @@ def read_obj(path) -> MeshData:
                     continue
                 face = [int(x.split("/")[0]) for x in tokens[1:]]
             except ValueError:
-                raise MeshFileError(name, f"line {number}: malformed '{tokens[0]}' record {line.strip()!r}; "
+                raise MeshFileError(name, f"line {number}: malformed '{tokens[0]}' record {quoted(line.strip())}; "
                                           "fix or re-export the file") from None
             if len(face) < 3 or 0 in face:
-                raise MeshFileError(name, f"line {number}: face {line.strip()!r} needs 3 or more nonzero vertex "
+                raise MeshFileError(name, f"line {number}: face {quoted(line.strip())} needs 3 or more nonzero vertex "
                                           "indices; fix or re-export the file")
             conn += [i - 1 if i > 0 else len(vertices) + i for i in face]  # negative: relative to vertices so far
             sizes.append(len(face))
             face_lines.append(number)
-    conn = np.array(conn, dtype=np.int64)
+    conn = _indices(conn)
     bad = (conn < 0) | (conn >= len(vertices))
     if bad.any():
         face = np.searchsorted(np.cumsum(sizes), np.flatnonzero(bad)[0], side="right")
         raise MeshFileError(name, f"line {face_lines[face]}: face references a vertex outside 1..{len(vertices)}; "
                                   "fix or re-export the file")
     tris, _ = fan_triangles(np.concatenate([[0], np.cumsum(sizes)]), conn)
-    return make_mesh(path, name, np.array(vertices).reshape(-1, 3), tris)
+    return make_mesh(path, name, np.array(vertices).reshape(-1, 3), tris, where=lambda k: _vertex_line(path, k))
+
+
+def _indices(conn: list[int]) -> np.ndarray:
+    """0-based vertex indices as int64; an index beyond int64 becomes -1 (outside, so refused with its line)."""
+    try:
+        return np.array(conn, dtype=np.int64)
+    except OverflowError:
+        return np.array([i if -INT64_MAX <= i <= INT64_MAX else -1 for i in conn], dtype=np.int64)
+
+
+def _vertex_line(path, k: int) -> str:
+    """'line N' of the k-th (0-based) `v` record, found again only to name a bad vertex."""
+    with open(path, encoding="latin-1") as f:
+        for number, line in enumerate(f, 1):
+            tokens = line.split(maxsplit=1)
+            if tokens and tokens[0] == "v":
+                if k == 0:
+                    return f"line {number}"
+                k -= 1
+    return "the end of the file"
 
 
 def write_obj(path, vertices_mm, faces) -> None:

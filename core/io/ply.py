@@ -2,17 +2,37 @@
 of any count/index type; other elements are read past and dropped."""
 from __future__ import annotations
 
+import itertools
+import re
+import struct
+from array import array
 from pathlib import Path
 
 import numpy as np
 
-from .mesh_data import TRUNCATED, MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, output_path
+from ..errors import quoted
+from .mesh_data import (
+    TRUNCATED,
+    MeshData,
+    MeshFileError,
+    checked_cells,
+    fan_triangles,
+    first_bad,
+    make_mesh,
+    output_path,
+    to_numbers,
+)
 
 _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2", "ushort": "u2",
           "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4",
           "double": "f8", "float64": "f8"}
 _ENDIAN = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _INDEX_NAMES = ("vertex_indices", "vertex_index")
+_TOKEN = re.compile(rb"\S+")
+_STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I"}  # list count types
+_INT_MAX = {code: int(np.iinfo(code).max) for code in _STRUCT}
+_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint", "f4": "float",
+          "f8": "double"}  # for messages
 
 
 def read_ply(path) -> MeshData:
@@ -28,7 +48,11 @@ def read_ply(path) -> MeshData:
     index = next((face[k] for k in _INDEX_NAMES if isinstance(face.get(k), tuple)), None)
     if index is None:
         raise MeshFileError(name, "has no 'face' element with a 'vertex_indices' list; export the faces")
-    tris, owner = fan_triangles(*index)
+    if index[1].dtype.kind == "f" and len(index[1]) and not (np.isfinite(index[1]).all()
+                                                            and (index[1] == np.round(index[1])).all()):
+        raise MeshFileError(name, "face vertex indices are stored as floats that are not whole numbers; export "
+                                  "integer indices")
+    tris, owner = fan_triangles(index[0], index[1].astype(np.int64))
     scalars = {kind: {k: v for k, v in d.items() if isinstance(v, np.ndarray) and k not in "xyz"}
                for kind, d in (("vertex", vertex), ("face", face))}
     return make_mesh(path, name, np.column_stack([vertex[c] for c in "xyz"]), tris, owner, len(index[0]) - 1,
@@ -40,128 +64,244 @@ def _header(data: bytes, name: str):
     end = data.find(b"end_header")
     if not data.startswith(b"ply") or end < 0:
         raise MeshFileError(name, "is not a PLY file (no 'ply' ... 'end_header' header); re-export it as PLY")
-    endian, elements = "missing", []
+    endian, elements, seen = "missing", [], set()
     for number, line in enumerate(data[:end].decode("latin-1").splitlines(), 1):
         t = line.split()
+        problem = None
         try:
-            if not t or t[0] in ("ply", "comment", "obj_info"):
-                continue
-            if t[0] == "format":
+            problem = _header_line(t, elements, seen)
+            if t and t[0] == "format":
                 endian = _ENDIAN[t[1]]
-            elif t[0] == "element":
-                elements.append((t[1], int(t[2]), []))
-            elif t[0] == "property" and t[1] == "list":
-                elements[-1][2].append((t[4], _TYPES[t[2]], _TYPES[t[3]]))
-            elif t[0] == "property":
-                elements[-1][2].append((t[2], _TYPES[t[1]], None))
-            else:
-                raise ValueError
         except (IndexError, KeyError, ValueError):
-            raise MeshFileError(name, f"header line {number} {line.strip()!r} is not valid PLY; fix or re-export "
-                                      "the file") from None
+            problem = "is not valid PLY"
+        if problem:
+            raise MeshFileError(name, f"header line {number} {quoted(line.strip())} {problem}; fix or re-export "
+                                      "the file")
     if endian == "missing":
         raise MeshFileError(name, "header has no 'format' line; re-export the file as PLY")
     newline = data.find(b"\n", end)
     return endian, elements, len(data) if newline < 0 else newline + 1
 
 
+def _header_line(t: list[str], elements: list, seen: set) -> str | None:
+    """Add an element or property line to ``elements`` (``seen`` holds the names so far, to refuse a second one
+    in constant time); the problem with the line, if any (raises IndexError, KeyError or ValueError for a
+    malformed one)."""
+    if not t or t[0] in ("ply", "comment", "obj_info", "format"):
+        return None
+    if t[0] == "element":
+        if ("element", t[1]) in seen:
+            return f"declares element {quoted(t[1])} a second time"
+        seen.add(("element", t[1]))
+        count = int(t[2])  # checked against the file's size when the element is read
+        if count < 0:
+            return "has a negative count"
+        elements.append((t[1], count, []))
+        return None
+    if t[0] != "property" or not elements:
+        raise ValueError
+    prop = (t[4], _TYPES[t[2]], _TYPES[t[3]]) if t[1] == "list" else (t[2], _TYPES[t[1]], None)
+    if prop[2] and prop[1][0] == "f":
+        return f"has a list count of type {quoted(t[2])}; a count must be an integer type"
+    if (len(elements), prop[0]) in seen:
+        return f"declares property {quoted(prop[0])} of element {quoted(elements[-1][0])} a second time"
+    seen.add((len(elements), prop[0]))
+    elements[-1][2].append(prop)
+    return None
+
+
 def _element(cursor, ename, count, props) -> dict:
-    """{property: array (scalars) or (offsets, flat values) (lists)}; one fixed-layout pass when every row's
-    lists have the first row's lengths, else row by row."""
-    cursor.what, cursor.count, cursor.row, start = ename, count, 0, cursor.pos
+    """{property: array (scalars) or (offsets, flat values) (lists)} of one element."""
+    cursor.what, cursor.count = ename, count
+    if not props:
+        return {}
     if count == 0:
-        return {p: (np.zeros(1, np.int64), np.zeros(0)) if item else np.zeros(0) for p, _, item in props}
-    lengths = []  # the first row's list lengths
+        return {p: (np.zeros(1, np.int64), np.zeros(0, item)) if item else np.zeros(0, t) for p, t, item in props}
+    width = sum(cursor.size(t) for _, t, _ in props)  # of a row without lists (else its least width)
+    if count * width > cursor.left() and not any(item for _, _, item in props):
+        cursor.short(cursor.left() // width)  # (rows with lists are walked: that stops where the file ends)
+    starts, lengths = _uniform(cursor, count, props) or _walk(cursor, count, props)
+    out, offset = {}, np.zeros(count, np.int64)  # offset of the property within each row
+    for (p, t, item), k in zip(props, lengths):
+        where = starts + offset
+        if item is None:
+            out[p] = cursor.gather(t, where, p, lambda i: i)
+            offset += cursor.size(t)
+            continue
+        first = where + cursor.size(t)
+        ends = np.cumsum(k)
+        rank = np.arange(ends[-1]) - np.repeat(ends - k, k)  # index of each item within its list
+        values = cursor.gather(item, np.repeat(first, k) + rank * cursor.size(item), p,
+                               lambda i, ends=ends: int(np.searchsorted(ends, i, side="right")))
+        out[p] = (np.concatenate([[0], ends]), values)
+        offset += cursor.size(t) + k * cursor.size(item)
+    cursor.pos = int(starts[-1] + offset[-1])
+    return out
+
+
+def _uniform(cursor, count, props):
+    """(row starts, per property its list lengths (or None)) when every row's lists have the first row's lengths
+    (one vectorised check), else None."""
+    pos, first = cursor.pos, []
     for _, t, item in props:
-        lengths.append(_length(cursor, t) if item else None)
-        cursor.take(*((item, lengths[-1]) if item else (t, 1)))
-    cursor.pos = start
-    table = cursor.table(count, props, lengths)
-    if table is not None:
-        return table
-    columns = {p: [] for p, _, _ in props}
-    for cursor.row in range(count):
-        for p, t, item in props:
-            columns[p].append(cursor.take(item, _length(cursor, t)) if item else cursor.take(t, 1))
-    return {p: _as_list(columns[p]) if item else np.concatenate(columns[p]) for p, _, item in props}
+        k = cursor.length(pos, t, 0) if item else None
+        first.append(k)
+        pos += cursor.size(t) + (k * cursor.size(item) if item else 0)
+    width = pos - cursor.pos
+    if count * width > cursor.left():
+        return None
+    starts = cursor.pos + np.arange(count, dtype=np.int64) * width
+    offset = 0
+    for (_, t, item), k in zip(props, first):
+        if item and (cursor.raw(t, starts + offset) != k).any():  # misaligned guesses are unchecked numbers
+            return None
+        offset += cursor.size(t) + (k * cursor.size(item) if item else 0)
+    return starts, [np.full(count, k, np.int64) if item else None for (_, _, item), k in zip(props, first)]
 
 
-def _length(cursor, code) -> int:
-    k = int(cursor.take(code, 1)[0])
-    if k < 0:
-        raise MeshFileError(cursor.name, f"{cursor.what} element row {cursor.row + 1} has a list of length {k}; "
-                                         "the file is corrupt; re-export it")
-    return k
-
-
-def _as_list(rows):
-    return np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64), np.concatenate(rows)
-
-
-def _fixed(count, k, values):
-    return np.arange(count + 1, dtype=np.int64) * k, values.reshape(-1)
+def _walk(cursor, count, props):
+    """(row starts, list lengths) found row by row: each list's length says where the next property starts."""
+    starts, lengths = array("q"), {j: array("q") for j, (_, _, item) in enumerate(props) if item}  # 8 bytes a row
+    plan, gap = [], 0  # per list: scalar units before its count, count type and sizes, count reader, length store
+    for j, (_, t, item) in enumerate(props):
+        if item is None:
+            gap += cursor.size(t)
+        else:
+            plan.append((gap, t, cursor.size(t), cursor.size(item), *cursor.counter(t), lengths[j].append))
+            gap = 0
+    pos, end, add_start = cursor.pos, cursor.pos + cursor.left(), starts.append
+    for row in range(count):
+        add_start(pos)
+        for before, t, csize, isize, read, most, add_length in plan:
+            pos += before
+            if pos + csize > end:
+                cursor.short(row)
+            k = read(pos)
+            if not 0 <= k <= most or k != int(k):
+                cursor.length(pos, t, row)  # raises, naming the row
+            k = int(k)
+            add_length(k)
+            pos += csize + k * isize
+        pos += gap
+        if pos > end:
+            cursor.short(row)
+    return np.array(starts, np.int64), [np.array(lengths[j], np.int64) if j in lengths else None
+                                        for j in range(len(props))]
 
 
 class _Binary:
+    """The body of a binary PLY: positions are byte offsets."""
+
     def __init__(self, data, pos, endian, name):
         self.data, self.pos, self.endian, self.name = data, pos, endian, name
+        self.what, self.count = "", 0
 
-    def take(self, code, n):
-        size = n * np.dtype(code).itemsize
-        if self.pos + size > len(self.data):
-            raise MeshFileError(self.name, f"binary {self.what} element ends at byte {len(self.data)} in row "
-                                           f"{self.row + 1} of {self.count}: {TRUNCATED}")
-        out = np.frombuffer(self.data, self.endian + code, n, self.pos)
-        self.pos += size
+    def size(self, code) -> int:
+        return np.dtype(code).itemsize
+
+    def left(self) -> int:
+        return len(self.data) - self.pos
+
+    def short(self, row):
+        raise MeshFileError(self.name, f"binary {self.what} element ends at byte {len(self.data)} in row "
+                                       f"{row + 1} of {self.count}: {TRUNCATED}")
+
+    def length(self, pos, code, row) -> int:
+        """A list's length (its count value) at byte pos of a row."""
+        if pos + self.size(code) > len(self.data):
+            self.short(row)
+        k = struct.unpack_from(self.endian + _STRUCT[code], self.data, pos)[0]
+        if k < 0:  # (the only way a binary count can be wrong)
+            raise MeshFileError(self.name, f"{self.what} element row {row + 1} has a list of length {k}; the file "
+                                           "is corrupt; re-export it")
+        return k
+
+    def counter(self, code):
+        """(read(pos), the largest count): a fast reader of list counts for walking rows (``length`` words the
+        error)."""
+        unpack, data = struct.Struct(self.endian + _STRUCT[code]).unpack_from, self.data
+        return (lambda pos: unpack(data, pos)[0]), _INT_MAX[code]
+
+    def raw(self, code, positions) -> np.ndarray:
+        """The values of a type at byte positions: views of the data at each alignment, no copies of it."""
+        dtype = np.dtype(self.endian + code)
+        out = np.empty(len(positions), dtype)
+        rem = positions % dtype.itemsize
+        for a in np.unique(rem):
+            sel = rem == a
+            view = np.frombuffer(self.data, dtype, (len(self.data) - int(a)) // dtype.itemsize, int(a))
+            out[sel] = view[(positions[sel] - a) // dtype.itemsize]
         return out
 
-    def table(self, count, props, lengths):
-        fields = []
-        for (p, t, item), k in zip(props, lengths):
-            fields += [(p + "#n", self.endian + t), (p, self.endian + item, (k,))] if item else [(p, self.endian + t)]
-        dtype = np.dtype(fields)
-        if self.pos + count * dtype.itemsize > len(self.data):
-            return None
-        rows = np.frombuffer(self.data, dtype, count, self.pos)
-        if any(item and (rows[p + "#n"] != k).any() for (p, _, item), k in zip(props, lengths)):
-            return None
-        self.pos += count * dtype.itemsize
-        return {p: _fixed(count, k, rows[p]) if item else rows[p] for (p, _, item), k in zip(props, lengths)}
+    def gather(self, code, positions, prop, row_of) -> np.ndarray:
+        """The values of a property at byte positions (any bit pattern is a value of its type)."""
+        return self.raw(code, positions)
 
 
 class _Ascii:
+    """The body of an ascii PLY as one float64 array of its numbers: positions are token indices."""
+
     def __init__(self, data, pos, name):
-        self.tokens, self.pos, self.name = data[pos:].split(), 0, name
-        self.last_line = data.count(b"\n") + 1
+        tokens = data[pos:].split()
+        self.numbers = to_numbers(tokens, np.float64)
+        self.bad = None  # the first token that is not a number: values stop before it
+        if self.numbers is None:
+            k = first_bad(tokens, np.float64)
+            self.bad, self.numbers = tokens[k], np.array(tokens[:k], dtype=np.float64)
+        self.data, self.body, self.pos, self.name = data, pos, 0, name
+        self.what, self.count = "", 0
 
-    def take(self, code, n):
-        if self.pos + n > len(self.tokens):
-            raise MeshFileError(self.name, f"ASCII {self.what} element ends at line {self.last_line} in row "
-                                           f"{self.row + 1} of {self.count}: {TRUNCATED}")
-        out = self._numbers(self.tokens[self.pos:self.pos + n], code)
-        self.pos += n
-        return out
+    def size(self, code) -> int:
+        return 1
 
-    def _numbers(self, tokens, code):
-        try:
-            return np.array(tokens, dtype=np.float64).astype(code)
-        except ValueError:
-            raise MeshFileError(self.name, f"ASCII {self.what} element holds a value that is not a number; fix or "
-                                           "re-export the file") from None
+    def left(self) -> int:
+        return len(self.numbers) - self.pos
 
-    def table(self, count, props, lengths):
-        width = sum(1 + k if item else 1 for (_, _, item), k in zip(props, lengths))
-        if self.pos + count * width > len(self.tokens):
-            return None
-        rows = self._numbers(self.tokens[self.pos:self.pos + count * width], "f8").reshape(count, width)
-        out, col = {}, 0
-        for (p, t, item), k in zip(props, lengths):
-            if item and (rows[:, col] != k).any():
-                return None
-            out[p] = _fixed(count, k, rows[:, col + 1:col + 1 + k].astype(item)) if item else rows[:, col].astype(t)
-            col += 1 + k if item else 1
-        self.pos += count * width
-        return out
+    def short(self, row):
+        if self.bad is not None:
+            self.fail(len(self.numbers), f"row {row + 1}: {quoted(self.bad.decode('latin-1'))} is not a number")
+        lines = self.data.count(b"\n") + 1
+        raise MeshFileError(self.name, f"ASCII {self.what} element ends at line {lines} in row {row + 1} of "
+                                       f"{self.count}: {TRUNCATED}")
+
+    def fail(self, k, message):
+        """Raise a MeshFileError naming the line of token k."""
+        token = next(itertools.islice(_TOKEN.finditer(self.data, self.body), k, None), None)
+        line = self.data.count(b"\n", 0, token.start() if token else len(self.data)) + 1
+        raise MeshFileError(self.name, f"line {line}: {self.what} element {message}; fix or re-export the file")
+
+    def length(self, pos, code, row) -> int:
+        """A list's length (its count value) at token pos of a row."""
+        if pos >= len(self.numbers):
+            self.short(row)
+        k = self.numbers.item(pos)
+        if not (0 <= k <= _INT_MAX[code] and k == int(k)):
+            self.fail(pos, f"row {row + 1} has a list of length {k:g}, which is not a count of type '{_NAMES[code]}'")
+        return int(k)
+
+    def counter(self, code):
+        """(read(pos), the largest count): a fast reader of list counts (floats: ``length`` refuses fractions)."""
+        return self.numbers.item, _INT_MAX[code]
+
+    def raw(self, code, positions) -> np.ndarray:
+        """The numbers at token positions, unchecked (float64)."""
+        return self.numbers[positions]
+
+    def gather(self, code, positions, prop, row_of) -> np.ndarray:
+        """The numbers at token positions as the property's type; integers must be whole and fit the type,
+        floats must fit float32 when the type is float."""
+        values = self.numbers[positions]
+        if np.dtype(code).kind in "iu":
+            info = np.iinfo(code)
+            bad = ~((values >= info.min) & (values <= info.max) & (values == np.round(values)))
+        else:
+            bad = np.abs(values) > np.finfo(code).max
+            bad &= np.isfinite(values)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            self.fail(int(positions[i]), f"row {row_of(i) + 1}: {prop} value {values[i]:g} does not fit its type "
+                                         f"'{_NAMES[code]}'")
+        return values.astype(code)
 
 
 def write_ply(path, vertices_mm, faces, binary: bool = True) -> None:

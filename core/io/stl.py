@@ -2,14 +2,18 @@
 corner coordinates are merged into shared vertices."""
 from __future__ import annotations
 
+import functools
+import itertools
 import re
 from pathlib import Path
 
 import numpy as np
 
-from .mesh_data import TRUNCATED, MeshData, MeshFileError, make_mesh
+from ..errors import quoted
+from .mesh_data import TRUNCATED, MeshData, MeshFileError, first_bad, make_mesh, to_numbers
 
 _VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", re.IGNORECASE)
+_NL = b"\n"
 _BINARY_ROW = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 
 
@@ -20,6 +24,7 @@ def read_stl(path) -> MeshData:
     count = int(np.frombuffer(data, "<u4", 1, 80)[0]) if len(data) >= 84 else -1
     if count >= 0 and len(data) == 84 + 50 * count:
         corners = np.frombuffer(data, _BINARY_ROW, count, 84)["corners"].reshape(-1, 3)
+        _check_finite(name, corners, lambda k: f"byte {84 + 50 * (k // 3) + 12 * (1 + k % 3)}")
     elif data.lstrip()[:5].lower() == b"solid" and b"\0" not in data:
         corners = _ascii_corners(data, name)
     elif count >= 0:
@@ -35,6 +40,17 @@ def read_stl(path) -> MeshData:
     return make_mesh(path, name, vertices[order], rank[inverse.reshape(-1)].reshape(-1, 3))
 
 
+def _check_finite(name, corners, where) -> None:
+    """Refuse a corner with a NaN or infinite coordinate (before identical corners are merged); ``where(k)``
+    names the place of corner k."""
+    bad = ~np.isfinite(corners).all(axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        coords = ", ".join(f"{x:g}" for x in corners[k])
+        raise MeshFileError(name, f"{where(k)}: corner {k % 3 + 1} of triangle {k // 3 + 1} has a coordinate that is "
+                                  f"not a finite number ({coords}); fix or re-export the file")
+
+
 def _ascii_corners(data: bytes, name: str) -> np.ndarray:
     lines = data.count(b"\n") + 1
     if not re.search(rb"endsolid", data, re.IGNORECASE):
@@ -44,8 +60,18 @@ def _ascii_corners(data: bytes, name: str) -> np.ndarray:
     if len(corners) != 3 * facets:
         raise MeshFileError(name, f"ASCII STL has {len(corners)} vertices for {facets} facets; every facet needs "
                                   "exactly 3; fix or re-export the file")
-    try:
-        return np.array(corners, dtype=np.float64)
-    except ValueError:
-        raise MeshFileError(name, "ASCII STL has a vertex coordinate that is not a number; fix or re-export the "
-                                  "file") from None
+    where = functools.partial(_vertex_line, data)
+    values = to_numbers(corners, np.float64)
+    if values is None:
+        k = first_bad(corners, np.float64)
+        text = b" ".join(corners[k]).decode("latin-1")
+        raise MeshFileError(name, f"{where(k)}: ASCII STL vertex {quoted(text)} has a coordinate that is not a "
+                                  "number; fix or re-export the file")
+    _check_finite(name, values, where)
+    return values
+
+
+def _vertex_line(data: bytes, k: int) -> str:
+    """'line N' of the k-th (0-based) ASCII `vertex` record, found again only to name a bad one."""
+    match = next(itertools.islice(_VERTEX.finditer(data), k, None))
+    return f"line {data.count(_NL, 0, match.start()) + 1}"

@@ -1,109 +1,245 @@
 """AVS UCD ASCII surfaces (TomTec flavour) and TomTec `*.UCD.data.zip` exports (a header plus one UCD per frame)."""
 from __future__ import annotations
 
+import bisect
+import itertools
+import math
 import re
+import struct
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .mesh_data import TRUNCATED, MeshData, MeshFileError, fan_triangles, make_mesh
+from ..errors import quoted
+from ..frames import frame_at_time
+from .mesh_data import (
+    TRUNCATED,
+    MeshData,
+    MeshFileError,
+    fan_triangles,
+    first_bad,
+    kind_of,
+    make_mesh,
+    parse_count,
+    to_numbers,
+)
+
+try:
+    from lzma import LZMAError
+except ImportError:  # a Python built without lzma: zipfile then refuses such members with a RuntimeError
+    LZMAError = OSError
 
 _CELL_SIZES = {"tri": 3, "quad": 4}
-_FRAME = re.compile(r"_(\d+)\.ucd$", re.IGNORECASE)
+_FRAME = re.compile(r"_([0-9]+)\.ucd$", re.IGNORECASE)
+_KEPT = re.compile(r"^[^\S\n]*+([^\s#][^\n]*)", re.MULTILINE)  # a line neither blank nor comment, from its 1st token
+_TO_NEWLINE = bytes.maketrans(b"\r\x0b\x0c\x1c\x1d\x1e\x85", b"\n" * 7)  # latin-1 line breaks of str.splitlines()
+_SEP = "\x00"  # joins lines for one split of a block (see _grid)
+_CORRUPT = "the file is corrupt; re-export it"
+_CHUNK_CHARS = 1 << 20  # lines are split into tokens about this many characters at a time (bounded memory)
+
+MEMBER_CAP = 64 << 20
+"""The most one member of a TomTec zip may inflate to (bytes). A UCD frame takes about 110 bytes per vertex (a
+40k-vertex frame, two triangles per vertex and a two-value node-data block, is 4.4 MB; TomTec's RV topology has
+938 vertices, 86 KB a frame), so 64 MiB holds some 600k vertices: over ten times the largest plausible RV frame
+(50k vertices, 5.5 MB), while a zip bomb stops here instead of filling the memory."""
+TOTAL_CAP = 512 << 20
+"""The most all the members read from one zip may inflate to together (bytes): 8 members at the cap, or 100
+frames of 40k vertices (440 MB); it also bounds the memory of the frames kept while the zip is read."""
+_METHODS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA)
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, LZMAError, EOFError, NotImplementedError,
+               RuntimeError, OSError, ValueError, OverflowError, IndexError, KeyError, struct.error)
+"""What zipfile and its decompressors raise for a corrupt, truncated or unsupported zip (OSError: bz2)."""
 
 
 @dataclass(frozen=True)
 class TomtecSequence:
-    """Frames of one surface in vertex correspondence: faces (m,3), frames_mm (F,n,3), times_ms (F,);
-    ed_index/es_index are the frames nearest the header's end-diastole/end-systole times (None if absent)."""
+    """Frames of one surface in vertex correspondence: faces (m, 3) int64, frames_mm (F, n, 3) float64,
+    times_ms (F,) frame times; ed_time_ms / es_time_ms the header's end-diastole / end-systole times as
+    written (None if absent); rr_duration_ms the header's average RR duration."""
 
     faces: np.ndarray
     frames_mm: np.ndarray
     times_ms: np.ndarray
     rr_duration_ms: float | None
-    ed_index: int | None
-    es_index: int | None
+    ed_time_ms: float | None
+    es_time_ms: float | None
     header: dict[str, str]
     frame_names: tuple[str, ...]
+
+    @property
+    def ed_index(self) -> int | None:
+        """The frame at the header's end-diastole time (None if it gives none); FrameError outside the beat."""
+        return self._frame_at(self.ed_time_ms, "end-diastole")
+
+    @property
+    def es_index(self) -> int | None:
+        """The frame at the header's end-systole time (None if it gives none); FrameError outside the beat."""
+        return self._frame_at(self.es_time_ms, "end-systole")
+
+    def _frame_at(self, time_ms, what) -> int | None:
+        return None if time_ms is None else frame_at_time(self.times_ms, time_ms, what)[0]
 
 
 def read_ucd(path) -> MeshData:
     """Read an AVS UCD ASCII surface (tri/quad cells; node and cell data blocks become point/cell data)."""
-    return _parse(Path(path).read_text(encoding="latin-1"), Path(path).name, path)[0]
+    return _parse(Path(path).read_bytes(), Path(path).name, path)[0]
 
 
-def _parse(text: str, name: str, path) -> tuple[MeshData, np.ndarray]:
+def _parse(data: bytes, name: str, path) -> tuple[MeshData, np.ndarray]:
     """The surface and the node id of each vertex row."""
-    at = _Cursor([(i, line) for i, line in enumerate(text.splitlines(), 1)
-                  if line.strip() and not line.lstrip().startswith("#")], name)
-    counts = at.take(1, 5, "count", "'nnodes ncells nnodedata ncelldata nmodeldata'")
-    nn, nc, nnd, ncd = (int(x) for x in at.numbers(0, counts, slice(0, 4), np.int64))
-    nodes = at.take(nn, 4, "node", "'id x y z'")
-    node_ids = at.ids(nodes, "node", at.first - nn)
-    vertices = at.numbers(at.first - nn, nodes, slice(1, 4), np.float64).reshape(-1, 3)
+    at = _Cursor(data, name)
+    counts = at.take(1, 5, "count", "'nnodes ncells nnodedata ncelldata nmodeldata'")[0]
+    nn, nc, nnd, ncd = (at.count(0, x, f"{what} count") for x, what in zip(counts, ("node", "cell", "node-data",
+                                                                                  "cell-data")))
+    nodes_at = at.first
+    node_ids, vertices = at.nodes(nn)
+    at.unique(node_ids, "node", nodes_at)
     cells_at = at.first
-    cells = at.take(nc, 4, "cell", "'id material type nodes...'")
-    sizes = [_CELL_SIZES.get(r[2].lower(), 0) for r in cells]
-    for k, (r, size) in enumerate(zip(cells, sizes)):
-        if not size or len(r) != 3 + size:
-            at.fail(cells_at + k, f"cell type '{r[2]}' with {len(r) - 3} nodes is not a tri or quad surface cell",
-                    "export the surface only")
-    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    refs = at.numbers(cells_at, cells, slice(3, None), np.int64)
+    cell_ids, offsets, refs = at.cells(nc)
+    at.unique(cell_ids, "cell", cells_at)
     conn = at.rows_of(node_ids, refs, lambda k: (cells_at + np.searchsorted(offsets, k, "right") - 1,
                                                  f"the cell references node id {refs[k]}, which no node line defines"))
     point_data = at.data_block(nnd, node_ids, "node")
-    cell_data = at.data_block(ncd, at.ids(cells, "cell", cells_at), "cell")
+    cell_data = at.data_block(ncd, cell_ids, "cell")
     tris, owner = fan_triangles(offsets, conn)
-    return make_mesh(path, name, vertices, tris, owner, nc, point_data, cell_data), node_ids
+    return make_mesh(path, name, vertices, tris, owner, nc, point_data, cell_data,
+                     where=lambda k: f"line {at.line_number(nodes_at + k)}"), node_ids
 
 
 class _Cursor:
-    """Walks the non-blank, non-comment lines, with their 1-based line numbers for error messages."""
+    """Streams the non-blank, non-comment lines of a UCD text, a region of about _CHUNK_CHARS characters at a
+    time (memory stays bounded, a blank-line flood is skipped at regex speed); kept lines are counted from 0 and
+    a line's number in the file is found again only for an error message."""
 
-    def __init__(self, rows, name):
-        self.rows, self.name, self.first = rows, name, 0
+    def __init__(self, data: bytes, name: str):
+        # One '\n' for every line break of str.splitlines() (the text is latin-1): line numbers are kept.
+        self.body = data.replace(b"\r\n", b"\n").translate(_TO_NEWLINE).decode("latin-1")
+        self.name, self.pos, self.first = name, 0, 0
+        self.buffer, self.buffer_first = [], 0  # kept lines found but not all consumed; index of buffer[0]
+        self.regions = []  # (index of the region's first kept line, the region's start in body)
 
-    def fail(self, k, message, fix="the file is corrupt; re-export it"):
-        raise MeshFileError(self.name, f"line {self.rows[k][0]}: {message}; {fix}")
+    def line_number(self, k) -> int:
+        """The 1-based line number of kept line k (one that has been read)."""
+        i = bisect.bisect_right(self.regions, (k, math.inf)) - 1
+        first, start = self.regions[i]
+        match = next(itertools.islice(_KEPT.finditer(self.body, start), k - first, None))
+        return self.body.count("\n", 0, match.start()) + 1
+
+    def fail(self, k, message):
+        raise MeshFileError(self.name, f"line {self.line_number(k)}: {message}")
+
+    def count(self, k, token, what, least=0, most=None) -> int:
+        """A count on kept line k, from least to most (by default the file's length: blocks are read a chunk at a
+        time, so a count allocates nothing before its lines are there)."""
+        most = len(self.body) if most is None else most
+        return parse_count(token, what, most, lambda message: self.fail(k, message), least)
+
+    def _refill(self) -> bool:
+        """Find the kept lines of the next region; False at the end of the text."""
+        while self.pos < len(self.body):
+            stop = self.body.find("\n", self.pos + _CHUNK_CHARS)
+            stop = len(self.body) if stop < 0 else stop
+            lines, start, self.pos = _KEPT.findall(self.body, self.pos, stop), self.pos, stop + 1
+            if lines:
+                self.buffer, self.buffer_first = lines, self.first
+                self.regions.append((self.first, start))
+                return True
+        return False
+
+    def chunks(self, count, what, form):
+        """Yield (index of the first line, lines) over the next count lines, a region at a time."""
+        end = self.first + count
+        while self.first < end:
+            if self.first == self.buffer_first + len(self.buffer) and not self._refill():
+                last = self.line_number(self.first - 1) if self.first else 0
+                raise MeshFileError(self.name, f"line {last}: the file ends after {count - (end - self.first)} of "
+                                               f"{count} {what} lines {form}: {TRUNCATED}")
+            a = self.first - self.buffer_first
+            lines = self.buffer[a:a + end - self.first]
+            start, self.first = self.first, self.first + len(lines)
+            yield start, lines
 
     def take(self, count, min_tokens, what, form, raw=False):
-        """The next count lines split into tokens (or raw text), each with at least min_tokens tokens."""
-        chunk = self.rows[self.first:self.first + count]
-        if len(chunk) < count:
-            last = self.rows[-1][0] if self.rows else 0
-            raise MeshFileError(self.name, f"line {last}: the file ends after {len(chunk)} of {count} {what} lines "
-                                           f"{form}: {TRUNCATED}")
+        """The next count lines (a few: headers, labels) split into tokens (or raw text), each with at least
+        min_tokens tokens."""
         out = []
-        for k, (_, line) in enumerate(chunk):
-            tokens = line.split()
-            if len(tokens) < min_tokens:
-                self.fail(self.first + k, f"expected a {what} line {form}, found {line.strip()!r}")
-            out.append(line if raw else tokens)
-        self.first += count
+        for start, lines in self.chunks(count, what, form):
+            rows = self.split(start, lines, min_tokens, what, form)
+            out += lines if raw else rows
         return out
 
-    def numbers(self, start, rows, cols, dtype) -> np.ndarray:
-        """The tokens rows[k][cols] of all rows as one flat array; names the line of a non-number."""
-        try:
-            return np.array([x for r in rows for x in r[cols]], dtype=dtype)
-        except ValueError:
-            for k, r in enumerate(rows):
-                try:
-                    np.array(r[cols], dtype=dtype)
-                except ValueError:
-                    expected = "integers" if dtype is np.int64 else "numbers"
-                    self.fail(start + k, f"{' '.join(r[cols])!r} should be {expected}")
+    def bad_line(self, k, line, what, form):
+        self.fail(k, f"expected a {what} line {form}, found {quoted(line.strip())}; {_CORRUPT}")
 
-    def ids(self, rows, kind, start) -> np.ndarray:
-        ids = self.numbers(start, rows, slice(0, 1), np.int64)
+    def split(self, start, lines, min_tokens, what, form) -> list[list[str]]:
+        """The token lists of lines (from kept line start), each with at least min_tokens tokens."""
+        rows = [line.split() for line in lines]
+        short = next((k for k, r in enumerate(rows) if len(r) < min_tokens), None)
+        if short is not None:
+            self.bad_line(start + short, lines[short], what, form)
+        return rows
+
+    def numbers(self, start, tokens, width, dtype, what) -> np.ndarray:
+        """Tokens of the lines from kept line start (``width`` a line, or a list of widths) as a dtype array;
+        names the line of one that is not a number of that kind."""
+        out = to_numbers(tokens, dtype)
+        if out is None:
+            k = first_bad(tokens, dtype)
+            row = k // width if isinstance(width, int) else int(np.searchsorted(np.cumsum(width), k, "right"))
+            self.fail(start + row, f"{what} {quoted(tokens[k])} is not {kind_of(dtype)}; {_CORRUPT}")
+        return out
+
+    def table(self, count, width, what, form):
+        """Yield (index of the first line, id tokens, value tokens row by row) over the next count lines of
+        'id values...' with width - 1 values each (tokens beyond them are ignored)."""
+        for start, lines in self.chunks(count, what, form):
+            tokens = _grid(lines, width)
+            if tokens is None:  # irregular lines: one by one
+                rows = self.split(start, lines, width, what, form)
+                yield start, [r[0] for r in rows], [x for r in rows for x in r[1:width]]
+            else:
+                ids = tokens[::width]
+                del tokens[::width]
+                yield start, ids, tokens
+
+    def nodes(self, count) -> tuple[np.ndarray, np.ndarray]:
+        """Node ids and coordinates (n,3) of count 'id x y z' lines."""
+        ids, xyz = [], []
+        for start, id_tokens, values in self.table(count, 4, "node", "'id x y z'"):
+            ids.append(self.numbers(start, id_tokens, 1, np.int64, "node id"))
+            xyz.append(self.numbers(start, values, 3, np.float64, "node coordinate"))
+        return _joined(ids, np.int64), _joined(xyz, np.float64).reshape(-1, 3)
+
+    def cells(self, count) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cell ids, offsets (count+1) and node-id references of count 'id material type nodes...' lines."""
+        ids, sizes, refs = [], [], []
+        for start, lines in self.chunks(count, "cell", "'id material type nodes...'"):
+            id_tokens, size, ref_tokens = _uniform_cells(lines) or self.cell_rows(start, lines)
+            ids.append(self.numbers(start, id_tokens, 1, np.int64, "cell id"))
+            refs.append(self.numbers(start, ref_tokens, size, np.int64, "cell node id"))
+            sizes.append(np.full(len(lines), size, np.int64) if isinstance(size, int) else np.array(size, np.int64))
+        offsets = np.concatenate([[0], np.cumsum(_joined(sizes, np.int64))]).astype(np.int64)
+        return _joined(ids, np.int64), offsets, _joined(refs, np.int64)
+
+    def cell_rows(self, start, lines):
+        """(id tokens, nodes per cell, node-id tokens) of cell lines, one by one (tri and quad mixed)."""
+        rows = self.split(start, lines, 4, "cell", "'id material type nodes...'")
+        size = [_CELL_SIZES.get(r[2].lower(), 0) for r in rows]
+        for k, (r, n) in enumerate(zip(rows, size)):
+            if not n or len(r) != 3 + n:
+                self.fail(start + k, f"cell type {quoted(r[2])} with {len(r) - 3} nodes is not a tri or quad "
+                                     "surface cell; export the surface only")
+        return [r[0] for r in rows], size, [x for r in rows for x in r[3:]]
+
+    def unique(self, ids, kind, start):
+        """Refuse an id that appears twice (ids of the lines from kept line start)."""
         unique, first = np.unique(ids, return_index=True)
         if len(unique) != len(ids):
             dup = np.setdiff1d(np.arange(len(ids)), first)[0]
-            self.fail(start + dup, f"{kind} id {ids[dup]} appears twice; ids must be unique")
-        return ids
+            self.fail(start + dup, f"{kind} id {ids[dup]} appears twice; ids must be unique; {_CORRUPT}")
 
     def rows_of(self, ids, refs, missing) -> np.ndarray:
         """The row of each referenced id (ids need not start at 0 or 1, nor be sorted); missing(k) gives the
@@ -112,42 +248,83 @@ class _Cursor:
         pos = np.clip(np.searchsorted(ids, refs, sorter=order), 0, max(len(ids) - 1, 0))
         found = ids[order][pos] == refs if len(ids) else np.zeros(len(refs), bool)
         if not found.all():
-            self.fail(*missing(int(np.flatnonzero(~found)[0])))
+            k, message = missing(int(np.flatnonzero(~found)[0]))
+            self.fail(k, f"{message}; {_CORRUPT}")
         return order[pos]
 
     def data_block(self, nvalues, ids, kind) -> dict[str, np.ndarray]:
         """A UCD data block: 'ncomp size...', ncomp label lines 'name, unit', then 'id values...' lines."""
         if nvalues == 0:
             return {}
-        head_line = self.take(1, 1, f"{kind}-data header", "'ncomp sizes...'")
-        head = self.numbers(self.first - 1, head_line, slice(None), np.int64).tolist()
-        sizes = head[1:1 + head[0]]
-        if len(sizes) != head[0] or sum(sizes) != nvalues:
-            self.fail(self.first - 1, f"{kind}-data sizes {sizes} do not add up to {nvalues} values")
-        label_lines = self.take(head[0], 1, f"{kind}-data label", "'name, unit'", raw=True)
-        labels = [raw.split(",")[0].strip() for raw in label_lines]
-        start = self.first
-        lines = self.take(len(ids), 1 + nvalues, f"{kind}-data", "'id values...'")
-        refs = self.ids(lines, f"{kind}-data", start)
+        head_at = self.first
+        head = self.take(1, 1, f"{kind}-data header", "'ncomp sizes...'")[0]
+        ncomp = self.count(head_at, head[0], f"{kind}-data component count")
+        sizes = [self.count(head_at, x, f"{kind}-data component size", 1, nvalues) for x in head[1:1 + ncomp]]
+        if len(sizes) != ncomp or sum(sizes) != nvalues:
+            self.fail(head_at, f"{kind}-data sizes {quoted(' '.join(head[1:1 + ncomp]))} do not add up to {nvalues} "
+                               f"values; {_CORRUPT}")
+        labels = [raw.split(",")[0].strip() for raw in self.take(ncomp, 1, f"{kind}-data label", "'name, unit'",
+                                                                 raw=True)]
+        start, refs, values = self.first, [], []
+        for a, id_tokens, value_tokens in self.table(len(ids), 1 + nvalues, f"{kind}-data", "'id values...'"):
+            refs.append(self.numbers(a, id_tokens, 1, np.int64, f"{kind}-data id"))
+            values.append(self.numbers(a, value_tokens, nvalues, np.float64, f"{kind}-data value"))
+        refs = _joined(refs, np.int64)
+        self.unique(refs, f"{kind}-data", start)
         rows = self.rows_of(ids, refs, lambda k: (start + k, f"{kind} id {refs[k]} is not defined"))
-        values = np.empty((len(ids), nvalues))
-        values[rows] = self.numbers(start, lines, slice(1, 1 + nvalues), np.float64).reshape(-1, nvalues)
+        table = np.empty((len(ids), nvalues))
+        table[rows] = _joined(values, np.float64).reshape(-1, nvalues)
         ends = np.cumsum([0] + sizes)
-        return {label: values[:, a] if b == a + 1 else values[:, a:b] for label, a, b in zip(labels, ends, ends[1:])}
+        return {label: table[:, a] if b == a + 1 else table[:, a:b] for label, a, b in zip(labels, ends, ends[1:])}
+
+
+def _joined(parts, dtype) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
+
+def _grid(lines: list[str], width: int) -> list[str] | None:
+    """The tokens of lines as one flat list when every line has exactly ``width`` tokens, else None: one split of
+    the lines joined with a separator token (NUL, which the lines must not hold) that shows where each line ends."""
+    tokens = f" {_SEP} ".join(lines).split()
+    n = len(lines)
+    if (len(tokens) != (width + 1) * n - 1 or tokens.count(_SEP) != n - 1
+            or tokens[width::width + 1].count(_SEP) != n - 1):
+        return None
+    del tokens[width::width + 1]
+    return tokens
+
+
+def _uniform_cells(lines: list[str]):
+    """(id tokens, nodes per cell, node-id tokens) when the lines are all triangles or all quads with no extra
+    tokens, else None."""
+    for size in (3, 4):
+        tokens = _grid(lines, 3 + size)
+        if tokens is not None:
+            if {t.lower() for t in set(tokens[2::3 + size])} != {("tri", "quad")[size - 3]}:
+                return None
+            del tokens[1::3 + size]  # material
+            del tokens[1::2 + size]  # type
+            ids = tokens[::1 + size]
+            del tokens[::1 + size]
+            return ids, size, tokens
+    return None
 
 
 def read_tomtec_zip(path) -> TomtecSequence:
-    """Read a TomTec `*.UCD.data.zip`: the `*_header.txt` and the `*_NN.ucd` frames (sorted by NN)."""
+    """Read a TomTec `*.UCD.data.zip`: the `*_header.txt` and the `*_NN.ucd` frames (sorted by NN). Members are
+    inflated with a ceiling (MEMBER_CAP each, TOTAL_CAP together) and never written to disk."""
     path = Path(path)
-    with zipfile.ZipFile(path) as z:
-        names = z.namelist()
-        headers = [n for n in names if n.lower().endswith("_header.txt")]
+    with open(path, "rb") as f, _open_zip(f, path.name) as z:  # OSError for a path that cannot be opened
+        infos = [i for i in z.infolist() if not i.is_dir()]
+        headers = [i for i in infos if i.filename.lower().endswith("_header.txt")]
         if len(headers) != 1:
             raise MeshFileError(path.name, f"holds {len(headers)} '*_header.txt' files, expected one; "
                                            "pass the zip exactly as TomTec exported it")
-        header, times = _header(z.read(headers[0]).decode("latin-1"), f"{path.name}/{headers[0]}")
-        frames = sorted((int(m[1]), n) for n in names if (m := _FRAME.search(n)))
-        meshes = [_parse(z.read(n).decode("latin-1"), f"{path.name}/{n}", path) for _, n in frames]
+        budget = [TOTAL_CAP]
+        header, times = _header(_member(z, headers[0], path.name, budget).decode("latin-1"),
+                                _source(path.name, headers[0]))
+        frames = _frames(infos, path.name)
+        meshes = [_parse(_member(z, i, path.name, budget), _source(path.name, i), path) for i in frames]
     if not meshes:
         raise MeshFileError(path.name, "holds no '*_NN.ucd' frame files; pass a TomTec UCD export")
     announced = _number(header, "Number of frames", path.name)
@@ -157,25 +334,86 @@ def read_tomtec_zip(path) -> TomtecSequence:
     if len(times) != len(meshes):
         raise MeshFileError(path.name, f"the header lists {len(times)} timestamps for {len(meshes)} frames; "
                                        "re-export the sequence")
-    (first, ids0), frame_names = meshes[0], tuple(n for _, n in frames)
+    (first, ids0), frame_names = meshes[0], tuple(i.filename for i in frames)
     coords = []
-    for (mesh, ids), fname in zip(meshes, frame_names):
+    for (mesh, ids), info in zip(meshes, frames):
+        fname = _source(path.name, info)
         if len(ids) != len(ids0) or set(ids.tolist()) != set(ids0.tolist()):
-            raise MeshFileError(f"{path.name}/{fname}", f"has other node ids than {frame_names[0]}; every frame "
-                                                        "of a sequence must share one topology; re-export it")
+            raise MeshFileError(fname, f"has other node ids than {frame_names[0]}; every frame "
+                                       "of a sequence must share one topology; re-export it")
         order = np.argsort(ids)
         rows = order[np.searchsorted(ids, ids0, sorter=order)]  # frame k's row of each frame-0 vertex
         inverse = np.empty_like(rows)
         inverse[rows] = np.arange(len(rows))
         if not np.array_equal(inverse[mesh.faces], first.faces):
-            raise MeshFileError(f"{path.name}/{fname}", f"has other triangles than {frame_names[0]}; every frame "
-                                                        "of a sequence must share one topology; re-export it")
+            raise MeshFileError(fname, f"has other triangles than {frame_names[0]}; every frame "
+                                       "of a sequence must share one topology; re-export it")
         coords.append(mesh.vertices_mm[rows])
     rr = _number(header, "Average RR Duration", path.name)
-    nearest = (lambda t: None if t is None else int(np.argmin(np.abs(times - t))))
     return TomtecSequence(first.faces, np.stack(coords), times, rr,
-                          nearest(_number(header, "Enddiastole time", path.name)),
-                          nearest(_number(header, "Endsystole time", path.name)), header, frame_names)
+                          _number(header, "Enddiastole time", path.name),
+                          _number(header, "Endsystole time", path.name), header, frame_names)
+
+
+def _source(name: str, info: zipfile.ZipInfo) -> str:
+    """'zip/member' for messages (a very long member name is cut)."""
+    member = info.filename if len(info.filename) <= 100 else info.filename[:100] + "..."
+    return f"{name}/{member}"
+
+
+def _size(n: int) -> str:
+    return f"{n >> 20} MiB" if n >= 1 << 20 else f"{n} bytes"
+
+
+def _why(error: BaseException) -> str:
+    return quoted(str(error) or type(error).__name__)
+
+
+def _open_zip(f, name: str) -> zipfile.ZipFile:
+    try:
+        return zipfile.ZipFile(f)
+    except _ZIP_ERRORS as e:
+        raise MeshFileError(name, f"is not a readable zip file ({_why(e)}): it is truncated or corrupt; pass the "
+                                  "'*.UCD.data.zip' exactly as TomTec exported it") from None
+
+
+def _member(z: zipfile.ZipFile, info: zipfile.ZipInfo, name: str, budget: list[int]) -> bytes:
+    """A member's bytes, inflated as a stream up to a ceiling (the sizes the zip declares are not trusted);
+    budget[0] is what all members may still inflate to together."""
+    source = _source(name, info)
+    if info.flag_bits & 0x1:
+        raise MeshFileError(source, "is encrypted; export the sequence without a password")
+    if info.compress_type not in _METHODS:
+        raise MeshFileError(source, f"uses zip compression method {info.compress_type}, which cannot be read; "
+                                    "re-zip it with the usual (deflate) compression")
+    cap = min(MEMBER_CAP, budget[0])
+    try:
+        with z.open(info) as member:
+            data = member.read(cap + 1)
+    except _ZIP_ERRORS as e:
+        raise MeshFileError(source, f"cannot be read from the zip ({_why(e)}): the zip is truncated or corrupt; "
+                                    "re-export it") from None
+    if len(data) > cap:
+        limit = (f"{_size(MEMBER_CAP)}, far more than any frame" if cap == MEMBER_CAP else
+                 f"what is left of the {_size(TOTAL_CAP)} that all members may inflate to together")
+        raise MeshFileError(source, f"inflates to more than {limit}: the zip is corrupt (or a zip bomb); re-export it")
+    budget[0] -= len(data)
+    return data
+
+
+def _frames(infos, name: str) -> list[zipfile.ZipInfo]:
+    """The '*_NN.ucd' members sorted by NN (compared as numbers of any length); two members with one NN are refused."""
+    numbered = []
+    for info in infos:
+        if m := _FRAME.search(info.filename):
+            digits = m[1].lstrip("0") or "0"
+            numbered.append(((len(digits), digits), info))
+    numbered.sort(key=lambda item: (item[0], item[1].filename))
+    for (a, x), (b, y) in itertools.pairwise(numbered):
+        if a == b:
+            raise MeshFileError(name, f"holds two frames numbered {quoted(a[1])}: {quoted(x.filename)} and "
+                                      f"{quoted(y.filename)}; pass the zip exactly as TomTec exported it")
+    return [info for _, info in numbered]
 
 
 def _header(text: str, name: str) -> tuple[dict[str, str], np.ndarray]:
@@ -190,7 +428,10 @@ def _header(text: str, name: str) -> tuple[dict[str, str], np.ndarray]:
             try:
                 times.append(float(line.split()[0]))
             except ValueError:
-                raise MeshFileError(name, f"line {i}: timestamp {line.strip()!r} is not a number; re-export it")
+                times.append(math.nan)
+            if not math.isfinite(times[-1]):
+                raise MeshFileError(name, f"line {i}: timestamp {quoted(line.strip())} is not a finite number; "
+                                          "re-export it")
         else:
             key, _, value = line.partition("\t") if "\t" in line else line.rstrip().rpartition(" ")
             header[key.strip()] = value.strip()
@@ -201,6 +442,9 @@ def _number(header, key, name) -> float | None:
     """A numeric header property, looked up case-insensitively; None if absent."""
     value = next((v for k, v in header.items() if k.lower() == key.lower()), None)
     try:
-        return None if value in (None, "") else float(value)
+        number = None if value in (None, "") else float(value)
     except ValueError:
-        raise MeshFileError(name, f"header property '{key}' is {value!r}, not a number; re-export it") from None
+        number = math.nan
+    if number is not None and not math.isfinite(number):
+        raise MeshFileError(name, f"header property '{key}' is {quoted(value)}, not a finite number; re-export it")
+    return number

@@ -2,15 +2,30 @@
 and the 5.1 OFFSETS/CONNECTIVITY cell layouts) and ASCII 4.2 writers."""
 from __future__ import annotations
 
+import itertools
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import SurfaceError
-from .mesh_data import (TRUNCATED, MeshData, MeshFileError, checked_cells, fan_triangles, make_mesh, normalized,
-                        output_path, strip_triangles)
+from ..errors import SurfaceError, quoted
+from .mesh_data import (
+    INT64_MAX,
+    TRUNCATED,
+    MeshData,
+    MeshFileError,
+    checked_cells,
+    fan_triangles,
+    first_bad,
+    kind_of,
+    make_mesh,
+    normalized,
+    output_path,
+    parse_count,
+    strip_triangles,
+    to_numbers,
+)
 
 _TYPES = {"unsigned_char": "u1", "char": "i1", "unsigned_short": "u2", "short": "i2", "unsigned_int": "u4",
           "int": "i4", "unsigned_long": "u8", "long": "i8", "float": "f4", "double": "f8",
@@ -18,7 +33,7 @@ _TYPES = {"unsigned_char": "u1", "char": "i1", "unsigned_short": "u2", "short": 
 _POLY_SECTIONS = {"VERTICES": 1, "LINES": 3, "POLYGONS": 7, "TRIANGLE_STRIPS": 6}  # VTK cell type per section
 _FAN_TYPES, _STRIP_TYPE, _TETRA_TYPE = (5, 7, 9), 6, 10  # triangle, polygon, quad; triangle strip; tetra
 _WIDTH = {"VECTORS": 3, "NORMALS": 3, "TENSORS": 9, "TENSORS6": 6}
-_NONSPACE, _NL = re.compile(rb"\S"), b"\n"
+_NONSPACE, _TOKEN, _NL = re.compile(rb"\S"), re.compile(rb"\S+"), b"\n"
 
 
 @dataclass(frozen=True)
@@ -63,8 +78,9 @@ class _Parser:
         self.pos = self.start = 0
         self.binary = False
 
-    def fail(self, message):
-        raise MeshFileError(self.name, f"{self.where(self.start)}: {message}")
+    def fail(self, message, pos=None):
+        """Raise a MeshFileError at the current section's line (or at byte/line of ``pos``)."""
+        raise MeshFileError(self.name, f"{self.where(self.start if pos is None else pos)}: {message}")
 
     def where(self, pos):
         return f"byte {pos}" if self.binary else f"line {self.data.count(_NL, 0, pos) + 1}"
@@ -85,60 +101,114 @@ class _Parser:
         m = _NONSPACE.search(self.data, self.pos)
         return m is not None and self.data[m.start():m.start() + len(word)].upper() == word
 
-    def values(self, n: int, vtk_type: str, what: str) -> np.ndarray:
+    def count(self, token, what, least=0) -> int:
+        """A count read from the current line: no more than the file's size in bytes (``values`` then checks the
+        block exactly, with a message about truncation, before anything is allocated)."""
+        return parse_count(token, what, len(self.data), self.fail, least)
+
+    def values(self, n: int, vtk_type: str, what: str, finite: bool = False) -> np.ndarray:
+        """The next n values of a data type (binary big-endian or ASCII; ASCII as float64 or int64); ``finite``
+        refuses NaN and infinity, naming the line or byte of the first one."""
         code = _TYPES.get(vtk_type.lower())
         if code is None:
-            self.fail(f"{what} has data type '{vtk_type}', which is not supported; save it as float, double or int")
-        if self.binary:
-            size = n * np.dtype(code).itemsize
-            if self.pos + size > len(self.data):
-                self.fail(f"binary {what} block ends at byte {len(self.data)}, {size} bytes expected from byte "
-                          f"{self.pos}: {TRUNCATED}")
-            out = np.frombuffer(self.data, ">" + code, n, self.pos)
-            self.pos += size
-            return out
-        parts = self.data[self.pos:].split(maxsplit=n) if n else []
+            self.fail(f"{what} has data type {quoted(vtk_type)}, which is not supported; save it as float, double "
+                      "or int")
+        start = self.pos
+        out = self.binary_values(n, code, what) if self.binary else self.ascii_values(n, code, what)
+        if finite and out.dtype.kind == "f" and not np.isfinite(out).all():
+            k = int(np.flatnonzero(~np.isfinite(out))[0])
+            at = start + k * out.itemsize if self.binary else _token_start(self.data, start, k)
+            self.fail(f"{what} value {out[k]} is not a finite number; fix or re-export the file", at)
+        return out
+
+    def binary_values(self, n, code, what):
+        size = n * np.dtype(code).itemsize
+        if self.pos + size > len(self.data):
+            self.fail(f"binary {what} block ends at byte {len(self.data)}, {size} bytes expected from byte "
+                      f"{self.pos}: {TRUNCATED}")
+        out = np.frombuffer(self.data, ">" + code, n, self.pos)
+        self.pos += size
+        return out
+
+    def ascii_values(self, n, code, what):
+        dtype = np.float64 if code[0] == "f" else np.int64
+        if n > (len(self.data) - self.pos + 1) // 2:  # each value takes a character and a separator
+            self.fail(f"ASCII {what} block needs {n:,} values but only {len(self.data) - self.pos:,} bytes follow: "
+                      f"{TRUNCATED}")
+        start = self.pos
+        parts = self.tokens(n)
         if len(parts) < n:
             self.fail(f"ASCII {what} block has {len(parts)} of {n} values when the file ends at "
                       f"{self.where(len(self.data.rstrip()))}: {TRUNCATED}")
-        self.pos = len(self.data) - len(parts[n]) if len(parts) > n else len(self.data)
-        try:
-            return np.array(parts[:n]).astype("f8" if code[0] == "f" else "i8")
-        except ValueError:
-            self.fail(f"{what} block holds a value that is not a number; fix or re-export the file")
+        out = to_numbers(parts, dtype)
+        if out is None:
+            k = first_bad(parts, dtype)
+            self.fail(f"{what} value {quoted(parts[k].decode('latin-1'))} is not {kind_of(dtype)}; fix or re-export "
+                      "the file", _token_start(self.data, start, k))
+        return out
 
-    def cells(self, n: int, size: int, what: str):
+    def tokens(self, n: int) -> list[bytes]:
+        """The next n whitespace-separated tokens (fewer at the end of the file). Only a window of about n tokens
+        is split (grown when too short), so a file of many small blocks reads in linear time."""
+        if n == 0:
+            return []
+        size = 32 * n + 64
+        while True:
+            end = min(len(self.data), self.pos + size)
+            parts = self.data[self.pos:end].split(maxsplit=n)
+            if len(parts) > n or end == len(self.data):
+                break
+            size *= 4
+        self.pos = end - len(parts[n]) if len(parts) > n else end
+        return parts[:n]
+
+    def ints(self, n: int, vtk_type: str, what: str) -> np.ndarray:
+        """n values of an integer data type as int64 (unsigned 64-bit values beyond int64 become its maximum)."""
+        if _TYPES.get(vtk_type.lower(), "i")[0] == "f":
+            self.fail(f"{what} has data type {quoted(vtk_type)}; cells need an integer type; re-export the file")
+        values = self.values(n, vtk_type, what)
+        if values.dtype.kind == "u" and values.itemsize == 8:
+            values = np.minimum(values, INT64_MAX)
+        return values.astype(np.int64)
+
+    def cells(self, t, what: str):
         """(offsets, connectivity) of a cell section in the 5.1 layout (n offsets) or 4.x layout (n cells)."""
+        n, size = self.count(t[1], f"{what} count"), self.count(t[2], f"{what} size")
         if self.next_is(b"OFFSETS"):
-            t = self.line()
-            offsets = self.values(n, t[1], f"{what} OFFSETS").astype(np.int64)
-            t = self.line()
-            if t is None or t[0].upper() != "CONNECTIVITY":
+            a = self.line()
+            offsets = self.ints(n, a[1], f"{what} OFFSETS")
+            a = self.line()
+            if a is None or a[0].upper() != "CONNECTIVITY":
                 self.fail(f"{what} OFFSETS are not followed by CONNECTIVITY; the file is corrupt; re-export it")
-            conn = self.values(size, t[1], f"{what} CONNECTIVITY").astype(np.int64)
+            conn = self.ints(size, a[1], f"{what} CONNECTIVITY")
             offsets = offsets if n else np.zeros(1, np.int64)
             if offsets[0] != 0 or offsets[-1] != size or (np.diff(offsets) < 0).any():
                 self.fail(f"{what} OFFSETS do not run from 0 to {size}; the file is corrupt; re-export it")
             return offsets, conn
-        flat = self.values(size, "int", what).astype(np.int64)
-        return self.unprefix(flat, n, what)
+        return self.unprefix(self.ints(size, "int", what), n, what)
 
     def unprefix(self, flat, n, what):
         """Offsets and connectivity from count-prefixed cells (k, i1..ik, k, ...)."""
         k = int(flat[0]) if len(flat) else 0
-        if n and len(flat) == n * (k + 1) and (flat[::k + 1] == k).all():
+        if n and k >= 0 and len(flat) == n * (k + 1) and (flat[::k + 1] == k).all():
             return np.arange(n + 1, dtype=np.int64) * k, flat.reshape(n, k + 1)[:, 1:].ravel()
         bad = f"{what} cell sizes do not add up to the announced {len(flat)} values; the file is corrupt; re-export it"
-        starts, p = np.empty(n, np.int64), 0
+        if n > len(flat):  # every cell has its size value
+            self.fail(bad)
+        starts, p = [], 0
         for i in range(n):
             if p >= len(flat):
                 self.fail(bad)
-            starts[i], p = p, p + int(flat[p]) + 1
+            size = int(flat[p])
+            if size < 0:
+                self.fail(f"{what} cell {i + 1} has {size} points; the file is corrupt; re-export it")
+            starts.append(p)
+            p += size + 1
         if p != len(flat):
             self.fail(bad)
         keep = np.ones(len(flat), bool)
         keep[starts] = False
-        return np.concatenate([[0], np.cumsum(flat[starts])]), flat[keep]
+        return np.concatenate([[0], np.cumsum(flat[starts])]).astype(np.int64), flat[keep]
 
     def skip_metadata(self):
         """Skip a METADATA block: text lines up to the first blank line."""
@@ -149,32 +219,38 @@ class _Parser:
             if not line.strip():
                 return
 
+    def components(self, token, what) -> int:
+        return self.count(token, f"{what} component count", least=1)
+
     def attribute(self, key, t, target, count):
         name, dtype = _decode(t[1]), t[2] if len(t) > 2 else "float"
         ncomp = _WIDTH.get(key, 1)
         if key == "SCALARS":
-            ncomp = int(t[3]) if len(t) > 3 else 1
+            ncomp = self.components(t[3], key) if len(t) > 3 else 1
             if self.next_is(b"LOOKUP_TABLE"):
                 self.line()
-        elif key in ("COLOR_SCALARS", "LOOKUP_TABLE"):
-            dtype = "unsigned_char" if self.binary else "float"
-            ncomp, count = (int(t[2]), count) if key == "COLOR_SCALARS" else (4, int(t[2]))
-            target = target if key == "COLOR_SCALARS" else None
+        elif key == "COLOR_SCALARS":
+            dtype, ncomp = "unsigned_char" if self.binary else "float", self.components(t[2], key)
+        elif key == "LOOKUP_TABLE":
+            dtype, ncomp, target = "unsigned_char" if self.binary else "float", 4, None
+            count = self.count(t[2], "LOOKUP_TABLE size")
         elif key == "TEXTURE_COORDINATES":
-            ncomp, dtype = int(t[2]), t[3]
-        values = self.values(count * ncomp, dtype, f"{key} {name}")
+            ncomp, dtype = self.components(t[2], key), t[3]
+        values = self.values(count * ncomp, dtype, f"{key} {quoted(name)}")
         if target is not None:
             target[name] = normalized(values.reshape(count, ncomp) if ncomp > 1 else values)
 
     def field(self, t, target):
-        for _ in range(int(t[2])):
+        for _ in range(self.count(t[2], "FIELD array count")):
             a = self.line()
             if a is None:
-                self.fail(f"FIELD {t[1]} announces {t[2]} arrays but the file ends first: {TRUNCATED}")
+                self.fail(f"FIELD {quoted(t[1])} announces {t[2]} arrays but the file ends first: {TRUNCATED}")
             if a[0].upper() == "NULL_ARRAY":
                 continue
-            ncomp, ntuples = int(a[1]), int(a[2])
-            values = self.values(ncomp * ntuples, a[3], f"FIELD array {a[0]}")
+            what = f"FIELD array {quoted(_decode(a[0]))}"
+            ncomp = self.components(a[1], what)
+            ntuples = self.count(a[2], f"{what} tuple count")
+            values = self.values(ncomp * ntuples, a[3], what)
             if self.next_is(b"METADATA"):
                 self.line()
                 self.skip_metadata()
@@ -188,52 +264,62 @@ class _Parser:
                                            "save it as legacy VTK")
         mode = lines[2].strip().upper()
         if mode not in (b"ASCII", b"BINARY"):
-            raise MeshFileError(self.name, f"line 3 is {mode.decode('latin-1')!r}, expected ASCII or BINARY; "
+            raise MeshFileError(self.name, f"line 3 is {quoted(mode.decode('latin-1'))}, expected ASCII or BINARY; "
                                            "the file is corrupt; re-export it")
         self.binary = mode == b"BINARY"
         self.pos = sum(len(x) + 1 for x in lines[:3])
 
+    def section(self, key, t, state):
+        """Read one section (its keyword line t already read) into the parse state."""
+        if key == "DATASET":
+            if t[1].upper() not in ("POLYDATA", "UNSTRUCTURED_GRID"):
+                self.fail(f"DATASET {quoted(t[1])} is not a surface; save it as POLYDATA or UNSTRUCTURED_GRID")
+        elif key == "POINTS":
+            n = self.count(t[1], "POINTS count")
+            state["points"] = self.values(3 * n, t[2], "POINTS", finite=True).astype(np.float64).reshape(-1, 3)
+        elif key in _POLY_SECTIONS:
+            off, conn = self.cells(t, key)
+            state["sections"].append((off, conn, np.full(len(off) - 1, _POLY_SECTIONS[key])))
+        elif key == "CELLS":
+            state["grid"] = self.cells(t, key)
+        elif key == "CELL_TYPES":
+            state["grid_types"] = self.ints(self.count(t[1], "CELL_TYPES count"), "int", key)
+        elif key in state["data"]:  # POINT_DATA, CELL_DATA
+            state["target"], state["count"] = state["data"][key], self.count(t[1], f"{key} count")
+        elif key == "METADATA":
+            self.skip_metadata()
+        elif key == "FIELD":
+            self.field(t, state["target"])
+        elif key in ("SCALARS", "COLOR_SCALARS", "LOOKUP_TABLE", "TEXTURE_COORDINATES") or key in _WIDTH:
+            self.attribute(key, t, state["target"], state["count"])
+        else:
+            self.fail(f"unknown section {quoted(t[0])}; the file is corrupt or not legacy VTK; re-export it")
+
     def parse(self) -> VtkCells:
         self.header()
-        points, sections, grid, grid_types = None, [], None, None
-        data, target, count = {"POINT_DATA": {}, "CELL_DATA": {}}, None, 0
+        state = {"points": None, "sections": [], "grid": None, "grid_types": None,
+                 "data": {"POINT_DATA": {}, "CELL_DATA": {}}, "target": None, "count": 0}
         while (t := self.line()) is not None:
-            key = t[0].upper()
             try:
-                if key == "DATASET":
-                    if t[1].upper() not in ("POLYDATA", "UNSTRUCTURED_GRID"):
-                        self.fail(f"DATASET {t[1]} is not a surface; save it as POLYDATA or UNSTRUCTURED_GRID")
-                elif key == "POINTS":
-                    points = self.values(3 * int(t[1]), t[2], "POINTS").astype(np.float64).reshape(-1, 3)
-                elif key in _POLY_SECTIONS:
-                    off, conn = self.cells(int(t[1]), int(t[2]), key)
-                    sections.append((off, conn, np.full(len(off) - 1, _POLY_SECTIONS[key])))
-                elif key == "CELLS":
-                    grid = self.cells(int(t[1]), int(t[2]), key)
-                elif key == "CELL_TYPES":
-                    grid_types = self.values(int(t[1]), "int", key).astype(np.int64)
-                elif key in data:
-                    target, count = data[key], int(t[1])
-                elif key == "METADATA":
-                    self.skip_metadata()
-                elif key == "FIELD":
-                    self.field(t, target)
-                elif key in ("SCALARS", "COLOR_SCALARS", "LOOKUP_TABLE", "TEXTURE_COORDINATES") or key in _WIDTH:
-                    self.attribute(key, t, target, count)
-                else:
-                    self.fail(f"unknown section {t[0][:30]!r}; the file is corrupt or not legacy VTK; re-export it")
-            except (IndexError, ValueError) as e:
+                self.section(t[0].upper(), t, state)
+            except (IndexError, ValueError) as e:  # a keyword line with too few or malformed fields
                 if isinstance(e, MeshFileError):
                     raise
-                self.fail(f"malformed line {' '.join(t)[:80]!r}; the file is corrupt; re-export it")
+                self.fail(f"malformed line {quoted(' '.join(t))}; the file is corrupt; re-export it")
+        points, sections, grid = state["points"], state["sections"], state["grid"]
         if points is None:
             raise MeshFileError(self.name, "has no POINTS section; the file is truncated or empty; re-export it")
         if grid is not None:
-            if grid_types is None or len(grid_types) != len(grid[0]) - 1:
+            if state["grid_types"] is None or len(state["grid_types"]) != len(grid[0]) - 1:
                 raise MeshFileError(self.name, "CELL_TYPES is missing or does not match CELLS; re-export the file")
-            sections.append((*grid, grid_types))
+            sections.append((*grid, state["grid_types"]))
         offsets, conn, types = _concat(sections)
-        return VtkCells(points, offsets, conn, types, data["POINT_DATA"], data["CELL_DATA"])
+        return VtkCells(points, offsets, conn, types, state["data"]["POINT_DATA"], state["data"]["CELL_DATA"])
+
+
+def _token_start(data: bytes, pos: int, k: int) -> int:
+    """The byte offset of the k-th (0-based) whitespace-separated token from pos (only to name a bad value)."""
+    return next(itertools.islice(_TOKEN.finditer(data, pos), k, None)).start()
 
 
 def _concat(sections):

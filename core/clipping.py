@@ -17,7 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .topology import edge_keys
 from .volume import MM3_PER_ML, tetra_volumes_mm3
+
+_KEY_BASE = 2**31  # edge keys stay valid while cut points are added (fewer than 2**31 points)
 
 REGIONS = ("inlet", "outflow", "apical")
 REGION_LABELS = {"inlet": "Inlet", "outflow": "RVOT", "apical": "Apical"}
@@ -124,8 +127,8 @@ class _Cutter:
         """Index of the zero of ``level`` on each edge (neg, pos): one point per edge, made once."""
         result = pos.copy()  # where level[pos] == 0 the zero is the positive end itself
         todo = np.flatnonzero(level[pos] != 0)
-        lo, hi = np.minimum(neg[todo], pos[todo]), np.maximum(neg[todo], pos[todo])
-        keys, first, inverse = np.unique(lo * 2**31 + hi, return_index=True, return_inverse=True)
+        keys, first, inverse = np.unique(edge_keys(neg[todo], pos[todo], _KEY_BASE), return_index=True,
+                                         return_inverse=True)
         cache = self._edge_cache.setdefault(tuple(sorted(pair)), {})
         known = np.array([cache.get(k, -1) for k in keys.tolist()], dtype=np.int64)
         new = np.flatnonzero(known < 0)

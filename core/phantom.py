@@ -23,6 +23,19 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull
 
 from .landmarks import Landmarks
+from .surface_meshing import (
+    Subdivision,
+    centroid_targets,
+    compact_faces,
+    delaunay_flips,
+    drop_valence3,
+    planar_disc,
+    polygon_area_centroid,
+    subdivide_midpoint,
+)
+from .topology import HalfEdges, edge_keys
+
+__all__ = ["PhantomShape", "Phantom", "make_phantom", "subdivide_phantom", "subdivide_midpoint", "Subdivision"]
 
 
 @dataclass(frozen=True)
@@ -68,35 +81,6 @@ class Phantom:
     pulmonary_ring: np.ndarray
 
 
-@dataclass(frozen=True)
-class Subdivision:
-    """Result of a midpoint subdivision: old vertices keep their indices, edge midpoints are appended."""
-
-    vertices_mm: np.ndarray
-    faces: np.ndarray
-    valve_faces: np.ndarray | None  # face k of the input is split into faces k, k+m, k+2m, k+3m
-    parents: np.ndarray  # (k, 2) the two old vertices of each appended midpoint, sorted by edge
-
-    def carry(self, values: np.ndarray) -> np.ndarray:
-        """Extend a per-vertex array (old vertices first) to the new vertices by averaging the parents."""
-        values = np.asarray(values)
-        return np.concatenate([values, values[self.parents].mean(axis=1)])
-
-    def __iter__(self):
-        """Unpacks as (vertices_mm, faces, valve_faces, parents)."""
-        return iter((self.vertices_mm, self.faces, self.valve_faces, self.parents))
-
-    def __getitem__(self, index):
-        return tuple(self)[index]
-
-    def midpoint(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """New vertex index of the midpoint of each old edge (a, b)."""
-        n_old = len(self.vertices_mm) - len(self.parents)
-        keys = self.parents[:, 0] * n_old + self.parents[:, 1]
-        a, b = np.asarray(a), np.asarray(b)
-        return n_old + np.searchsorted(keys, np.minimum(a, b) * n_old + np.maximum(a, b))
-
-
 # ---------------------------------------------------------------------------------------------- helpers
 
 
@@ -123,16 +107,6 @@ def _fibonacci_sphere(n: int) -> np.ndarray:
     r = np.sqrt(1.0 - z * z)
     phi = np.pi * (3.0 - np.sqrt(5.0)) * i
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
-def _polygon_area_centroid(points: np.ndarray) -> tuple[float, np.ndarray]:
-    """Area (mm^2) and area centroid of a closed, nearly planar polygon."""
-    centre = points.mean(axis=0)
-    a, b = points - centre, np.roll(points, -1, axis=0) - centre
-    cross = np.cross(a, b)
-    weight = np.linalg.norm(cross, axis=1)
-    area = 0.5 * np.linalg.norm(cross.sum(axis=0))
-    return float(area), centre + ((a + b) / 3.0 * weight[:, None]).sum(axis=0) / weight.sum()
 
 
 # ------------------------------------------------------------------------------------------ the shape
@@ -254,7 +228,7 @@ def _orifice(body: _Body, normal, diameter_mm: float, n_beta: int = 512) -> _Ori
         depth = 0.5 * (lo + hi)
         radii = _section_radii(body, centre, normal, height.max() - depth, coarse, refine=0)
         ok = not np.isnan(radii).any()
-        area = _polygon_area_centroid(body(_polar(centre, radii, coarse)))[0] if ok else np.inf
+        area = polygon_area_centroid(body(_polar(centre, radii, coarse)))[0] if ok else np.inf
         lo, hi = (depth, hi) if 2.0 * np.sqrt(area / np.pi) < diameter_mm else (lo, depth)
     level = height.max() - 0.5 * (lo + hi)
     beta = np.linspace(0.0, 2 * np.pi, n_beta, endpoint=False)
@@ -278,90 +252,10 @@ def _perimeter_mm(points: np.ndarray) -> float:
 # ------------------------------------------------------------------------------------------ meshing
 
 
-def _zip_rings(outer: np.ndarray, t_outer: np.ndarray, inner: np.ndarray, t_inner: np.ndarray) -> np.ndarray:
-    """Triangles joining two closed vertex rings ordered alike, ``t`` their increasing positions in [0, 1)."""
-    n1, n2 = len(outer), len(inner)
-    is_inner = np.concatenate([np.zeros(n1, bool), np.ones(n2, bool)])
-    w = is_inner[np.lexsort((is_inner, np.concatenate([t_outer, t_inner])))]
-    c1 = np.cumsum(~w) - ~w  # outer events before this one
-    c2 = np.cumsum(w) - w
-    i_cur, i_new = outer[(c1 - 1) % n1], outer[c1 % n1]
-    j_cur, j_new = inner[(c2 - 1) % n2], inner[c2 % n2]
-    return np.where(w[:, None], np.column_stack([i_cur, j_new, j_cur]), np.column_stack([i_cur, i_new, j_cur]))
-
-
-def _half_edges(faces: np.ndarray, n: int):
-    """Per half-edge (face-major): origin, destination, opposite vertex, undirected edge key."""
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    c = np.roll(faces, -2, axis=1).ravel()
-    return a, b, c, np.minimum(a, b) * n + np.maximum(a, b)
-
-
-def _angle(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Angle (rad) at p of the triangles (p, q, r)."""
-    u, v = q - p, r - p
-    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
-
-
-def _flip_pass(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray) -> int:
-    """One round of independent Delaunay edge flips (in place); returns how many were made.
-
-    Never flips boundary edges, never joins two ``ring_vertex`` vertices, never folds a triangle pair.
-    """
-    n = len(x)
-    a, b, c, key = _half_edges(faces, n)
-    order = np.argsort(key, kind="stable")
-    same = key[order][1:] == key[order][:-1]
-    h1, h2 = order[:-1][same], order[1:][same]
-    ea, eb, ec, ed = a[h1], b[h1], c[h1], c[h2]
-    score = _angle(x[ec], x[ea], x[eb]) + _angle(x[ed], x[ea], x[eb]) - np.pi
-    new_key = np.minimum(ec, ed) * n + np.maximum(ec, ed)
-    n_old = np.cross(x[eb] - x[ea], x[ec] - x[ea]) + np.cross(x[ea] - x[eb], x[ed] - x[eb])
-    n1 = np.cross(x[ed] - x[ea], x[ec] - x[ea])
-    n2 = np.cross(x[ec] - x[eb], x[ed] - x[eb])
-    ok = (
-        (score > 1e-9)
-        & (ec != ed)
-        & ~(ring_vertex[ec] & ring_vertex[ed])
-        & ~np.isin(new_key, key)
-        & (np.einsum("ij,ij->i", n1, n_old) > 0)
-        & (np.einsum("ij,ij->i", n2, n_old) > 0)
-    )
-    f1, f2 = h1 // 3, h2 // 3
-    best = np.full(len(faces), -np.inf)
-    np.maximum.at(best, f1[ok], score[ok])
-    np.maximum.at(best, f2[ok], score[ok])
-    chosen = np.flatnonzero(ok & (score == best[f1]) & (score == best[f2]))
-    used = np.bincount(np.concatenate([f1[chosen], f2[chosen]]), minlength=len(faces))
-    chosen = chosen[(used[f1[chosen]] == 1) & (used[f2[chosen]] == 1)]
-    chosen = chosen[np.unique(new_key[chosen], return_index=True)[1]]
-    faces[f1[chosen]] = np.column_stack([ea[chosen], ed[chosen], ec[chosen]])
-    faces[f2[chosen]] = np.column_stack([eb[chosen], ec[chosen], ed[chosen]])
-    return len(chosen)
-
-
-def _delaunay_flips(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray, max_passes: int = 50) -> None:
-    for _ in range(max_passes):
-        if _flip_pass(x, faces, ring_vertex) == 0:
-            return
-
-
-def _centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted mean of the incident face centroids, per vertex (mm)."""
-    tri = x[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    idx = faces.ravel()
-    weighted = np.repeat(area[:, None] * tri.mean(axis=1), 3, axis=0)
-    den = np.bincount(idx, weights=np.repeat(area, 3), minlength=len(x))
-    num = np.column_stack([np.bincount(idx, weights=weighted[:, k], minlength=len(x)) for k in range(3)])
-    return num / np.maximum(den, 1e-300)[:, None]
-
-
 def _smooth_wall(body: _Body, u: np.ndarray, faces: np.ndarray, movable: np.ndarray, step: float) -> np.ndarray:
     """Move parameter points so that their images go towards their centroid targets (pulled back)."""
     x = body(u)
-    dx = (_centroid_targets(x, faces) - x)[movable]
+    dx = (centroid_targets(x, faces) - x)[movable]
     um = u[movable]
     e1, e2 = _orthonormal_basis(um)
     jac = body.jacobian(um, e1, e2)
@@ -372,82 +266,17 @@ def _smooth_wall(body: _Body, u: np.ndarray, faces: np.ndarray, movable: np.ndar
     return out
 
 
-def _drop_valence3(faces: np.ndarray, movable: np.ndarray, ring: np.ndarray | None = None):
-    """Remove movable vertices of valence 3 (no flip can improve them): their three faces become one.
-
-    Not when all three neighbours are ``ring`` vertices (the new face would lie across an orifice).
-    Returns the new faces (old numbering) and a mask of the vertices kept.
-    """
-    n = len(movable)
-    drop = (np.bincount(faces.ravel(), minlength=n) == 3) & movable
-    hits = drop[faces].sum(axis=1)
-    drop[faces[hits > 1].ravel()] = False  # neighbouring candidates wait for the next round
-    if ring is not None:
-        one = faces[drop[faces].sum(axis=1) == 1]
-        on_ring = np.bincount(one[drop[one]], weights=ring[one].sum(axis=1), minlength=n)
-        drop &= on_ring < 6  # each neighbour is counted in two of the three faces
-    hits = drop[faces].sum(axis=1)
-    own = np.flatnonzero(hits == 1)
-    rolled = faces[own]
-    shift = np.argmax(drop[rolled], axis=1)  # rotate so that the dropped vertex comes first
-    rolled = np.take_along_axis(rolled, (shift[:, None] + np.arange(3)) % 3, axis=1)
-    order = np.argsort(rolled[:, 0], kind="stable")
-    trio = rolled[order].reshape(-1, 3, 3)  # the three faces of each dropped vertex
-    x0, y0 = trio[:, 0, 1], trio[:, 0, 2]
-    others = trio[:, 1:, 1:].reshape(-1, 4)
-    z = np.where((others != x0[:, None]) & (others != y0[:, None]), others, -1).max(axis=1)
-    kept_faces = np.delete(faces, own, axis=0)
-    return np.vstack([kept_faces, np.column_stack([x0, y0, z])]), ~drop
-
-
-def _compact(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Renumber faces after dropping the vertices not in ``keep``."""
-    return (np.cumsum(keep) - 1)[faces]
-
-
-def _cap(ring_xyz: np.ndarray, spacing_mm: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Planar disc closing a planar annulus (local indices, ring first): interior vertices (mm), faces."""
-    n = len(ring_xyz)
-    area, centre = _polygon_area_centroid(ring_xyz)
-    n_rings = max(1, int(round(np.sqrt(area / np.pi) / (0.87 * spacing_mm))))
-    closed = np.vstack([ring_xyz, ring_xyz[:1]])
-    arc = np.linspace(0.0, 1.0, n + 1)
-    verts, faces = [ring_xyz], []
-    outer, t_outer, nxt = np.arange(n), arc[:-1], n
-    for j in range(1, n_rings):
-        s = 1.0 - j / n_rings
-        m = max(6, int(round(n * s)))
-        t_inner = (np.arange(m) + 0.5 * (j % 2)) / m
-        on_ring = np.column_stack([np.interp(t_inner, arc, closed[:, k]) for k in range(3)])
-        verts.append(centre + s * (on_ring - centre))
-        inner = np.arange(nxt, nxt + m)
-        faces.append(_zip_rings(outer, t_outer, inner, t_inner))
-        outer, t_outer, nxt = inner, t_inner, nxt + m
-    verts.append(centre[None])
-    faces.append(np.column_stack([outer, np.roll(outer, -1), np.full(len(outer), nxt)]))
-    x, faces = np.vstack(verts), np.vstack(faces)
-    ring_vertex = np.arange(len(x)) < n
-    for _ in range(iterations):
-        faces, keep = _drop_valence3(faces, np.arange(len(x)) >= n)
-        x, faces = x[keep], _compact(faces, keep)
-        ring_vertex = np.arange(len(x)) < n
-        _delaunay_flips(x, faces, ring_vertex)
-        x[~ring_vertex] += 0.8 * (_centroid_targets(x, faces) - x)[~ring_vertex]
-    _delaunay_flips(x, faces, ring_vertex)
-    return x[n:], faces
-
-
 def _wall_faces(faces: np.ndarray, n: int, rings: list[np.ndarray], seed_vertex: int) -> np.ndarray:
     """The faces on the seed's side of the annulus loops (face adjacency never crosses an annulus edge)."""
-    a, b, _, key = _half_edges(faces, n)
-    cut = np.concatenate([np.minimum(r, np.roll(r, -1)) * n + np.maximum(r, np.roll(r, -1)) for r in rings])
+    key = HalfEdges(faces, n).keys
+    cut = np.concatenate([edge_keys(r, np.roll(r, -1), n) for r in rings])
     order = np.argsort(key, kind="stable")
     same = (key[order][1:] == key[order][:-1]) & ~np.isin(key[order][1:], cut)
     f1, f2 = order[:-1][same] // 3, order[1:][same] // 3
     graph = coo_matrix((np.ones(len(f1)), (f1, f2)), shape=(len(faces), len(faces)))
     _, label = connected_components(graph, directed=False)
     wall = label == label[np.flatnonzero((faces == seed_vertex).any(axis=1))[0]]
-    boundary = np.unique(_half_edges(faces[wall], n)[3], return_counts=True)
+    boundary = np.unique(HalfEdges(faces[wall], n).keys, return_counts=True)
     if len(faces) - wall.sum() != sum(len(r) - 2 for r in rings) or not np.array_equal(
         np.sort(boundary[0][boundary[1] == 1]), np.sort(cut)
     ):
@@ -550,23 +379,23 @@ def make_phantom(
     faces = _wall_faces(faces, len(u), [tri_ring, pul_ring], apex)
     margins = [_margin(r) for r in rings_u]
     for _ in range(relax_iterations):
-        faces, keep = _drop_valence3(faces, np.arange(len(u)) > apex, ring_vertex)
-        u, faces = u[keep], _compact(faces, keep)
+        faces, keep = drop_valence3(faces, np.arange(len(u)) > apex, ring_vertex)
+        u, faces = u[keep], compact_faces(faces, keep)
         ring_vertex, movable = np.arange(len(u)) < apex, np.arange(len(u)) > apex
-        _delaunay_flips(body(u), faces, ring_vertex)
+        delaunay_flips(body(u), faces, ring_vertex)
         moved = _smooth_wall(body, u, faces, movable, 0.8)
         bad = np.any([o.inside(moved, 0.5 * m) for o, m in zip(orifices, margins)], axis=0)
         u = np.where(bad[:, None], u, moved)
     x = body(u)
     for ring, orifice in zip((tri_ring, pul_ring), orifices):  # remove the root-finding residue (~1e-9 mm)
         x[ring] -= (x[ring] @ orifice.normal - orifice.level)[:, None] * orifice.normal
-    _delaunay_flips(x, faces, ring_vertex)
+    delaunay_flips(x, faces, ring_vertex)
 
     # valve caps: planar discs facing outward (+normal)
     all_x, all_faces, cap_vertices = [x], [faces], []
     nxt = len(x)
     for ring, orifice in zip((tri_ring, pul_ring), orifices):
-        inner, local = _cap(x[ring], spacing)
+        inner, local = planar_disc(x[ring], spacing)
         cap = np.concatenate([ring, np.arange(nxt, nxt + len(inner))])[local]
         xyz = np.vstack([x[ring], inner])[local]
         if np.cross(xyz[:, 1] - xyz[:, 0], xyz[:, 2] - xyz[:, 0]).sum(axis=0) @ orifice.normal < 0:
@@ -594,36 +423,6 @@ def make_phantom(
         landmarks=landmarks,
         tricuspid_ring=tri_ring.astype(np.int64),
         pulmonary_ring=pul_ring.astype(np.int64),
-    )
-
-
-def subdivide_midpoint(
-    vertices_mm: np.ndarray, faces: np.ndarray, valve_faces: np.ndarray | None = None
-) -> Subdivision:
-    """Split every triangle into 4 at shared, flat edge midpoints (the geometry is unchanged)."""
-    v = np.asarray(vertices_mm, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    n = len(v)
-    a, b, _, key = _half_edges(f, n)
-    unique_keys, edge_of = np.unique(key, return_inverse=True)
-    parents = np.column_stack([unique_keys // n, unique_keys % n])
-    mid = (n + edge_of).reshape(-1, 3)  # midpoint of edge (k, k+1) of each face
-    v0, v1, v2 = f.T
-    m01, m12, m20 = mid.T
-    new_faces = np.concatenate(
-        [
-            np.column_stack([v0, m01, m20]),
-            np.column_stack([v1, m12, m01]),
-            np.column_stack([v2, m20, m12]),
-            np.column_stack([m01, m12, m20]),
-        ]
-    )
-    new_valve = None if valve_faces is None else np.tile(np.asarray(valve_faces, bool), 4)
-    return Subdivision(
-        vertices_mm=np.concatenate([v, v[parents].mean(axis=1)]),
-        faces=new_faces,
-        valve_faces=new_valve,
-        parents=parents,
     )
 
 

@@ -1,11 +1,22 @@
-"""Small helpers on index arrays shared by the mesh steps."""
+"""Mesh combinatorics shared by the steps: edge keys, half-edges, boundary loops, renumbering.
+
+Index arrays only (no coordinates): every module that needs an edge key, the edges of a triangle list,
+its boundary loops or a compact renumbering of the vertices its cells use takes it from here.
+"""
 from __future__ import annotations
 
 import numpy as np
 
+from .errors import SurfaceError
+
+__all__ = ["row_keys", "edge_keys", "HalfEdges", "boundary_loops", "compact"]
+
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
-    """One int64 per row of a non-negative int array, equal for equal rows (1-D unique is much faster)."""
+    """One int64 per row of a non-negative int array (k, w), equal for equal rows (1-D unique is faster).
+
+    Rows are read as numbers in base ``max + 1``; when that overflows int64 the rows are ranked instead.
+    """
     if rows.size == 0:
         return np.zeros(rows.shape[0], dtype=np.int64)
     base = int(rows.max()) + 1
@@ -15,3 +26,78 @@ def row_keys(rows: np.ndarray) -> np.ndarray:
     for column in rows.T:
         keys = keys * base + column
     return keys
+
+
+def edge_keys(a: np.ndarray, b: np.ndarray, base: int) -> np.ndarray:
+    """One int64 per undirected edge (a, b) of vertex indices < ``base``: min(a, b) * base + max(a, b).
+
+    A fixed ``base`` (such as 2**31) keeps keys valid while vertices are added.
+    """
+    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+    return np.minimum(a, b) * base + np.maximum(a, b)
+
+
+class HalfEdges:
+    """The half-edges of a triangle list (m, 3): half-edge h = 3 * face + corner runs corner -> corner + 1.
+
+    Attributes (arrays of length 3m unless said): ``tails``, ``heads``, ``opposite`` (the face's third
+    vertex), ``keys`` (undirected edge key, :func:`edge_keys` in base n), ``edge`` (index of the
+    undirected edge); per undirected edge (E,): ``pairs`` (E, 2) sorted vertex pairs and ``counts`` (how
+    many faces use it); ``half_count`` = counts[edge].
+    """
+
+    def __init__(self, faces: np.ndarray, n_vertices: int | None = None):
+        faces = np.asarray(faces, dtype=np.int64)
+        n = int(faces.max(initial=-1)) + 1 if n_vertices is None else int(n_vertices)
+        self.tails = faces.ravel()
+        self.heads = np.roll(faces, -1, axis=1).ravel()
+        self.opposite = np.roll(faces, -2, axis=1).ravel()
+        self.keys = edge_keys(self.tails, self.heads, max(n, 1))
+        unique, first, self.edge, self.counts = np.unique(
+            self.keys, return_index=True, return_inverse=True, return_counts=True)
+        self.edge = self.edge.ravel()
+        self.pairs = np.column_stack([np.minimum(self.tails, self.heads), np.maximum(self.tails, self.heads)])[first]
+        self.half_count = self.counts[self.edge]
+
+    def interior_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two half-edges (h1, h2) of every edge shared by exactly two faces, in edge order."""
+        halves = np.flatnonzero(self.half_count == 2)
+        halves = halves[np.argsort(self.edge[halves], kind="stable")]
+        return halves[0::2], halves[1::2]
+
+    def boundary(self) -> np.ndarray:
+        """Half-edges whose edge belongs to one face only."""
+        return np.flatnonzero(self.half_count == 1)
+
+
+def boundary_loops(tails: np.ndarray, heads: np.ndarray, n_vertices: int) -> list[np.ndarray]:
+    """Boundary half-edges (tail -> head) chained into closed loops, vertex lists in traversal order.
+
+    Each boundary vertex must start exactly one boundary half-edge (the caller checks for vertices where
+    two holes touch); SurfaceError if the half-edges do not close into loops.
+    """
+    following = np.full(n_vertices, -1, dtype=np.int64)
+    following[tails] = heads
+    seen = np.zeros(n_vertices, dtype=bool)
+    loops = []
+    for start in tails:
+        if seen[start]:
+            continue
+        loop = [start]
+        seen[start] = True
+        nxt = following[start]
+        while nxt != start:
+            if nxt < 0 or seen[nxt]:
+                raise SurfaceError("boundary edges do not form closed loops: check the mesh for non-manifold places")
+            loop.append(nxt)
+            seen[nxt] = True
+            nxt = following[nxt]
+        loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def compact(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that cells (k, w) use and the cells renumbered onto them: (used (u,), cells (k, w))."""
+    cells = np.asarray(cells)
+    used, inverse = np.unique(cells, return_inverse=True)
+    return used, inverse.reshape(cells.shape)

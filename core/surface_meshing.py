@@ -1,0 +1,221 @@
+"""Building and improving triangle meshes: Delaunay edge flips, valence-3 vertex removal, centroid
+smoothing targets, planar discs closing a ring, rings zipped together, midpoint subdivision.
+
+General tools on (vertices_mm (n, 3), faces (m, 3)) arrays, used by the phantom generator and the tests;
+nothing here knows about ventricles.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .topology import HalfEdges, edge_keys
+
+__all__ = ["Subdivision", "subdivide_midpoint", "delaunay_flips", "centroid_targets", "drop_valence3",
+           "compact_faces", "planar_disc", "zip_rings", "polygon_area_centroid"]
+
+
+@dataclass(frozen=True)
+class Subdivision:
+    """Result of a midpoint subdivision: old vertices keep their indices, edge midpoints are appended."""
+
+    vertices_mm: np.ndarray
+    faces: np.ndarray
+    valve_faces: np.ndarray | None  # face k of the input is split into faces k, k+m, k+2m, k+3m
+    parents: np.ndarray  # (k, 2) the two old vertices of each appended midpoint, sorted by edge
+
+    def carry(self, values: np.ndarray) -> np.ndarray:
+        """Extend a per-vertex array (old vertices first) to the new vertices by averaging the parents."""
+        values = np.asarray(values)
+        return np.concatenate([values, values[self.parents].mean(axis=1)])
+
+    def __iter__(self):
+        """Unpacks as (vertices_mm, faces, valve_faces, parents)."""
+        return iter((self.vertices_mm, self.faces, self.valve_faces, self.parents))
+
+    def __getitem__(self, index):
+        return tuple(self)[index]
+
+    def midpoint(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """New vertex index of the midpoint of each old edge (a, b)."""
+        n_old = len(self.vertices_mm) - len(self.parents)
+        keys = edge_keys(self.parents[:, 0], self.parents[:, 1], n_old)
+        return n_old + np.searchsorted(keys, edge_keys(a, b, n_old))
+
+
+def polygon_area_centroid(points: np.ndarray) -> tuple[float, np.ndarray]:
+    """Area (mm^2) and area centroid of a closed, nearly planar polygon."""
+    centre = points.mean(axis=0)
+    a, b = points - centre, np.roll(points, -1, axis=0) - centre
+    cross = np.cross(a, b)
+    weight = np.linalg.norm(cross, axis=1)
+    area = 0.5 * np.linalg.norm(cross.sum(axis=0))
+    return float(area), centre + ((a + b) / 3.0 * weight[:, None]).sum(axis=0) / weight.sum()
+
+
+def zip_rings(outer: np.ndarray, t_outer: np.ndarray, inner: np.ndarray, t_inner: np.ndarray) -> np.ndarray:
+    """Triangles joining two closed vertex rings ordered alike, ``t`` their increasing positions in [0, 1)."""
+    n1, n2 = len(outer), len(inner)
+    is_inner = np.concatenate([np.zeros(n1, bool), np.ones(n2, bool)])
+    w = is_inner[np.lexsort((is_inner, np.concatenate([t_outer, t_inner])))]
+    c1 = np.cumsum(~w) - ~w  # outer events before this one
+    c2 = np.cumsum(w) - w
+    i_cur, i_new = outer[(c1 - 1) % n1], outer[c1 % n1]
+    j_cur, j_new = inner[(c2 - 1) % n2], inner[c2 % n2]
+    return np.where(w[:, None], np.column_stack([i_cur, j_new, j_cur]), np.column_stack([i_cur, i_new, j_cur]))
+
+
+def _angle(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Angle (rad) at p of the triangles (p, q, r)."""
+    u, v = q - p, r - p
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
+
+
+def _flip_pass(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray) -> int:
+    """One round of independent Delaunay edge flips (in place); returns how many were made.
+
+    Never flips boundary edges, never joins two ``ring_vertex`` vertices, never folds a triangle pair.
+    """
+    n = len(x)
+    half = HalfEdges(faces, n)
+    a, b, c, key = half.tails, half.heads, half.opposite, half.keys
+    order = np.argsort(key, kind="stable")
+    same = key[order][1:] == key[order][:-1]
+    h1, h2 = order[:-1][same], order[1:][same]
+    ea, eb, ec, ed = a[h1], b[h1], c[h1], c[h2]
+    score = _angle(x[ec], x[ea], x[eb]) + _angle(x[ed], x[ea], x[eb]) - np.pi
+    new_key = edge_keys(ec, ed, n)
+    n_old = np.cross(x[eb] - x[ea], x[ec] - x[ea]) + np.cross(x[ea] - x[eb], x[ed] - x[eb])
+    n1 = np.cross(x[ed] - x[ea], x[ec] - x[ea])
+    n2 = np.cross(x[ec] - x[eb], x[ed] - x[eb])
+    ok = (
+        (score > 1e-9)
+        & (ec != ed)
+        & ~(ring_vertex[ec] & ring_vertex[ed])
+        & ~np.isin(new_key, key)
+        & (np.einsum("ij,ij->i", n1, n_old) > 0)
+        & (np.einsum("ij,ij->i", n2, n_old) > 0)
+    )
+    f1, f2 = h1 // 3, h2 // 3
+    best = np.full(len(faces), -np.inf)
+    np.maximum.at(best, f1[ok], score[ok])
+    np.maximum.at(best, f2[ok], score[ok])
+    chosen = np.flatnonzero(ok & (score == best[f1]) & (score == best[f2]))
+    used = np.bincount(np.concatenate([f1[chosen], f2[chosen]]), minlength=len(faces))
+    chosen = chosen[(used[f1[chosen]] == 1) & (used[f2[chosen]] == 1)]
+    chosen = chosen[np.unique(new_key[chosen], return_index=True)[1]]
+    faces[f1[chosen]] = np.column_stack([ea[chosen], ed[chosen], ec[chosen]])
+    faces[f2[chosen]] = np.column_stack([eb[chosen], ec[chosen], ed[chosen]])
+    return len(chosen)
+
+
+def delaunay_flips(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray, max_passes: int = 50) -> None:
+    for _ in range(max_passes):
+        if _flip_pass(x, faces, ring_vertex) == 0:
+            return
+
+
+def centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted mean of the incident face centroids, per vertex (mm)."""
+    tri = x[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    idx = faces.ravel()
+    weighted = np.repeat(area[:, None] * tri.mean(axis=1), 3, axis=0)
+    den = np.bincount(idx, weights=np.repeat(area, 3), minlength=len(x))
+    num = np.column_stack([np.bincount(idx, weights=weighted[:, k], minlength=len(x)) for k in range(3)])
+    return num / np.maximum(den, 1e-300)[:, None]
+
+
+def drop_valence3(faces: np.ndarray, movable: np.ndarray, ring: np.ndarray | None = None):
+    """Remove movable vertices of valence 3 (no flip can improve them): their three faces become one.
+
+    Not when all three neighbours are ``ring`` vertices (the new face would lie across an orifice).
+    Returns the new faces (old numbering) and a mask of the vertices kept.
+    """
+    n = len(movable)
+    drop = (np.bincount(faces.ravel(), minlength=n) == 3) & movable
+    hits = drop[faces].sum(axis=1)
+    drop[faces[hits > 1].ravel()] = False  # neighbouring candidates wait for the next round
+    if ring is not None:
+        one = faces[drop[faces].sum(axis=1) == 1]
+        on_ring = np.bincount(one[drop[one]], weights=ring[one].sum(axis=1), minlength=n)
+        drop &= on_ring < 6  # each neighbour is counted in two of the three faces
+    hits = drop[faces].sum(axis=1)
+    own = np.flatnonzero(hits == 1)
+    rolled = faces[own]
+    shift = np.argmax(drop[rolled], axis=1)  # rotate so that the dropped vertex comes first
+    rolled = np.take_along_axis(rolled, (shift[:, None] + np.arange(3)) % 3, axis=1)
+    order = np.argsort(rolled[:, 0], kind="stable")
+    trio = rolled[order].reshape(-1, 3, 3)  # the three faces of each dropped vertex
+    x0, y0 = trio[:, 0, 1], trio[:, 0, 2]
+    others = trio[:, 1:, 1:].reshape(-1, 4)
+    z = np.where((others != x0[:, None]) & (others != y0[:, None]), others, -1).max(axis=1)
+    kept_faces = np.delete(faces, own, axis=0)
+    return np.vstack([kept_faces, np.column_stack([x0, y0, z])]), ~drop
+
+
+def compact_faces(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Renumber faces after dropping the vertices not in ``keep``."""
+    return (np.cumsum(keep) - 1)[faces]
+
+
+def planar_disc(ring_xyz: np.ndarray, spacing_mm: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Planar disc closing a planar annulus (local indices, ring first): interior vertices (mm), faces."""
+    n = len(ring_xyz)
+    area, centre = polygon_area_centroid(ring_xyz)
+    n_rings = max(1, int(round(np.sqrt(area / np.pi) / (0.87 * spacing_mm))))
+    closed = np.vstack([ring_xyz, ring_xyz[:1]])
+    arc = np.linspace(0.0, 1.0, n + 1)
+    verts, faces = [ring_xyz], []
+    outer, t_outer, nxt = np.arange(n), arc[:-1], n
+    for j in range(1, n_rings):
+        s = 1.0 - j / n_rings
+        m = max(6, int(round(n * s)))
+        t_inner = (np.arange(m) + 0.5 * (j % 2)) / m
+        on_ring = np.column_stack([np.interp(t_inner, arc, closed[:, k]) for k in range(3)])
+        verts.append(centre + s * (on_ring - centre))
+        inner = np.arange(nxt, nxt + m)
+        faces.append(zip_rings(outer, t_outer, inner, t_inner))
+        outer, t_outer, nxt = inner, t_inner, nxt + m
+    verts.append(centre[None])
+    faces.append(np.column_stack([outer, np.roll(outer, -1), np.full(len(outer), nxt)]))
+    x, faces = np.vstack(verts), np.vstack(faces)
+    ring_vertex = np.arange(len(x)) < n
+    for _ in range(iterations):
+        faces, keep = drop_valence3(faces, np.arange(len(x)) >= n)
+        x, faces = x[keep], compact_faces(faces, keep)
+        ring_vertex = np.arange(len(x)) < n
+        delaunay_flips(x, faces, ring_vertex)
+        x[~ring_vertex] += 0.8 * (centroid_targets(x, faces) - x)[~ring_vertex]
+    delaunay_flips(x, faces, ring_vertex)
+    return x[n:], faces
+
+
+def subdivide_midpoint(
+    vertices_mm: np.ndarray, faces: np.ndarray, valve_faces: np.ndarray | None = None
+) -> Subdivision:
+    """Split every triangle into 4 at shared, flat edge midpoints (the geometry is unchanged)."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    half = HalfEdges(f, n)
+    parents = half.pairs
+    mid = (n + half.edge).reshape(-1, 3)  # midpoint of edge (k, k+1) of each face
+    v0, v1, v2 = f.T
+    m01, m12, m20 = mid.T
+    new_faces = np.concatenate(
+        [
+            np.column_stack([v0, m01, m20]),
+            np.column_stack([v1, m12, m01]),
+            np.column_stack([v2, m20, m12]),
+            np.column_stack([m01, m12, m20]),
+        ]
+    )
+    new_valve = None if valve_faces is None else np.tile(np.asarray(valve_faces, bool), 4)
+    return Subdivision(
+        vertices_mm=np.concatenate([v, v[parents].mean(axis=1)]),
+        faces=new_faces,
+        valve_faces=new_valve,
+        parents=parents,
+    )

@@ -9,7 +9,7 @@ import numpy as np
 from .clipping import REGIONS
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
-from .repair import check_frame_correspondence
+from .surface_checks import check_frame_correspondence
 
 
 @dataclass(frozen=True)
@@ -24,18 +24,22 @@ class EjectionResult:
         """EF_k = (EDV_k − ESV_k) / EDV_k in percent, per region and for their sum ('total')."""
         ed, es = dict(self.ed.volumes_ml), dict(self.es.volumes_ml)
         ed["total"], es["total"] = sum(ed.values()), sum(es.values())
-        return {k: 100.0 * (ed[k] - es[k]) / ed[k] for k in (*REGIONS, "total")}
+        return {k: ejection_fraction_percent(ed[k], es[k]) for k in (*REGIONS, "total")}
+
+    @property
+    def warnings(self) -> list[str]:
+        """Results that call for a look: an ES volume larger than the ED one (negative EF)."""
+        ed_ml, es_ml = sum(self.ed.volumes_ml.values()), sum(self.es.volumes_ml.values())
+        if es_ml <= ed_ml:
+            return []
+        return [f"warning: the ES frame ({es_ml:.2f} ml) is larger than the ED frame ({ed_ml:.2f} ml), so every "
+                f"ejection fraction is negative (total {self.ejection_fraction_percent['total']:.1f}%): the frames "
+                "may be swapped; give them in the other order, or name them (--ed N --es N for a sequence)"]
 
 
 def ejection_fraction_percent(edv_ml: float, esv_ml: float) -> float:
-    """(EDV − ESV) / EDV in percent."""
-    return 100.0 * (edv_ml - esv_ml) / edv_ml
-
-
-def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
-    """Frames to use when neither the file nor the user names them: ED = largest, ES = smallest volume."""
-    v = np.asarray(total_volumes_ml, dtype=np.float64)
-    return int(np.argmax(v)), int(np.argmin(v))
+    """(EDV − ESV) / EDV in percent (NaN when EDV is 0)."""
+    return 100.0 * (edv_ml - esv_ml) / edv_ml if edv_ml else float("nan")
 
 
 def parcellate_ed_es(
@@ -44,13 +48,25 @@ def parcellate_ed_es(
 ) -> EjectionResult:
     """Parcellate ED with the landmarks, then ES with the ED distances carried by correspondence.
 
-    ``progress('ed' | 'es', result)`` is called as each frame is done; ``options`` go to parcellate.
+    Parameters
+    ----------
+    ed_vertices_mm, es_vertices_mm : (n, 3) float arrays
+        The two frames (mm), in vertex correspondence, on the same ``faces`` (m, 3).
+    landmarks : Landmarks
+        Landmark vertex sets of the ED frame.
+    progress : callable, optional
+        ``progress('ed' | 'es', result)`` is called as each frame is done.
+    **options
+        Passed to :func:`.parcellation.parcellate`.
     """
     es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
-    ed = parcellate(ed_vertices_mm, faces, landmarks, **options)
+    ed = parcellate(ed_vertices_mm, faces, landmarks, name="the ED frame", **options)
     if progress:
         progress("ed", ed)
-    es = parcellate(es_vertices_mm, faces, distances=ed.distances, **options)
+    es = parcellate(es_vertices_mm, faces, distances=ed.distances, name="the ES frame", **options)
     if progress:
         progress("es", es)
     return EjectionResult(ed, es)
+
+
+__all__ = ["EjectionResult", "parcellate_ed_es", "ejection_fraction_percent"]

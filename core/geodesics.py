@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import SurfaceError
 from .landmarks import Landmarks
 
 
@@ -34,7 +35,9 @@ def geodesic_distance_mm(vertices_mm: np.ndarray, faces: np.ndarray, sources: np
     distances, _ = algorithm.geodesicDistances(np.asarray(sources, dtype=np.int32), None)
     distances = np.asarray(distances, dtype=np.float64)
     if not np.all(np.isfinite(distances)):
-        raise ValueError("some vertices are not reachable on the surface from the landmark set")
+        raise SurfaceError(f"{np.count_nonzero(~np.isfinite(distances))} vertices cannot be reached along the "
+                           "surface from the landmark set: the surface is not one connected piece (check it with "
+                           "check_surface)")
     return distances
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_matrix
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
@@ -38,7 +39,8 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
         denom = va + vb + vc
         v, w = vb / denom, vc / denom  # interior
         cases = [  # (condition, v, w): Ericson's tests in reverse, so the first of his to hold wins
-            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - (d4 - d3) / ((d4 - d3) + (d5 - d6)), (d4 - d3) / ((d4 - d3) + (d5 - d6))),
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+             1 - (d4 - d3) / ((d4 - d3) + (d5 - d6)), (d4 - d3) / ((d4 - d3) + (d5 - d6))),
             ((vb <= 0) & (d2 >= 0) & (d6 <= 0), 0 * d2, d2 / (d2 - d6)),
             ((d6 >= 0) & (d5 <= d6), 0 * d6, 1 + 0 * d6),
             ((vc <= 0) & (d1 >= 0) & (d3 <= 0), d1 / (d1 - d3), 0 * d1),
@@ -51,7 +53,8 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     return np.stack([1 - v - w, v, w], axis=-1)
 
 
-def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, candidates: int = 32) -> ClosestPoints:
+def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray,
+                   candidates: int = 32) -> ClosestPoints:
     """Exact closest points on a triangle surface.
 
     Candidates come from the nearest face centroids; a query is settled once no face whose centroid
@@ -84,7 +87,8 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
     return ClosestPoints(face, bary, dist)
 
 
-def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, vertex_values: np.ndarray) -> np.ndarray:
+def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray,
+                      vertex_values: np.ndarray) -> np.ndarray:
     """Vertex fields (n, c) interpolated at the closest surface point of each query (q, c)."""
     cp = closest_points(query_mm, vertices_mm, faces)
     corner_values = np.asarray(vertex_values, dtype=np.float64)[np.asarray(faces)[cp.face]]  # (q, 3, c)
@@ -107,7 +111,10 @@ def stiffness_matrix(mesh: VolumeMesh):
     edge = np.linalg.norm(p[t[:, 1]] - p[t[:, 0]], axis=1).mean()
     solid = tetra_volumes_mm3(p, t) > 1e-12 * edge**3
     basis = Basis(MeshTet(np.ascontiguousarray(p.T), np.ascontiguousarray(t[solid].T)), ElementTetP1())
-    K = laplace.assemble(basis).tocsr()
+    K = laplace.assemble(basis).tocoo()
+    # scikit-fem sizes the matrix by the largest point index its tetrahedra use: a last point used only
+    # by flat tetrahedra would make it one short, so the size is set here.
+    K = csr_matrix((K.data, (K.row, K.col)), shape=(len(p), len(p)))
     return (K + 1e-10 * np.median(K.diagonal()) * _graph_laplacian(t, len(p))).tocsr()
 
 

@@ -8,11 +8,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clipping import REGIONS, PartitionedMesh, partition_volume
+from .errors import FrameError, MeshingError, OptionError
 from .geodesics import SurfaceDistances, landmark_distances
 from .harmonic import harmonic_extension, surface_values_at
 from .landmarks import Landmarks, validate_landmarks
-from .repair import check_closed_outward
+from .surface_checks import check_surface
 from .tetrahedralise import VolumeMesh, tetrahedralise
+from .topology import compact
 from .volume import MM3_PER_ML, enclosed_volume_ml, tetra_volumes_mm3
 
 
@@ -30,9 +32,8 @@ class RegionMesh:
 
     def boundary_surface(self) -> tuple[np.ndarray, np.ndarray]:
         """(vertices_mm, faces) of the region's outer surface, faces oriented outward."""
-        faces = VolumeMesh(self.points_mm, self.tets).boundary_faces()
-        used, faces = np.unique(faces, return_inverse=True)
-        return self.points_mm[used], faces.reshape(-1, 3)
+        used, faces = compact(VolumeMesh(self.points_mm, self.tets).boundary_faces())
+        return self.points_mm[used], faces
 
 
 @dataclass(frozen=True)
@@ -61,9 +62,8 @@ class Parcellation:
 
     def region(self, name: str) -> RegionMesh:
         """The tetrahedral sub-mesh of one region ('inlet', 'outflow' or 'apical')."""
-        tets = self.partition.tets[self.partition.region == REGIONS.index(name)]
-        used, tets = np.unique(tets, return_inverse=True)
-        return RegionMesh(name, self.partition.points_mm[used], tets.reshape(-1, 4))
+        used, tets = compact(self.partition.tets[self.partition.region == REGIONS.index(name)])
+        return RegionMesh(name, self.partition.points_mm[used], tets)
 
 
 class _Stopwatch:
@@ -77,6 +77,11 @@ class _Stopwatch:
         self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
 
 
+MAX_VOLUME_MISMATCH = 0.01
+"""A volume mesh whose volume differs from the surface's enclosed volume by more than this fraction is
+refused: the regions would not measure the surface (a self-intersection or a gap the checks missed)."""
+
+
 def parcellate(
     vertices_mm: np.ndarray,
     faces: np.ndarray,
@@ -87,31 +92,69 @@ def parcellate(
     edge_length_fraction: float = 0.05,
     envelope_fraction: float = 1e-3,
     optimize_tetrahedra: bool = False,
+    name: str | None = None,
 ) -> Parcellation:
-    """Parcellate one closed, outward-oriented surface (mm) into inlet, outflow and apical volumes.
+    """Parcellate one closed, outward-oriented surface into inlet, outflow and apical volumes.
 
-    Give ``landmarks`` to compute the surface distances on this surface (an ED frame), or
-    ``distances`` carried from another frame by vertex correspondence (METHOD.md §5). A
-    ``volume_mesh`` of this surface may be given to skip the tetrahedralisation; otherwise the last
-    three options go to :func:`.tetrahedralise.tetrahedralise`.
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm) of a surface that meets the input contract (:func:`.surface_checks.check_surface`;
+        :func:`.prepare.prepare_surface` makes one from a raw file).
+    faces : (m, 3) int array
+        Triangles, 0-based, oriented outward.
+    landmarks : Landmarks, optional
+        Landmark vertex sets: the surface distances are computed on this surface (an ED frame).
+    distances : SurfaceDistances, optional
+        Instead of ``landmarks``: distances carried from another frame by vertex correspondence
+        (METHOD.md §5).
+    volume_mesh : VolumeMesh, optional
+        Tetrahedra of this surface, to skip the tetrahedralisation; otherwise the next three options go
+        to :func:`.tetrahedralise.tetrahedralise`.
+    name : str, optional
+        What the frame is ("ES frame"), for messages.
+
+    Returns
+    -------
+    Parcellation
+
+    Raises
+    ------
+    SurfaceError
+        The surface does not meet the input contract.
+    LandmarkError, FrameError, OptionError
+        Landmarks or carried distances that do not fit; both or neither given.
+    MeshingError
+        The volume mesh could not be made or does not fill the surface (within :data:`MAX_VOLUME_MISMATCH`).
     """
     if (landmarks is None) == (distances is None):
-        raise ValueError("give either landmarks (distances computed here) or distances (carried from ED)")
+        raise OptionError("give either landmarks (distances computed here) or distances (carried from ED)")
+    carried = distances is not None
+    name = name or ("this frame" if carried else "the surface")
     vertices_mm = np.asarray(vertices_mm, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     clock = _Stopwatch()
     if landmarks is not None:
         validate_landmarks(landmarks, len(vertices_mm))
     elif len(distances.apex_mm) != len(vertices_mm):
-        raise ValueError(f"the carried distances are for {len(distances.apex_mm)} vertices, this frame has "
+        raise FrameError(f"the carried distances are for {len(distances.apex_mm)} vertices, {name} has "
                          f"{len(vertices_mm)}: frames must share the ED topology")
-    check_closed_outward(vertices_mm, faces)
+    with clock.stage("checks"):
+        check_surface(vertices_mm, faces, name, carried=carried)
     if distances is None:
         with clock.stage("geodesics"):
             distances = landmark_distances(vertices_mm, faces, landmarks)
     if volume_mesh is None:
         with clock.stage("tetrahedralise"):
-            volume_mesh = tetrahedralise(vertices_mm, faces, edge_length_fraction, envelope_fraction, optimize_tetrahedra)
+            volume_mesh = tetrahedralise(vertices_mm, faces, edge_length_fraction, envelope_fraction,
+                                         optimize_tetrahedra)
+    enclosed_ml = enclosed_volume_ml(vertices_mm, faces)
+    mesh_ml = volume_mesh.volume_ml
+    if not abs(mesh_ml - enclosed_ml) <= MAX_VOLUME_MISMATCH * enclosed_ml:
+        raise MeshingError(
+            f"the volume mesh of {name} holds {mesh_ml:.3f} ml but the surface encloses {enclosed_ml:.3f} ml "
+            f"({100 * (mesh_ml - enclosed_ml) / enclosed_ml:+.2f}%, more than {100 * MAX_VOLUME_MISMATCH:g}%): the "
+            "regions would not measure this surface; check it for self-intersections or gaps")
     with clock.stage("boundary_values"):
         nodes = volume_mesh.boundary_nodes()
         values = surface_values_at(volume_mesh.points_mm[nodes], vertices_mm, faces, distances.as_columns())
@@ -122,8 +165,8 @@ def parcellate(
         volumes = partition.volumes_ml()
     return Parcellation(
         volumes_ml=volumes,
-        enclosed_volume_ml=enclosed_volume_ml(vertices_mm, faces),
-        volume_mesh_volume_ml=volume_mesh.volume_ml,
+        enclosed_volume_ml=enclosed_ml,
+        volume_mesh_volume_ml=mesh_ml,
         distances=distances,
         volume_mesh=volume_mesh,
         fields=fields,

@@ -1,9 +1,12 @@
-"""Checks and safe repairs of an input RV surface (METHOD.md §1, §9), each step reported in plain words.
+"""Safe repairs of an input RV surface (METHOD.md §1, §9), each step reported in plain words.
 
-Repaired: coincident vertices merged (patch seams), degenerate and duplicate faces dropped, unused
-vertices dropped, windings made consistent and outward, open boundary loops (valve orifices) capped with
-faces labelled as valve faces. Refused with a :class:`SurfaceError`: NaN/inf coordinates, face indices out
-of range, non-manifold edges or vertices, several connected components, a non-orientable surface.
+Repaired: coincident vertices merged (patch seams), faces with a repeated vertex and duplicate faces
+dropped, zero-area faces with three distinct collinear vertices re-triangulated (the neighbour across the
+long edge is split at the middle vertex: the surface does not move), unused vertices dropped, windings
+made consistent and outward, open boundary loops (valve orifices) capped with faces labelled as valve
+faces. Refused with a :class:`SurfaceError` (see :mod:`.surface_checks`): NaN/inf or implausible
+coordinates, face indices out of range, non-manifold edges or vertices, several connected components, a
+non-orientable surface, a surface that encloses almost no volume, faces that cross each other.
 The caller's arrays are never modified.
 """
 from __future__ import annotations
@@ -16,14 +19,24 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
-from .errors import SurfaceError
-from .topology import row_keys
-from .volume import enclosed_volume_ml
+from .errors import SurfaceError, counted, listed_points
+from .surface_checks import (
+    check_encloses_volume,
+    check_faces,
+    check_finite_vertices,
+    check_frame_correspondence,
+    check_manifold_edges,
+    check_no_self_intersections,
+    check_single_component,
+)
+from .topology import HalfEdges, boundary_loops, row_keys
+
+__all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", "DEFAULT_MERGE_TOLERANCE"]
 
 DEFAULT_MERGE_TOLERANCE = 1e-6
 """Default merge tolerance, as a fraction of the bounding-box diagonal."""
-
-_SHOW = 3  # how many offending items an error message lists
+MAX_CLOSE_PAIRS_PER_VERTEX = 50
+"""More distinct vertex pairs than this per vertex within the merge tolerance: refused (clumped vertices)."""
 
 
 @dataclass(frozen=True)
@@ -61,49 +74,6 @@ class RepairedSurface:
     changed: bool
 
 
-def check_finite_vertices(vertices_mm: np.ndarray, name: str = "surface") -> np.ndarray:
-    """The vertices as a float64 (n, 3) copy; SurfaceError for another shape or NaN/inf coordinates."""
-    v = np.array(vertices_mm, dtype=np.float64, copy=True)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise SurfaceError(f"{name} vertices have shape {v.shape}: expected (n, 3) coordinates in mm")
-    bad = np.flatnonzero(~np.all(np.isfinite(v), axis=1))
-    if bad.size:
-        raise SurfaceError(
-            f"{name} has {bad.size} vertices with NaN or infinite coordinates (first: {_first(bad)}): "
-            "fix or remove them in the exporting software and load again"
-        )
-    return v
-
-
-def check_frame_correspondence(ed_vertex_count: int, frame_vertices_mm: np.ndarray, name: str = "frame") -> np.ndarray:
-    """The frame's vertices as float64 (n, 3); SurfaceError unless it has the ED vertex count and is finite."""
-    v = check_finite_vertices(frame_vertices_mm, name)
-    if v.shape[0] != ed_vertex_count:
-        raise SurfaceError(
-            f"{name} has {v.shape[0]} vertices, ED has {ed_vertex_count}: frames must share the ED topology"
-        )
-    return v
-
-
-def check_closed_outward(vertices_mm: np.ndarray, faces: np.ndarray) -> None:
-    """SurfaceError unless the surface is closed, consistently oriented and encloses a positive volume.
-
-    The method's input contract (METHOD.md §1); :func:`repair_surface` makes such a surface when it can.
-    """
-    f = _check_faces(faces, len(vertices_mm))
-    edges = _Edges(f)
-    directed = row_keys(np.column_stack([edges.tails, edges.heads]))
-    open_edges = int(np.sum(edges.counts != 2))
-    if open_edges or len(np.unique(directed)) != len(directed):
-        problem = f"{open_edges} edges are not shared by exactly two faces" if open_edges else \
-            "neighbouring faces have opposite windings"
-        raise SurfaceError(f"the surface is not a closed, consistently oriented surface ({problem}): "
-                           "repair it first (repair_surface, or rvparc parcellate, which repairs and reports)")
-    if enclosed_volume_ml(vertices_mm, f) <= 0:
-        raise SurfaceError("the surface is oriented inward (negative enclosed volume): repair it first "
-                           "(repair_surface flips it), or reverse the face winding")
-
-
 def carry_frame_mm(repaired: RepairedSurface, frame_vertices_mm: np.ndarray, name: str = "frame") -> np.ndarray:
     """Output-numbered coordinates (mm) of another frame in vertex correspondence with the repaired input.
 
@@ -123,14 +93,30 @@ def carry_frame_mm(repaired: RepairedSurface, frame_vertices_mm: np.ndarray, nam
 def repair_surface(
     vertices_mm: np.ndarray, faces: np.ndarray, merge_tolerance_mm: float | None = None
 ) -> RepairedSurface:
-    """Check and repair a triangulated surface (see the module docstring); SurfaceError when unsafe.
+    """Check and repair a triangulated surface (see the module docstring).
 
-    ``merge_tolerance_mm``: vertices closer than this are merged; default 1e-6 x bounding-box diagonal
-    (seams of patch surfaces coincide up to rounding); 0 merges exactly coincident vertices only.
-    Faces with an area below tolerance²/2 count as zero-area.
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    merge_tolerance_mm : float, optional
+        Vertices closer than this are merged; default 1e-6 x bounding-box diagonal (seams of patch
+        surfaces coincide up to rounding); 0 merges exactly coincident vertices only. Faces with an area
+        below tolerance²/2 count as zero-area.
+
+    Returns
+    -------
+    RepairedSurface
+
+    Raises
+    ------
+    SurfaceError
+        What cannot be repaired safely, with where and what to do.
     """
     v = check_finite_vertices(vertices_mm)
-    f = _check_faces(faces, v.shape[0])
+    f = check_faces(faces, v.shape[0])
     n_in, m_in = v.shape[0], f.shape[0]
     diagonal_mm = float(np.linalg.norm(v[f.ravel()].max(axis=0) - v[f.ravel()].min(axis=0)))
     tol = DEFAULT_MERGE_TOLERANCE * diagonal_mm if merge_tolerance_mm is None else float(merge_tolerance_mm)
@@ -142,14 +128,10 @@ def repair_surface(
     n_merged = int(np.count_nonzero(representative != np.arange(n_in)))
     if n_merged:
         report.append(
-            f"merged {_n(n_merged, 'vertex', 'vertices')} into another one at the same place "
+            f"merged {counted(n_merged, 'vertex', 'vertices')} into another one at the same place "
             f"(within {tol:.3g} mm: seams of patches)"
         )
-    f = representative[f]
-
-    keep = _drop_degenerate_and_duplicate_faces(v, f, tol, report)
-    face_index = np.flatnonzero(keep)
-    f = f[keep]
+    f, origin = _clean_faces(v, representative[f], tol, report)
     if f.shape[0] == 0:
         raise SurfaceError("no faces are left after dropping degenerate ones: the surface is empty")
 
@@ -157,21 +139,22 @@ def repair_surface(
     used[f.ravel()] = True
     n_unused = int(np.count_nonzero(~used[np.arange(n_in) == representative]))
     if n_unused:
-        report.append(f"dropped {_n(n_unused, 'vertex', 'vertices')} that no face uses")
+        report.append(f"dropped {counted(n_unused, 'vertex', 'vertices')} that no face uses")
     new_index = np.full(n_in, -1, dtype=np.int64)
     new_index[used] = np.arange(np.count_nonzero(used))
     vertex_map = new_index[representative]
     v = v[used]
     f = new_index[f]
 
-    edges = _Edges(f)
-    _check_manifold_edges(v, edges)
-    _check_single_component(v, f, edges, tol)
+    edges = HalfEdges(f, len(v))
+    check_manifold_edges(v, edges)
+    check_single_component(v, f, edges, hint="; if they are patches whose seam vertices did not merge, raise "
+                                             f"merge_tolerance_mm (now {tol:.3g} mm)")
     f = _orient_consistently(f, edges, report)
-    edges = _Edges(f)  # the boundary loops follow the re-oriented half-edges
+    edges = HalfEdges(f, len(v))  # the boundary loops follow the re-oriented half-edges
 
     f_closed, v_closed, holes = _cap_holes(v, f, edges, report)
-    volume_ml = enclosed_volume_ml(v_closed, f_closed)
+    volume_ml = check_encloses_volume(v_closed, f_closed)
     if volume_ml < 0:
         f_closed = f_closed[:, [0, 2, 1]]
         holes = [_flipped(hole) for hole in holes]
@@ -179,9 +162,11 @@ def repair_surface(
             f"faces were oriented inward (enclosed volume {volume_ml:.3f} ml): flipped all "
             f"{f_closed.shape[0]} faces, now {-volume_ml:.3f} ml"
         )
+    check_no_self_intersections(v_closed, f_closed)
 
     face_map = np.full(m_in, -1, dtype=np.int64)
-    face_map[face_index] = np.arange(face_index.size)
+    kept = np.flatnonzero(origin >= 0)
+    face_map[origin[kept]] = kept
     valve_faces = np.zeros(f_closed.shape[0], dtype=bool)
     valve_faces[f.shape[0]:] = True
     changed = bool(report)
@@ -202,137 +187,139 @@ def repair_surface(
     )
 
 
-class _Edges:
-    """Undirected edges of a triangle list: half-edge h = 3 * face + corner goes from corner to corner + 1."""
-
-    def __init__(self, faces: np.ndarray):
-        tails = faces.ravel()
-        heads = np.roll(faces, -1, axis=1).ravel()
-        self.tails, self.heads = tails, heads
-        pairs = np.column_stack([np.minimum(tails, heads), np.maximum(tails, heads)])
-        _, first, self.of_half, self.counts = np.unique(
-            row_keys(pairs), return_index=True, return_inverse=True, return_counts=True
-        )
-        self.pairs = pairs[first]
-        self.half_count = self.counts[self.of_half]
-
-
-def _n(count: int, singular: str, plural: str) -> str:
-    return f"{count} {singular if count == 1 else plural}"
-
-
-def _first(indices: np.ndarray) -> str:
-    shown = ", ".join(str(int(i)) for i in indices[:_SHOW])
-    return shown + (", ..." if indices.size > _SHOW else "")
-
-
-def _points(points_mm: np.ndarray) -> str:
-    shown = ", ".join("(" + ", ".join(f"{round(float(c), 1) + 0.0:.1f}" for c in p) + ")" for p in points_mm[:_SHOW])
-    return shown + (", ..." if len(points_mm) > _SHOW else "") + " mm"
-
-
-def _check_faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    f = np.array(faces, copy=True)
-    if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0:
-        raise SurfaceError(f"faces have shape {f.shape}: expected (m, 3) triangles (triangulate quads first)")
-    if not np.issubdtype(f.dtype, np.integer):
-        if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
-            raise SurfaceError("faces hold non-integer vertex indices: expected 0-based integer indices")
-    f = f.astype(np.int64)
-    bad = np.flatnonzero(np.any((f < 0) | (f >= n_vertices), axis=1))
-    if bad.size:
-        hint = " (they look 1-based: subtract 1)" if f.min() == 1 and f.max() == n_vertices else ""
-        raise SurfaceError(
-            f"{bad.size} faces refer to vertices outside 0..{n_vertices - 1} (first: face {bad[0]} "
-            f"-> {f[bad[0]].tolist()}): faces and vertices do not belong together{hint}"
-        )
-    return f
-
-
 def _merge_coincident(v: np.ndarray, tol: float) -> np.ndarray:
-    """For each vertex, the lowest index of the cluster of vertices linked by distances <= tol."""
-    pairs = cKDTree(v).query_pairs(tol, output_type="ndarray")
+    """For each vertex, the lowest index of the cluster of vertices linked by distances <= tol.
+
+    Exact duplicates are merged first (cheaply, however many copies); SurfaceError if the remaining
+    vertices are clumped so densely that the close pairs would not fit in memory.
+    """
     n = v.shape[0]
-    if pairs.size == 0:
-        return np.arange(n)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    lowest = np.full(labels.max() + 1, n, dtype=np.int64)
-    np.minimum.at(lowest, labels, np.arange(n))
-    return lowest[labels]
+    unique, first, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    lowest = np.full(len(unique), n, dtype=np.int64)
+    np.minimum.at(lowest, inverse, np.arange(n))
+    if tol > 0 and len(unique) > 1:
+        tree = cKDTree(unique)
+        n_close = (tree.count_neighbors(tree, tol) - len(unique)) // 2
+        if n_close > MAX_CLOSE_PAIRS_PER_VERTEX * len(unique):
+            raise SurfaceError(f"{n_close:,} pairs of distinct vertices lie within the merge tolerance "
+                               f"({tol:.3g} mm) of each other: the vertices are clumped, not a surface; "
+                               "re-export it or give a smaller merge tolerance")
+        pairs = tree.query_pairs(tol, output_type="ndarray")
+        if pairs.size:
+            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(unique),) * 2)
+            _, labels = connected_components(graph, directed=False)
+            cluster_lowest = np.full(labels.max() + 1, n, dtype=np.int64)
+            np.minimum.at(cluster_lowest, labels, lowest)
+            lowest = cluster_lowest[labels]
+    return lowest[inverse]
 
 
-def _drop_degenerate_and_duplicate_faces(v: np.ndarray, f: np.ndarray, tol: float, report: list[str]) -> np.ndarray:
+def _clean_faces(v: np.ndarray, f: np.ndarray, tol: float, report: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Faces without repeated vertices, zero-area faces or duplicates, and each face's input index.
+
+    Returns (faces (k, 3), origin (k,)): origin is the input face each face comes from, -1 for a face
+    made by re-triangulating a zero-area face's neighbour.
+    """
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    flat = ~repeated & (area <= 0.5 * tol**2)
-    keep = ~(repeated | flat)
-    _, first = np.unique(row_keys(np.sort(f[keep], axis=1)), return_index=True)
+    origin = np.flatnonzero(~repeated)
+    f = f[~repeated]
+    f, origin, n_split, n_dropped = _retriangulate_flat(v, f, origin, tol)
+    _, first = np.unique(row_keys(np.sort(f, axis=1)), return_index=True)
     unique = np.zeros(f.shape[0], dtype=bool)
-    unique[np.flatnonzero(keep)[first]] = True
-    n_duplicate = int(np.count_nonzero(keep & ~unique))
+    unique[first] = True
     for count, what in (
-        (int(np.count_nonzero(repeated)), "with a repeated vertex (after merging)"),
-        (int(np.count_nonzero(flat)), "of zero area (collinear vertices)"),
-        (n_duplicate, "that duplicated another face"),
+        (int(np.count_nonzero(repeated)), "dropped {} with a repeated vertex (after merging)"),
+        (n_split, "re-triangulated {} of zero area (three collinear vertices): the neighbour across the long "
+                  "edge was split at the middle vertex, the surface did not move"),
+        (n_dropped, "dropped {} of zero area (collinear vertices) on a hole's border or on an edge two other "
+                    "faces share"),
+        (int(np.count_nonzero(~unique)), "dropped {} that duplicated another face"),
     ):
         if count:
-            report.append(f"dropped {_n(count, 'face', 'faces')} {what}")
-    return unique
+            report.append(what.format(counted(count, "face", "faces")))
+    return f[unique], origin[unique]
 
 
-def _check_manifold_edges(v: np.ndarray, edges: _Edges) -> None:
-    bad = np.flatnonzero(edges.counts > 2)
-    if bad.size:
-        midpoints = v[edges.pairs[bad]].mean(axis=1)
-        raise SurfaceError(
-            f"{bad.size} non-manifold edges (shared by more than 2 faces), at {_points(midpoints)}: "
-            "the surface must be a manifold; fix it in a mesh editor (Blender: Select > Select All by "
-            "Trait > Non Manifold) and load again"
-        )
+def _flat(v: np.ndarray, f: np.ndarray, tol: float) -> np.ndarray:
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return area <= 0.5 * tol**2
 
 
-def _face_graph(n_faces: int, face_a: np.ndarray, face_b: np.ndarray):
-    return coo_matrix((np.ones(face_a.size), (face_a, face_b)), shape=(n_faces, n_faces))
+def _retriangulate_flat(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: float, max_rounds: int = 20):
+    """Remove zero-area faces (a, b, c), b on the segment ac, without opening a hole.
+
+    The face G across the long edge ac is split at b into two faces with G's winding, so the edges ab and
+    bc of the removed face are still shared by two faces and the surface does not change. Rounds of
+    independent splits (each G used once per round) until no zero-area face is left; a zero-area face
+    whose long edge has no other face (a hole's border) or two (an extra sliver) is dropped.
+    Returns (faces, origin, number split, number dropped).
+    """
+    n_split = n_dropped = 0
+    for _ in range(max_rounds):
+        flat = np.flatnonzero(_flat(v, f, tol))
+        if flat.size == 0:
+            break
+        tri = v[f[flat]]
+        lengths = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)  # edge k runs corner k -> k + 1
+        long_edge = np.argmax(lengths, axis=1)
+        p, q = f[flat, long_edge], f[flat, (long_edge + 1) % 3]
+        middle = f[flat, (long_edge + 2) % 3]
+        edges = HalfEdges(f, len(v))
+        wanted = np.minimum(p, q) * max(len(v), 1) + np.maximum(p, q)
+        order = np.argsort(edges.keys, kind="stable")
+        start = np.searchsorted(edges.keys[order], wanted, side="left")
+        stop = np.searchsorted(edges.keys[order], wanted, side="right")
+        candidates = [order[a:b] // 3 for a, b in zip(start, stop)]
+        # The one other face on the long edge; -1 when there is none or more (the face is then dropped:
+        # on a hole's border it closes nothing, on an edge two other faces share it is an extra sliver).
+        neighbour = np.array([next(g for g in c if g != flat[k]) if len(c) == 2 else -1
+                              for k, c in enumerate(candidates)], dtype=np.int64)
+        is_flat = np.zeros(len(f), dtype=bool)
+        is_flat[flat] = True
+        ok = (neighbour >= 0) & ~is_flat[np.maximum(neighbour, 0)]
+        _, first_use = np.unique(neighbour[ok], return_index=True)  # each neighbour split once per round
+        take = np.flatnonzero(ok)[first_use]
+        drop = flat[neighbour == -1]  # on a boundary: nothing to split
+        if take.size == 0 and drop.size == 0:
+            break  # what is left is non-manifold or waits on another flat face: the checks will say
+        g = neighbour[take]
+        shift = np.argmax(f[g] == p[take][:, None], axis=1)  # rotate G to start at one end of the long edge
+        rolled = np.take_along_axis(f[g], (shift[:, None] + np.arange(3)) % 3, axis=1)
+        first_end, second_end, apex = rolled.T
+        if not np.all((second_end == q[take]) | (rolled[:, 2] == q[take])):
+            break  # defensive: G does not hold the long edge
+        # G's winding: (first, second, apex) when it runs p -> q, else its edge runs q -> p (apex = q).
+        runs_pq = second_end == q[take]
+        x, y, z = (np.where(runs_pq, first_end, rolled[:, 2]), np.where(runs_pq, second_end, first_end),
+                   np.where(runs_pq, apex, second_end))
+        b = middle[take]
+        f = f.copy()
+        f[g] = np.column_stack([x, b, z])
+        removed = np.zeros(len(f), dtype=bool)
+        removed[flat[take]] = True
+        removed[drop] = True
+        f = np.vstack([f[~removed], np.column_stack([b, y, z])])
+        origin = np.concatenate([origin[~removed], np.full(take.size, -1, dtype=np.int64)])
+        n_split += take.size
+        n_dropped += drop.size
+    return f, origin, n_split, n_dropped
 
 
-def _interior_half_pairs(edges: _Edges) -> tuple[np.ndarray, np.ndarray]:
-    """The two half-edges of every edge shared by two faces."""
-    halves = np.flatnonzero(edges.half_count == 2)
-    halves = halves[np.argsort(edges.of_half[halves], kind="stable")]
-    return halves[0::2], halves[1::2]
-
-
-def _check_single_component(v: np.ndarray, f: np.ndarray, edges: _Edges, tol: float) -> None:
-    ha, hb = _interior_half_pairs(edges)
-    n_comp, labels = connected_components(_face_graph(f.shape[0], ha // 3, hb // 3), directed=False)
-    if n_comp == 1:
-        return
-    sizes = np.bincount(labels)
-    order = np.argsort(-sizes, kind="stable")
-    centroids = np.array([v[f[labels == c]].reshape(-1, 3).mean(axis=0) for c in order])
-    raise SurfaceError(
-        f"the surface has {n_comp} separate components ({', '.join(str(s) for s in sizes[order][:_SHOW])}"
-        f"{', ...' if n_comp > _SHOW else ''} faces; centroids {_points(centroids)}): the RV must be one "
-        "connected surface; keep the largest (Blender Edit Mode: select one of its faces, Select Linked "
-        "(Ctrl+L), invert the selection, delete) and load again; if they are patches whose seam vertices "
-        f"did not merge, raise merge_tolerance_mm (now {tol:.3g} mm)"
-    )
-
-
-def _orient_consistently(f: np.ndarray, edges: _Edges, report: list[str]) -> np.ndarray:
+def _orient_consistently(f: np.ndarray, edges: HalfEdges, report: list[str]) -> np.ndarray:
     """Flip the smaller of the two consistently wound face sets, found on the orientation double cover.
 
     Node f (face as is) and node m + f (face flipped); two faces sharing an edge agree when they traverse
     it in opposite directions. A connected orientable surface gives exactly two components.
     """
     m = f.shape[0]
-    ha, hb = _interior_half_pairs(edges)
+    ha, hb = edges.interior_pairs()
     fa, fb = ha // 3, hb // 3
     agree = edges.tails[ha] == edges.heads[hb]
     rows = np.concatenate([fa, fa + m])
     cols = np.concatenate([np.where(agree, fb, fb + m), np.where(agree, fb + m, fb)])
-    _, labels = connected_components(_face_graph(2 * m, rows, cols), directed=False)
+    graph = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(2 * m, 2 * m))
+    _, labels = connected_components(graph, directed=False)
     if np.any(labels[:m] == labels[m:]):
         raise SurfaceError(
             "the surface is not orientable (like a Moebius strip): it cannot enclose a volume; "
@@ -350,35 +337,6 @@ def _orient_consistently(f: np.ndarray, edges: _Edges, report: list[str]) -> np.
     return out
 
 
-def _boundary_loops(v: np.ndarray, tails: np.ndarray, heads: np.ndarray) -> list[np.ndarray]:
-    """Boundary half-edges chained into loops (vertex lists in face-traversal order)."""
-    outgoing = np.bincount(tails, minlength=v.shape[0])
-    bad = np.flatnonzero(outgoing > 1)
-    if bad.size:
-        raise SurfaceError(
-            f"{bad.size} non-manifold boundary vertices (where two holes touch), at {_points(v[bad])}: "
-            "fix them in a mesh editor (Blender: Select > Select All by Trait > Non Manifold) and load again"
-        )
-    following = np.full(v.shape[0], -1, dtype=np.int64)
-    following[tails] = heads
-    seen = np.zeros(v.shape[0], dtype=bool)
-    loops = []
-    for start in tails:
-        if seen[start]:
-            continue
-        loop = [start]
-        seen[start] = True
-        nxt = following[start]
-        while nxt != start:
-            if nxt < 0 or seen[nxt]:
-                raise SurfaceError("boundary edges do not form closed loops: check the mesh for non-manifold places")
-            loop.append(nxt)
-            seen[nxt] = True
-            nxt = following[nxt]
-        loops.append(np.array(loop, dtype=np.int64))
-    return loops
-
-
 def _loop_centre(points_mm: np.ndarray) -> np.ndarray:
     """Centre of a closed polyline: edge midpoints weighted by edge length (insensitive to uneven sampling)."""
     nxt = np.roll(points_mm, -1, axis=0)
@@ -386,17 +344,24 @@ def _loop_centre(points_mm: np.ndarray) -> np.ndarray:
     return ((points_mm + nxt) / 2 * lengths[:, None]).sum(axis=0) / lengths.sum()
 
 
-def _cap_holes(v: np.ndarray, f: np.ndarray, edges: _Edges, report: list[str]):
+def _cap_holes(v: np.ndarray, f: np.ndarray, edges: HalfEdges, report: list[str]):
     """Close every boundary loop by a new centre vertex and a fan of triangles.
 
     A centre vertex keeps the cap triangles well shaped (a fan from one loop vertex would make slivers on
     large annuli) and the cap faces easy to flag; each cap face (b, a, centre) traverses the loop edge
     a -> b backwards, so caps inherit the surface orientation.
     """
-    boundary = np.flatnonzero(edges.half_count == 1)
+    boundary = edges.boundary()
     if boundary.size == 0:
         return f, v, []
-    loops = _boundary_loops(v, edges.tails[boundary], edges.heads[boundary])
+    tails, heads = edges.tails[boundary], edges.heads[boundary]
+    touching = np.flatnonzero(np.bincount(tails, minlength=v.shape[0]) > 1)
+    if touching.size:
+        raise SurfaceError(
+            f"{touching.size} non-manifold boundary vertices (where two holes touch), at {listed_points(v[touching])}: "
+            "fix them in a mesh editor (Blender: Select > Select All by Trait > Non Manifold) and load again"
+        )
+    loops = boundary_loops(tails, heads, v.shape[0])
     new_vertices, new_faces, holes = [], [], []
     n_v, n_f = v.shape[0], f.shape[0]
     for loop in loops:

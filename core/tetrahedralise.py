@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .topology import row_keys
+from .errors import MeshingError, quoted
+from .topology import compact, row_keys
 from .volume import MM3_PER_ML, tetra_volumes_mm3
 
 
@@ -78,20 +79,23 @@ def tetrahedralise(
     import pytetwild
 
     with _in_scratch_folder():
-        points, tets = pytetwild.tetrahedralize(
-            np.ascontiguousarray(vertices_mm, dtype=np.float64),
-            np.ascontiguousarray(faces, dtype=np.int32),
-            edge_length_fac=edge_length_fraction,
-            epsilon=envelope_fraction,
-            optimize=optimize,
-            simplify=False,
-            quiet=True,
-        )
-    tets = np.asarray(tets, dtype=np.int64)
+        try:
+            points, tets = pytetwild.tetrahedralize(
+                np.ascontiguousarray(vertices_mm, dtype=np.float64),
+                np.ascontiguousarray(faces, dtype=np.int32),
+                edge_length_fac=edge_length_fraction,
+                epsilon=envelope_fraction,
+                optimize=optimize,
+                simplify=False,
+                quiet=True,
+            )
+        except RuntimeError as error:  # fTetWild's own failures come back as RuntimeError
+            raise MeshingError(f"fTetWild could not tetrahedralise the surface ({quoted(error)}): check that it is "
+                               "closed and does not intersect itself") from error
+    tets = np.asarray(tets, dtype=np.int64).reshape(-1, 4)
     if len(tets) == 0:
-        raise ValueError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")
-    used, tets = np.unique(tets, return_inverse=True)
-    tets = tets.reshape(-1, 4)
+        raise MeshingError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")
+    used, tets = compact(tets)
     points = np.asarray(points, dtype=np.float64)[used]
     # fTetWild orients all tetrahedra alike; flip them all, never one by one: the sign of a sliver's
     # rounded volume says nothing about its orientation.

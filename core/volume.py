@@ -19,3 +19,10 @@ def tetra_volumes_mm3(points_mm: np.ndarray, tets: np.ndarray) -> np.ndarray:
     t = np.asarray(tets)
     a = p[t[:, 0]]
     return np.einsum("ij,ij->i", p[t[:, 1]] - a, np.cross(p[t[:, 2]] - a, p[t[:, 3]] - a)) / 6.0
+
+
+def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
+    """Area (mm²) of a triangulated surface."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
+    return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())

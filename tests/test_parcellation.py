@@ -1,11 +1,9 @@
 """The method on analytic cases: symmetry, scaling law, rigid invariance (METHOD.md §2-4)."""
 import numpy as np
 import pytest
-
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.tetrahedralise import tetrahedralise
-
 from shapes import equator_landmarks, uv_sphere
 
 
@@ -56,7 +54,7 @@ def test_rigid_motion_changes_nothing(sphere):
 
 def test_result_reports_stages_and_closed_region_meshes(sphere):
     *_, result = sphere
-    assert set(result.timings_s) == {"geodesics", "tetrahedralise", "boundary_values", "laplace", "clipping"}
+    assert set(result.timings_s) == {"checks", "geodesics", "tetrahedralise", "boundary_values", "laplace", "clipping"}
     for name in REGIONS:
         region = result.region(name)
         assert region.volume_ml == pytest.approx(result.volumes_ml[name], rel=1e-12)

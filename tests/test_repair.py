@@ -6,8 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial import ConvexHull
-
 from rv_parcellation.core.repair import (
     SurfaceError,
     carry_frame_mm,
@@ -15,6 +13,7 @@ from rv_parcellation.core.repair import (
     repair_surface,
 )
 from rv_parcellation.core.volume import enclosed_volume_ml
+from scipy.spatial import ConvexHull
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 RADIUS_MM = 30.0
@@ -88,10 +87,11 @@ def cube_patches(side_mm: float = 20.0, k: int = 4, inward=(1, 3, 4)):
     s = np.linspace(0.0, side_mm, k + 1)
     uu, vv = (g.ravel() for g in np.meshgrid(s, s, indexing="ij"))
     grid = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
-    quads = np.column_stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[1:, 1:].ravel(), grid[:-1, 1:].ravel()])
+    quads = np.column_stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[1:, 1:].ravel(),
+                             grid[:-1, 1:].ravel()])
     patch_faces = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
     offset = 0
-    for p, (axis, level) in enumerate((a, l) for a in range(3) for l in (0.0, side_mm)):
+    for p, (axis, level) in enumerate((a, side) for a in range(3) for side in (0.0, side_mm)):
         xyz = np.empty((uu.size, 3))
         others = [i for i in range(3) if i != axis]
         xyz[:, axis], xyz[:, others[0]], xyz[:, others[1]] = level, uu, vv
@@ -231,7 +231,8 @@ def test_inconsistent_windings_made_to_agree(around_face):
     f_mixed[patch] = f_mixed[patch][:, [0, 2, 1]]
     result = repair_surface(v, f_mixed)
     # The smaller set is the one reported as flipped to agree; the result is outward again.
-    assert f"{patch.sum()} of {len(f)} faces were wound against their neighbours: flipped them to agree" in result.report
+    expected = f"{patch.sum()} of {len(f)} faces were wound against their neighbours: flipped them to agree"
+    assert expected in result.report
     assert np.array_equal(result.faces, f)
 
 
@@ -270,7 +271,7 @@ def test_zero_area_face_dropped():
     v2 = np.vstack([v, v[a], v[a] + 0.5 * (v[b] - v[a])])  # a duplicate of a and the midpoint of a-b
     sliver = [[len(v), b, len(v) + 1]]
     result = repair_surface(v2, np.vstack([f, sliver]))
-    assert "dropped 1 face of zero area (collinear vertices)" in result.report
+    assert any(line.startswith("dropped 1 face of zero area (collinear vertices)") for line in result.report)
     assert result.vertex_map[len(v)] == a
     assert result.vertex_map[len(v) + 1] == -1
 
@@ -342,7 +343,8 @@ def _timed(function, *args) -> float:
 # --- frames --------------------------------------------------------------------------------------------
 
 def test_frame_correspondence_message():
-    with pytest.raises(SurfaceError, match="^ES frame has 940 vertices, ED has 938: frames must share the ED topology$"):
+    expected = "^ES frame has 940 vertices, ED has 938: frames must share the ED topology$"
+    with pytest.raises(SurfaceError, match=expected):
         check_frame_correspondence(938, np.zeros((940, 3)), "ES frame")
     frame = np.zeros((938, 3))
     frame[5, 0] = np.nan

@@ -2,21 +2,18 @@
 
 Sources: a JSON file (vertex indices or points in mm snapped to the nearest vertex), a preset for a known
 topology (``presets/landmarks/<name>.json``), or detection from the two valve holes that
-:func:`rv_parcellation.core.repair.repair_surface` capped.
+:func:`rv_parcellation.core.repair.repair_surface` capped (:mod:`.landmark_detection`). This module imports
+nothing else of the project's but its error type, so every step can use the :class:`Landmarks` type.
 """
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from .errors import LandmarkError
-
-if TYPE_CHECKING:
-    from .repair import CappedHole
+from .errors import LandmarkError, quoted
 
 LANDMARK_NAMES = ("apex", "tricuspid", "pulmonary")
 PRESET_DIR = Path(__file__).resolve().parents[1] / "presets" / "landmarks"
@@ -24,7 +21,6 @@ MAX_SNAP_MM = 5.0
 """Farthest a landmark point may lie from the nearest vertex (mm). The RV is ~50-100 mm across and its
 surface vertices ~2-4 mm apart: a point farther than this is in other units or another frame, not a
 rounding of a vertex position."""
-_SIMILAR_DIAMETERS = 1.1  # tricuspid/pulmonary diameter ratio below which detection warns
 _SHOW = 5
 
 
@@ -43,14 +39,6 @@ class LoadedLandmarks:
 
     landmarks: Landmarks
     snap_distance_mm: dict[str, np.ndarray]
-    report: list[str]
-
-
-@dataclass(frozen=True)
-class DetectedLandmarks:
-    """Landmarks found from the two capped valve holes, and how."""
-
-    landmarks: Landmarks
     report: list[str]
 
 
@@ -106,17 +94,46 @@ def remap_landmarks(landmarks: Landmarks, vertex_map: np.ndarray) -> Landmarks:
     return Landmarks(**out)
 
 
+_INDEX_LIMIT = 2**63  # a vertex index must fit an int64
+
+
+def _is_whole_number(x) -> bool:
+    """A JSON number that is a whole number (int, or a float such as 3.0), not a bool."""
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, int):
+        return True
+    return isinstance(x, float) and np.isfinite(x) and x.is_integer()
+
+
+def _shown(value) -> str:
+    """A JSON value as a short quoted text for a message."""
+    return quoted(json.dumps(value) if not isinstance(value, str) else value, 40)
+
+
 def _index_set(name: str, raw, source: str) -> np.ndarray:
-    values = np.atleast_1d(np.asarray(raw))
-    if values.dtype == bool or values.ndim != 1 or not (
-        values.size == 0 or np.issubdtype(values.dtype, np.integer)
-        or (np.issubdtype(values.dtype, np.floating) and np.all(values == np.round(values)))
-    ):
-        raise LandmarkError(
-            f"landmark set '{name}' in {source} must be a list of 0-based vertex indices or "
-            '{"points_mm": [[x, y, z], ...]}'
-        )
-    return values.astype(np.int64)
+    """The 0-based vertex indices of one set given as a JSON number or list of numbers (int64 array)."""
+    items = raw if isinstance(raw, list) else [raw]
+    form = 'a list of 0-based vertex indices or {"points_mm": [[x, y, z], ...]}'
+    for item in items:
+        if not _is_whole_number(item):
+            raise LandmarkError(f"landmark set '{name}' in {source} must be {form}; it holds {_shown(item)}")
+        if not -_INDEX_LIMIT <= item < _INDEX_LIMIT:
+            raise LandmarkError(f"landmark set '{name}' in {source} has index {_shown(item)}, which no mesh has: "
+                                "indices are 0-based vertex numbers")
+    return np.array([int(i) for i in items], dtype=np.int64)
+
+
+def _points(name: str, raw, source: str) -> np.ndarray:
+    """(k, 3) float64 points from a JSON list of [x, y, z] (mm)."""
+    ok = isinstance(raw, list) and raw and all(
+        isinstance(p, list) and len(p) == 3 and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and np.isfinite(c) for c in p)
+        for p in raw)
+    if not ok:
+        raise LandmarkError(f"landmark set '{name}' in {source}: points_mm must be a non-empty list of [x, y, z] "
+                            f"numbers in mm; it is {_shown(raw)}")
+    return np.array(raw, dtype=np.float64)
 
 
 def _snapped_set(name: str, raw, vertices_mm, max_snap_mm: float, source: str):
@@ -124,9 +141,7 @@ def _snapped_set(name: str, raw, vertices_mm, max_snap_mm: float, source: str):
         raise LandmarkError(
             f"landmark set '{name}' in {source} is given as points_mm: pass the mesh vertices to snap them"
         )
-    points = np.asarray(raw, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
-        raise LandmarkError(f"landmark set '{name}' in {source}: points_mm must be a non-empty list of [x, y, z]")
+    points = _points(name, raw, source)
     from scipy.spatial import cKDTree
 
     distance_mm, index = cKDTree(np.asarray(vertices_mm, dtype=np.float64)).query(points)
@@ -147,37 +162,82 @@ def _snapped_set(name: str, raw, vertices_mm, max_snap_mm: float, source: str):
     return unique, distance_mm, line
 
 
+def _read_json_object(path: Path) -> dict:
+    """The JSON object in a landmarks file (UTF-8, or UTF-16/32 with or without a byte-order mark)."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise LandmarkError(f"landmarks file {path} does not exist") from None
+    except IsADirectoryError:
+        raise LandmarkError(f"landmarks file {path} is a folder, not a JSON file") from None
+    try:
+        data = json.loads(raw)  # detects UTF-8, -16 and -32 from the first bytes
+    except UnicodeDecodeError:
+        raise LandmarkError(f"landmarks file {path} is not UTF-8 (or UTF-16/32) text: save it as UTF-8 JSON") from None
+    except json.JSONDecodeError as error:
+        raise LandmarkError(f"landmarks file {path} is not valid JSON ({quoted(error)})") from None
+    except RecursionError:
+        raise LandmarkError(f"landmarks file {path} nests lists or objects too deeply to be a landmarks file") from None
+    if not isinstance(data, dict):
+        raise LandmarkError(f"landmarks file {path.name} must hold a JSON object with keys {', '.join(LANDMARK_NAMES)}")
+    return data
+
+
+def _topology_size(data: dict, source: str) -> int | None:
+    """The optional ``n_vertices`` key: a positive whole number, or None when absent."""
+    value = data.get("n_vertices")
+    if value is None:
+        return None
+    if not _is_whole_number(value) or not 0 < value < _INDEX_LIMIT:
+        raise LandmarkError(f"key 'n_vertices' in {source} must be the mesh's vertex count (a positive whole "
+                            f"number); it is {_shown(value)}")
+    return int(value)
+
+
 def read_landmarks_json(
     path: str | Path,
     vertices_mm: np.ndarray | None = None,
     n_vertices: int | None = None,
     max_snap_mm: float = MAX_SNAP_MM,
 ) -> LoadedLandmarks:
-    """Read ``{"apex": [906], "tricuspid": [...], "pulmonary": [...]}`` (0-based vertex indices).
+    """Read a landmarks file: ``{"apex": [906], "tricuspid": [...], "pulmonary": [...]}``.
 
-    A set may instead be ``{"points_mm": [[x, y, z], ...]}``, snapped to the nearest vertex of
-    ``vertices_mm`` (LandmarkError beyond ``max_snap_mm``). An optional ``"n_vertices"`` key must match the
-    mesh; other keys (``_about``, ``valve_faces``, ...) are ignored. The result is validated.
+    Parameters
+    ----------
+    path : str or Path
+        JSON file. Each set is a list of 0-based vertex indices (a single number is a one-vertex set) or
+        ``{"points_mm": [[x, y, z], ...]}``, snapped to the nearest vertex of ``vertices_mm``. An
+        optional ``"n_vertices"`` key must match the mesh; other keys (``_about``, ``valve_faces``, ...)
+        are ignored.
+    vertices_mm : (n, 3) float array, optional
+        The mesh vertices (mm); needed for sets given as points, and fixes ``n_vertices``.
+    n_vertices : int, optional
+        The mesh's vertex count, for the range check.
+    max_snap_mm : float
+        Farthest a point may lie from its vertex (mm).
+
+    Returns
+    -------
+    LoadedLandmarks
+        The validated landmarks (int64 index arrays), snap distances (mm) and report lines.
+
+    Raises
+    ------
+    LandmarkError
+        One line naming the file and the key, for any malformed, missing or out-of-range value.
     """
     path = Path(path)
     source = path.name
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise LandmarkError(f"landmarks file {path} does not exist") from None
-    except json.JSONDecodeError as error:
-        raise LandmarkError(f"landmarks file {path} is not valid JSON ({error})") from None
-    if not isinstance(data, dict):
-        raise LandmarkError(f"landmarks file {source} must hold a JSON object with keys {', '.join(LANDMARK_NAMES)}")
+    data = _read_json_object(path)
     if vertices_mm is not None:
         count = len(vertices_mm)
         if n_vertices is not None and n_vertices != count:
             raise LandmarkError(f"n_vertices={n_vertices} but vertices_mm has {count} vertices: give one or agree")
         n_vertices = count
-    topology = data.get("n_vertices")
-    if topology is not None and n_vertices is not None and int(topology) != n_vertices:
+    topology = _topology_size(data, source)
+    if topology is not None and n_vertices is not None and topology != n_vertices:
         raise LandmarkError(
-            f"landmarks file {source} is for a {int(topology)}-vertex topology, this mesh has {n_vertices} "
+            f"landmarks file {source} is for a {topology}-vertex topology, this mesh has {n_vertices} "
             "vertices: give landmarks that belong to this mesh (a landmarks file or vertex groups)"
         )
     sets, snaps, report = {}, {}, []
@@ -185,15 +245,16 @@ def read_landmarks_json(
         if name not in data:
             raise LandmarkError(f"landmarks file {source} has no '{name}' set: it needs {', '.join(LANDMARK_NAMES)}")
         raw = data[name]
-        if isinstance(raw, dict) and "points_mm" in raw:
+        if isinstance(raw, dict):
+            if set(raw) != {"points_mm"}:
+                raise LandmarkError(f"landmark set '{name}' in {source} is an object with keys "
+                                    f"{_shown(sorted(raw))}: the only key allowed is 'points_mm'")
             sets[name], snaps[name], line = _snapped_set(name, raw["points_mm"], vertices_mm, max_snap_mm, source)
             report.append(line)
         else:
             sets[name] = _index_set(name, raw, source)
     landmarks = Landmarks(**sets)
-    if n_vertices is None and topology is not None:
-        n_vertices = int(topology)
-    validate_landmarks(landmarks, n_vertices)
+    validate_landmarks(landmarks, topology if n_vertices is None else n_vertices)
     return LoadedLandmarks(landmarks=landmarks, snap_distance_mm=snaps, report=report)
 
 
@@ -221,69 +282,53 @@ def available_presets() -> list[str]:
 
 def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
     """Landmarks of a known topology (e.g. ``tomtec_rv_938``); LandmarkError if the mesh has another size."""
+    _preset_data(name)  # names the available presets if there is none of that name
+    return load_landmarks_json(PRESET_DIR / f"{name}.json", n_vertices=n_vertices)
+
+
+def _preset_data(name: str) -> dict:
     path = PRESET_DIR / f"{name}.json"
-    if not path.is_file():
+    if name not in available_presets():
         raise LandmarkError(f"no landmark preset '{name}': available are {', '.join(available_presets()) or 'none'}")
-    return load_landmarks_json(path, n_vertices=n_vertices)
+    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def presets_for_topology(n_vertices: int, n_faces: int) -> list[str]:
-    """Names of the presets made for a mesh with this many vertices and faces."""
-    matching = []
-    for name in available_presets():
-        data = json.loads((PRESET_DIR / f"{name}.json").read_text())
-        if data.get("n_vertices") == n_vertices and data.get("n_faces", n_faces) == n_faces:
-            matching.append(name)
-    return matching
+    """Names of the presets made for a mesh with this many vertices and faces.
 
-
-def preset_valve_faces(name: str, n_faces: int) -> np.ndarray | None:
-    """Boolean mask of the faces a preset marks as valve (not myocardium), or None if it marks none.
-
-    LandmarkError if the preset is for a mesh with another face count.
+    Parameters
+    ----------
+    n_vertices : int
+        Vertex count of the mesh as read (landmark indices refer to it).
+    n_faces : int
+        Face count after the repair dropped degenerate and duplicate faces (a file with one extra
+        degenerate face still has the preset's topology).
     """
-    data = json.loads((PRESET_DIR / f"{name}.json").read_text())
-    if "valve_faces" not in data:
+    return [name for name in available_presets()
+            if (data := _preset_data(name)).get("n_vertices") == n_vertices and data.get("n_faces", n_faces) == n_faces]
+
+
+def preset_valve_faces(name: str, faces: np.ndarray, vertex_map: np.ndarray | None = None) -> np.ndarray | None:
+    """Boolean mask (m,) of the faces a preset marks as valve (not myocardium), or None if it marks none.
+
+    A face is a valve face when its three vertices are among the preset's ``valve_vertices`` (for the
+    TomTec topology these are exactly its faces 1701-1871), so the mask does not depend on the face
+    order or on faces the repair dropped.
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+        The faces to mark, in the numbering ``vertex_map`` leads to.
+    vertex_map : (n,) int array, optional
+        Input vertex index -> index in ``faces`` (``RepairedSurface.vertex_map``); identity if None.
+    """
+    data = _preset_data(name)
+    if "valve_vertices" not in data:
         return None
-    if data.get("n_faces", n_faces) != n_faces:
-        raise LandmarkError(f"landmark preset '{name}' is for a {data['n_faces']}-face topology, "
-                            f"this mesh has {n_faces} faces")
-    mask = np.zeros(n_faces, dtype=bool)
-    mask[np.asarray(data["valve_faces"], dtype=np.int64)] = True
-    return mask
-
-
-def detect_landmarks(vertices_mm: np.ndarray, faces: np.ndarray, holes: Sequence["CappedHole"]) -> DetectedLandmarks:
-    """Landmarks of a surface whose two valve orifices were open and capped by the repair.
-
-    The larger annulus (diameter) is the tricuspid, the smaller the pulmonary; each set is the loop
-    vertices plus the cap centre. The apex is the vertex geodesically farthest from both valves.
-    Numbering is the repaired surface's.
-    """
-    from .geodesics import geodesic_distance_mm
-
-    if len(holes) != 2:
-        raise LandmarkError(
-            f"found {len(holes)} open valve holes; detection needs exactly 2 (tricuspid and pulmonary): "
-            "landmarks must be given (a landmarks file or vertex groups)"
-        )
-    large, small = sorted(holes, key=lambda h: (h.diameter_mm, h.perimeter_mm), reverse=True)
-    tricuspid = np.append(large.loop_vertices, large.centre_vertex).astype(np.int64)
-    pulmonary = np.append(small.loop_vertices, small.centre_vertex).astype(np.int64)
-    distance_mm = geodesic_distance_mm(vertices_mm, faces, np.concatenate([tricuspid, pulmonary]))
-    apex = int(np.argmax(distance_mm))
-    landmarks = Landmarks(apex=np.array([apex], dtype=np.int64), tricuspid=tricuspid, pulmonary=pulmonary)
-    validate_landmarks(landmarks, len(vertices_mm))
-    report = [
-        f"tricuspid valve: the larger hole ({large.diameter_mm:.1f} mm across, {large.n_boundary_vertices} "
-        "vertices and the cap centre)",
-        f"pulmonary valve: the smaller hole ({small.diameter_mm:.1f} mm across, {small.n_boundary_vertices} "
-        "vertices and the cap centre)",
-        f"apex: vertex {apex}, the farthest from both valves ({distance_mm[apex]:.1f} mm along the surface)",
-    ]
-    if large.diameter_mm < _SIMILAR_DIAMETERS * small.diameter_mm:
-        report.append(
-            f"warning: the two holes have similar sizes ({large.diameter_mm:.1f} and {small.diameter_mm:.1f} mm): "
-            "check that tricuspid and pulmonary are not swapped"
-        )
-    return DetectedLandmarks(landmarks=landmarks, report=report)
+    valve = np.asarray(data["valve_vertices"], dtype=np.int64)
+    if vertex_map is not None:
+        valve = np.asarray(vertex_map)[valve]
+    faces = np.asarray(faces, dtype=np.int64)
+    marked = np.zeros(int(max(faces.max(initial=-1), valve.max(initial=-1))) + 1, dtype=bool)
+    marked[valve[valve >= 0]] = True
+    return marked[faces].all(axis=1)

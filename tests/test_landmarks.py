@@ -5,14 +5,13 @@ import json
 
 import numpy as np
 import pytest
-
 from rv_parcellation.core.geodesics import geodesic_distance_mm
+from rv_parcellation.core.landmark_detection import detect_landmarks
 from rv_parcellation.core.landmarks import (
     LANDMARK_NAMES,
     PRESET_DIR,
     LandmarkError,
     Landmarks,
-    detect_landmarks,
     landmarks_preset,
     load_landmarks_json,
     read_landmarks_json,
@@ -79,7 +78,8 @@ def test_json_round_trip(tmp_path):
 
 def test_extra_keys_ignored_and_scalar_apex(tmp_path):
     path = tmp_path / "lm.json"
-    path.write_text(json.dumps({"_about": "x", "valve_faces": [1, 2], "apex": 7, "tricuspid": [0, 1], "pulmonary": [2]}))
+    path.write_text(json.dumps({"_about": "x", "valve_faces": [1, 2], "apex": 7, "tricuspid": [0, 1],
+                                "pulmonary": [2]}))
     loaded = load_landmarks_json(path)
     assert loaded.apex.tolist() == [7] and loaded.tricuspid.tolist() == [0, 1]
 
@@ -205,8 +205,8 @@ def test_detected_from_two_holes():
     assert apex_mm[2] < -0.95 * RADIUS_MM
     d = geodesic_distance_mm(surface.vertices_mm, surface.faces, np.concatenate([lm.tricuspid, lm.pulmonary]))
     assert d[lm.apex[0]] == d.max()
-    assert detected.report[0].startswith("tricuspid valve: the larger hole (25.4 mm")
-    assert detected.report[1].startswith("pulmonary valve: the smaller hole (14.5 mm")
+    expected = "tricuspid and pulmonary valves: the larger and the smaller hole (25.4 and 14.5 mm across)"
+    assert detected.report[0] == expected
     assert not any(line.startswith("warning") for line in detected.report)
 
 
@@ -215,7 +215,42 @@ def test_similar_holes_warned():
     v, f, _ = sphere_with_holes(holes=holes)
     surface = repair_surface(v, f)
     detected = detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
-    assert any(line.startswith("warning: the two holes have similar sizes") for line in detected.report)
+    # Two holes of similar size, equally far from the centroid of a sphere: neither cue decides.
+    warning = next(line for line in detected.report if line.startswith("warning:"))
+    assert warning.startswith("warning: tricuspid and pulmonary are uncertain: the holes have similar sizes")
+    assert "--landmarks FILE.json" in warning
+
+
+def open_valves(vertices, faces, valve_faces):
+    keep = np.ones(len(faces), dtype=bool)
+    keep[valve_faces] = False
+    return repair_surface(vertices, np.asarray(faces)[keep])
+
+
+def test_similar_holes_told_apart_by_the_centroid_on_the_shared_tomtec_frames(shared_data):
+    truth = json.loads((shared_data / "tomtec_synthetic" / "landmarks.json").read_text())
+    for frame in ("ed", "es"):
+        v, f = read_shared_mesh(f"synthetic_{frame}.vtk")
+        surface = open_valves(v, f, truth["valve_faces"])
+        diameters = sorted(h.diameter_mm for h in surface.holes)
+        assert diameters[1] < 1.15 * diameters[0]  # size alone cannot tell them apart (it would swap them)
+        detected = detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
+        for name in ("tricuspid", "pulmonary"):
+            ring = set(surface.vertex_map[truth[name]].tolist())
+            assert ring <= set(getattr(detected.landmarks, name).tolist()), (frame, name)
+        assert detected.report[0].startswith("tricuspid valve: the hole nearer the cavity's centroid")
+        assert not any(line.startswith("warning") for line in detected.report)
+
+
+@pytest.mark.parametrize("tricuspid_mm, pulmonary_mm", [(30.0, 30.0), (26.0, 30.0)])
+def test_phantom_with_equal_or_inverted_valve_sizes(tricuspid_mm, pulmonary_mm):
+    from rv_parcellation.core.phantom import PhantomShape, make_phantom
+
+    phantom = make_phantom(shape=PhantomShape(tricuspid_diameter_mm=tricuspid_mm, pulmonary_diameter_mm=pulmonary_mm))
+    surface = open_valves(phantom.ed_vertices_mm, phantom.faces, np.flatnonzero(phantom.valve_faces))
+    detected = detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
+    ring = set(surface.vertex_map[phantom.tricuspid_ring].tolist())
+    assert ring <= set(detected.landmarks.tricuspid.tolist())
 
 
 @pytest.mark.parametrize("n_holes", [0, 1])

@@ -1,7 +1,6 @@
 """The shared TomTec frames against the reference regional volumes (../shared/data/README.md)."""
 import numpy as np
 import pytest
-
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.ejection import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh, read_tomtec_zip
@@ -60,7 +59,7 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
 
 def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
     from conftest import SHARED_DATA
-    from rv_parcellation.core.landmarks import LandmarkError, preset_valve_faces
+    from rv_parcellation.core.landmarks import preset_valve_faces
     from rv_parcellation.core.subject import load_subject
 
     subject = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic.UCD.data.zip")
@@ -72,5 +71,22 @@ def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(
     unique, counts = np.unique(edges, axis=0, return_counts=True)
     ring = np.concatenate([subject.landmarks.tricuspid, subject.landmarks.pulmonary])
     assert set(unique[counts == 1].ravel().tolist()) == set(ring.tolist())
-    with pytest.raises(LandmarkError, match="1872-face"):
-        preset_valve_faces("tomtec_rv_938", 1870)
+    # The preset marks valve faces by their vertices, so the face order does not matter.
+    order = np.random.default_rng(0).permutation(len(subject.faces))
+    shuffled = preset_valve_faces("tomtec_rv_938", subject.faces[order])
+    assert np.array_equal(np.flatnonzero(shuffled), np.sort(np.argsort(order)[1701:1872]))
+
+
+@pytest.mark.parametrize("spec", ["tomtec", "auto"])
+def test_the_preset_still_fits_after_the_repair_drops_an_extra_degenerate_face(tomtec, spec):
+    from rv_parcellation.core.prepare import prepare_surface
+
+    ed, *_ = tomtec
+    v, f = ed.vertices_mm, ed.faces
+    faces = np.vstack([f[:500], [[f[0, 0], f[0, 0], f[0, 1]]], f[500:]])  # one extra face, inserted mid-list
+    prepared = prepare_surface(v, faces, spec)
+    assert prepared.preset == "tomtec_rv_938"
+    assert any("dropped 1 face with a repeated vertex" in line for line in prepared.report)
+    assert np.array_equal(np.flatnonzero(prepared.valve_faces), np.arange(1701, 1872))
+    reference = landmarks_preset("tomtec_rv_938", n_vertices=len(v))
+    assert np.array_equal(prepared.landmarks.tricuspid, np.sort(reference.tricuspid))

@@ -12,13 +12,15 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from ..core.errors import LandmarkError
+
 # Landmark set (core's Landmarks field) -> vertex group that holds it.
 VERTEX_GROUPS = {"apex": "rv_apex", "tricuspid": "rv_tricuspid", "pulmonary": "rv_pulmonary"}
 _WHAT = {"apex": "the apex", "tricuspid": "the tricuspid valve", "pulmonary": "the pulmonary valve"}
 _HOW = "select its vertices in Edit Mode, press Ctrl+G > Assign to New Group and rename the group"
 
 
-class LandmarkGroupError(ValueError):
+class LandmarkGroupError(LandmarkError):
     """A landmark vertex group is missing or empty; the message says which and how to make it."""
 
 
@@ -50,11 +52,14 @@ def missing_vertex_groups(obj: bpy.types.Object) -> list[str]:
 def landmarks_from_vertex_groups(obj: bpy.types.Object):
     """core Landmarks from the vertex groups rv_apex, rv_tricuspid, rv_pulmonary (weight > 0 counts).
 
+    None when the object has none of the three groups (the landmarks are then found automatically).
     LandmarkGroupError names a group that is missing or has no vertices, and how to make it; core's
-    LandmarkError (a ValueError too) a vertex that is in two of the groups.
+    LandmarkError a vertex that is in two of the groups.
     """
     from ..core.landmarks import Landmarks, validate_landmarks
 
+    if len(missing_vertex_groups(obj)) == len(VERTEX_GROUPS):
+        return None
     for name, group in VERTEX_GROUPS.items():
         if group not in obj.vertex_groups:
             raise LandmarkGroupError(

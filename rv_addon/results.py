@@ -58,16 +58,21 @@ def find_output_collection(source: bpy.types.Object) -> bpy.types.Collection | N
     return next((c for c in bpy.data.collections if _is_output_of(c, source)), None)
 
 
-def remove_outputs(source: bpy.types.Object) -> None:
-    """Delete the region objects (and their meshes) made from ``source`` before."""
-    collection = find_output_collection(source)
-    if collection is None:
-        return
-    for obj in [o for o in collection.objects if _is_output_of(o, source)]:
+def _remove_objects(objects) -> None:
+    """Delete objects and the meshes only they used."""
+    for obj in objects:
         mesh = obj.data
         bpy.data.objects.remove(obj)
         if mesh is not None and mesh.users == 0:
             bpy.data.meshes.remove(mesh)
+
+
+def remove_outputs(source: bpy.types.Object, keep=()) -> None:
+    """Delete the region objects (and their meshes) made from ``source`` before, except ``keep``."""
+    collection = find_output_collection(source)
+    if collection is None:
+        return
+    _remove_objects([o for o in collection.objects if _is_output_of(o, source) and o not in keep])
 
 
 def output_collection(source: bpy.types.Object, scene: bpy.types.Scene) -> bpy.types.Collection:
@@ -82,25 +87,35 @@ def output_collection(source: bpy.types.Object, scene: bpy.types.Scene) -> bpy.t
 
 
 def write_regions(source: bpy.types.Object, result, scene: bpy.types.Scene) -> list[bpy.types.Object]:
-    """Replace the source's region objects with the regions of ``result`` (a core Parcellation)."""
+    """Replace the source's region objects with the regions of ``result`` (a core Parcellation).
+
+    All or nothing: the new objects are made first and the old ones removed only then; if making them
+    fails, the new ones are removed and the old ones stay.
+    """
     from .mesh_bridge import mesh_object_from_arrays
 
-    remove_outputs(source)
     collection = output_collection(source, scene)
     objects = []
-    for region in REGIONS:
-        vertices_mm, faces = result.region(region).boundary_surface()
-        obj = mesh_object_from_arrays(object_name(source, region), vertices_mm, faces, collection)
-        obj[SOURCE_KEY] = source.name
-        obj[REGION_KEY] = region
-        obj.data.materials.append(region_material(region))
-        obj.color = REGION_COLOURS[region]
-        objects.append(obj)
+    try:
+        for region in REGIONS:
+            vertices_mm, faces = result.region(region).boundary_surface()
+            obj = mesh_object_from_arrays(f"{object_name(source, region)} (new)", vertices_mm, faces, collection)
+            objects.append(obj)
+            obj[SOURCE_KEY] = source.name
+            obj[REGION_KEY] = region
+            obj.data.materials.append(region_material(region))
+            obj.color = REGION_COLOURS[region]
+    except BaseException:
+        _remove_objects(objects)
+        raise
+    remove_outputs(source, keep=objects)
+    for obj in objects:
+        obj.name = obj.data.name = object_name(source, obj[REGION_KEY])
     return objects
 
 
-def store_volumes(source: bpy.types.Object, result, n_vertices: int) -> None:
-    """Volumes (ml) and checks as custom properties of the source object (floats kept as doubles)."""
+def store_volumes(source: bpy.types.Object, result, n_vertices: int, report=()) -> None:
+    """Volumes (ml), checks and the preparation report (one line each) as custom properties of the source."""
     source[VOLUMES_KEY] = {region: float(result.volumes_ml[region]) for region in REGIONS}
     source[SUMMARY_KEY] = {
         "total_ml": float(result.volume_mesh_volume_ml),
@@ -108,6 +123,7 @@ def store_volumes(source: bpy.types.Object, result, n_vertices: int) -> None:
         "relative_volume_difference": float(result.relative_volume_difference),
         "seconds": float(sum(result.timings_s.values())),
         "n_vertices": int(n_vertices),
+        "report": "\n".join(report),
     }
 
 

@@ -6,6 +6,7 @@ test here shares the module-scoped ``blender`` fixture.
 """
 from __future__ import annotations
 
+import csv
 import importlib
 import importlib.util
 import json
@@ -32,8 +33,6 @@ INSTALLED_MODULE = "bl_ext.user_default.rv_parcellation"
 OPERATOR_CLASS = "RV_PARCELLATION_OT_parcellate"
 PANEL_CLASS = "RV_PARCELLATION_PT_panel"
 WHEEL_MODULES = ("scipy", "skfem", "pygeodesic", "pytetwild")
-NETWORK_ERRORS = ("Failed to establish a new connection", "Temporary failure in name resolution",
-                  "Network is unreachable", "Could not fetch URL", "ConnectionError", "Read timed out")
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +79,14 @@ def _enable(bpy, module: str):
 def _disable(bpy, module: str) -> None:
     if bpy.context.preferences.addons.get(module) is not None:
         assert bpy.ops.preferences.addon_disable(module=module) == {"FINISHED"}
+
+
+@pytest.fixture(autouse=True)
+def empty_scene(request):
+    """Every test starts from an empty scene (so a failed assertion leaves nothing for the next test)."""
+    if "blender" in request.fixturenames:
+        request.getfixturevalue("blender").bpy.ops.wm.read_homefile(use_empty=True)
+    yield
 
 
 @pytest.fixture
@@ -260,7 +267,6 @@ def test_mirrored_object_keeps_the_surface_outward(blender, dev_addon):
     bpy.context.view_layer.update()
     assert plain > 0
     assert _relative(enclosed_volume_ml(*bridge.surface_from_object(obj)), 2 * plain) <= 1e-6
-    bpy.data.objects.remove(obj)
 
 
 class _Layout:
@@ -315,7 +321,6 @@ def test_panel_shows_landmark_groups_and_stored_volumes(blender, dev_addon):
                          ("Total", "85.75 ml"), ("Enclosed", "86.00 ml"), ("Difference", "-0.291 %")):
         assert texts[texts.index(label) + 1] == value, label
     assert "Mesh changed since: run again" not in texts
-    bpy.data.objects.remove(obj)
 
 
 # --- (3) errors ------------------------------------------------------------------------------------
@@ -361,12 +366,11 @@ def test_missing_vertex_group_cancels_and_says_how_to_make_it(blender, dev_addon
     result, reports = _execute_directly(bpy)
     assert result == {"CANCELLED"} and "share vertices" in reports[0][1]
     assert _state(bpy) == before
-    bpy.data.objects.remove(obj)
 
 
 def test_core_error_is_reported_and_cancels(blender, dev_addon):
     bpy = blender.bpy
-    # Two separate closed surfaces: vertices of the second cannot be reached from the landmarks.
+    # Two separate closed surfaces: refused before any numerics, with what to do.
     v1, f1, sets = _uv_sphere(n_lon=12, n_lat=6)
     v2, f2, _ = _uv_sphere(radius_mm=5.0, n_lon=12, n_lat=6)
     vertices = np.vstack([v1, v2 + [100.0, 0.0, 0.0]])
@@ -376,9 +380,89 @@ def test_core_error_is_reported_and_cancels(blender, dev_addon):
     before = _state(bpy)
     result, reports = _execute_directly(bpy)
     assert result == {"CANCELLED"}
-    assert reports and reports[0][0] == {"ERROR"} and "not reachable" in reports[0][1]
+    assert reports and reports[0][0] == {"ERROR"} and "2 separate components" in reports[0][1]
+    assert "keep the largest" in reports[0][1]
     assert _state(bpy) == before and "rv_volumes_ml" not in obj
-    bpy.data.objects.remove(obj)
+
+
+def test_a_bug_is_reported_as_one_and_leaves_the_scene_unchanged(blender, dev_addon, monkeypatch):
+    bpy = blender.bpy
+    vertices, faces, sets = _uv_sphere(n_lon=12, n_lat=6)
+    obj = _mesh_object(bpy, "bug", vertices, faces, _landmark_groups(sets))
+    _make_active(bpy, obj)
+    ext_parcellation = importlib.import_module(f"{DEV_MODULE}.core.parcellation")
+
+    def broken(*args, **kwargs):
+        raise TypeError("a programming error")
+
+    monkeypatch.setattr(ext_parcellation, "parcellate", broken)
+    before = _state(bpy)
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and reports[0][0] == {"ERROR"}
+    assert reports[0][1].startswith("internal error (a bug in rv-parcellation")
+    assert "TypeError: a programming error" in reports[0][1]
+    assert _state(bpy) == before and "rv_volumes_ml" not in obj
+
+
+def test_a_failure_while_writing_regions_keeps_the_previous_ones(blender, dev_addon, monkeypatch):
+    bpy = blender.bpy
+    vertices, faces, sets = _uv_sphere(n_lon=12, n_lat=6)
+    obj = _mesh_object(bpy, "half written", vertices, faces, _landmark_groups(sets))
+    _make_active(bpy, obj)
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    before = _state(bpy)
+    volumes = obj["rv_volumes_ml"].to_dict()
+    ext_results = importlib.import_module(f"{DEV_MODULE}.rv_addon.results")
+    made, original = [], ext_results.region_material
+
+    def material_then_fail(region):
+        made.append(region)
+        if len(made) == 2:
+            raise RuntimeError("disk full")
+        return original(region)
+
+    monkeypatch.setattr(ext_results, "region_material", material_then_fail)
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and "RuntimeError: disk full" in reports[0][1]
+    assert _state(bpy) == before and obj["rv_volumes_ml"].to_dict() == volumes
+
+
+def test_open_two_patch_surface_gets_the_command_lines_repair_and_volumes(blender, dev_addon, monkeypatch, tmp_path,
+                                                                       capsys):
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.io import write_obj
+    from rv_parcellation.core.phantom import make_phantom
+    from shapes import open_two_patch_surface
+
+    bpy = blender.bpy
+    vertices, faces = open_two_patch_surface(make_phantom())
+    vertices = vertices.astype(np.float32).astype(np.float64)  # what a Blender mesh holds
+    obj = _mesh_object(bpy, "open", vertices, faces, {})  # no landmark groups: found automatically
+    _make_active(bpy, obj)
+    # Both runs tetrahedralise the same surface; fTetWild is not deterministic, so the first volume mesh
+    # is replayed for the second run.
+    meshes = []
+    for module in (importlib.import_module(f"{DEV_MODULE}.core.parcellation"),
+                   importlib.import_module("rv_parcellation.core.parcellation")):
+        real = module.tetrahedralise
+        monkeypatch.setattr(module, "tetrahedralise", lambda *a, real=real, **k: meshes[0] if meshes else
+                            meshes.append(real(*a, **k)) or meshes[0])
+    result, reports = _execute_directly(bpy)
+    assert result == {"FINISHED"}, reports
+    blender_report = [message for _, message in reports[:-1]]
+    assert any(line.startswith("capped an open boundary loop") for line in blender_report)
+    assert any(line.startswith("merged") for line in blender_report)
+    assert any("wound against their neighbours" in line for line in blender_report)
+    path = tmp_path / "open.obj"
+    write_obj(path, vertices, faces)
+    assert main(["parcellate", str(path), "--out", str(tmp_path / "out")]) == 0
+    cli_report = json.loads((tmp_path / "out" / "result.json").read_text())["report"]
+    assert cli_report == blender_report
+    rows = {r["frame"]: r for r in csv.DictReader(open(tmp_path / "out" / "volumes.csv"))}
+    stored = obj["rv_volumes_ml"].to_dict()
+    for region in ("inlet", "outflow", "apical"):
+        assert _relative(stored[region], float(rows["ed"][f"{region}_ml"])) < 1e-9, region
+    assert len(meshes) == 1
 
 
 def test_operator_polls_only_for_a_mesh_in_object_mode(blender, dev_addon):
@@ -387,7 +471,6 @@ def test_operator_polls_only_for_a_mesh_in_object_mode(blender, dev_addon):
     bpy.context.scene.collection.objects.link(empty)
     _make_active(bpy, empty)
     assert not bpy.ops.rv_parcellation.parcellate.poll()
-    bpy.data.objects.remove(empty)
 
 
 # --- (4) undo --------------------------------------------------------------------------------------
@@ -440,7 +523,8 @@ def test_manifest_wheels_cover_every_platform_without_numpy(blender):
         assert pattern in excluded
 
 
-def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path):
+@pytest.mark.network
+def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path, package_index):
     bpy = blender.bpy
     tool = _build_tool()
     manifest = tool.read_manifest()
@@ -449,11 +533,11 @@ def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path):
         pytest.skip(f"this machine ({platform}) is not a supported extension platform")
     wheels = tool.wheels_for(manifest, platform)
     offline = all((tool.WHEEL_DIR / w.filename).is_file() for w in wheels)
+    if not offline:
+        package_index()  # skips when the package index cannot be reached
     command = [sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", platform,
                "--output-dir", str(tmp_path / "dist")] + (["--offline"] if offline else [])
     run = subprocess.run(command, capture_output=True, text=True, timeout=900)
-    if run.returncode != 0 and not offline and any(e in run.stderr for e in NETWORK_ERRORS):
-        pytest.skip(f"the wheels are not cached in wheels/ and the package index is not reachable:\n{run.stderr[-1500:]}")
     assert run.returncode == 0, run.stdout + run.stderr
     archive = tmp_path / "dist" / f"rv_parcellation-{manifest['version']}-{platform.replace('-', '_')}.zip"
     assert f"built and validated: {archive}" in run.stdout

@@ -13,7 +13,8 @@ from .figure import render_regions, write_png
 from .io import write_vtk_polydata, write_vtk_tetra
 from .parcellation import Parcellation
 
-VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "enclosed_ml", "mesh_vs_enclosed_percent")
+VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "enclosed_ml",
+                  "mesh_vs_enclosed_percent")
 
 
 def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None]) -> list[dict]:
@@ -41,26 +42,31 @@ def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = 
     return "\n".join(lines)
 
 
-def outputs_for(out_dir: Path, frames) -> list[Path]:
-    """The files :func:`write_outputs` writes into ``out_dir``."""
-    names = ["volumes.csv", "result.json"]
+def output_names(frames) -> list[str]:
+    """The file names :func:`write_outputs` writes for these frames ('ed', 'es'), result.json last."""
+    names = ["volumes.csv"]
     for frame in frames:
         names += [f"{frame}_regions.png", f"{frame}_surface_distances.vtk"] + [f"{frame}_{r}.vtk" for r in REGIONS]
-    return [Path(out_dir) / n for n in names]
+    return names + ["result.json"]
 
 
 def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict[str, np.ndarray], faces: np.ndarray,
-                  summary: dict, times_ms: dict[str, float | None], valve_faces: np.ndarray | None = None) -> list[Path]:
+                  summary: dict, times_ms: dict[str, float | None],
+                  valve_faces: np.ndarray | None = None) -> list[Path]:
     """Write volumes.csv, result.json and, per frame, a picture of the regions on the surface, the
-    surface with its distances and the region meshes."""
+    surface with its distances and the region meshes; returns the paths (:func:`output_names`).
+
+    ``result.json`` holds ``summary``, the per-frame rows and the list of files written (``"files"``), by
+    which a later run with --overwrite knows which files were this tool's.
+    """
     out_dir = Path(out_dir)
     rows = frame_rows(frames, times_ms)
     with open(out_dir / "volumes.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=VOLUME_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    summary = dict(summary, frames=rows)
-    (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    names = output_names(frames)
+    summary = dict(summary, frames=rows, files=names)
     for frame, r in frames.items():
         d = r.distances
         write_png(out_dir / f"{frame}_regions.png", render_regions(surfaces[frame], faces, d.as_columns(), valve_faces))
@@ -71,7 +77,8 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
             region = r.region(name)
             write_vtk_tetra(out_dir / f"{frame}_{name}.vtk", region.points_mm, region.tets,
                             cell_data={"region": np.full(len(region.tets), label)})
-    return outputs_for(out_dir, frames)
+    (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    return [out_dir / n for n in names]
 
 
 def _plain(value):

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.phantom import make_phantom
@@ -35,7 +34,8 @@ def test_pair_writes_tables_and_meshes_and_never_overwrites(tmp_path, capsys, ph
     write_vtk_polydata(ed, phantom.ed_vertices_mm, phantom.faces)
     write_vtk_polydata(es, phantom.es_vertices_mm, phantom.faces)
     landmarks = tmp_path / "landmarks.json"
-    landmarks.write_text(json.dumps({k: getattr(phantom.landmarks, k).tolist() for k in ("apex", "tricuspid", "pulmonary")}))
+    landmarks.write_text(json.dumps({k: getattr(phantom.landmarks, k).tolist()
+                                     for k in ("apex", "tricuspid", "pulmonary")}))
     out_dir = tmp_path / "out"
     status, out, err = run(capsys, "parcellate", ed, es, "--landmarks", landmarks, "--out", out_dir)
     assert status == 0, err
@@ -73,7 +73,7 @@ def test_open_valves_are_capped_and_landmarks_found(tmp_path, capsys, phantom):
 
 @pytest.mark.parametrize("case, message", [
     ("missing", "does not exist"),
-    ("nan", "NaN"),
+    ("nan", "not a finite number"),
     ("es_count", "ES frame"),
     ("landmarks", "automatic"),
 ])

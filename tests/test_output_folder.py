@@ -1,0 +1,163 @@
+"""Output folders never end half old, half new; links are never followed; bugs are reported as bugs."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+from rv_parcellation.core import cli
+from rv_parcellation.core.errors import OutputError
+from rv_parcellation.core.io import write_vtk_polydata
+from rv_parcellation.core.landmarks import save_landmarks_json
+from rv_parcellation.core.output_folder import OutputFolder
+from rv_parcellation.core.phantom import make_phantom
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("inputs")
+    phantom = make_phantom(resolution=20)
+    write_vtk_polydata(folder / "ed.vtk", phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(folder / "es.vtk", phantom.es_vertices_mm, phantom.faces)
+    save_landmarks_json(folder / "lm.json", phantom.landmarks)
+    return folder
+
+
+def run(capsys, *argv):
+    status = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def listing(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def snapshot(folder):
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and not p.is_symlink()}
+
+
+def test_an_ed_only_run_over_a_pair_replaces_every_old_file(files, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert run(capsys, "parcellate", files / "ed.vtk", files / "es.vtk", "--landmarks", files / "lm.json",
+               "--out", out)[0] == 0
+    assert "es_apical.vtk" in listing(out)
+    (out / "notes.txt").write_text("mine")  # the user's own file stays
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out,
+                         "--overwrite")
+    assert status == 0, err
+    summary = json.loads((out / "result.json").read_text())
+    assert [row["frame"] for row in summary["frames"]] == ["ed"]
+    assert listing(out) == sorted(summary["files"] + ["notes.txt"])
+    assert not any(name.startswith("es_") or name.startswith(".rvparc") for name in listing(out))
+
+
+def test_a_folder_where_a_result_goes_is_refused_before_any_work(files, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    assert run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)[0] == 0
+    before = snapshot(out)
+    (out / "ed_inlet.vtk").unlink()
+    (out / "ed_inlet.vtk").mkdir()
+    before.pop("ed_inlet.vtk")
+    monkeypatch.setattr("rv_parcellation.core.parcellation.tetrahedralise",
+                        lambda *a, **k: pytest.fail("computed before refusing"))
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out,
+                         "--overwrite")
+    assert status == 2 and "ed_inlet.vtk is a folder where a result file goes" in err and err.count("\n") == 1
+    assert snapshot(out) == before
+
+
+def test_a_failure_while_writing_leaves_the_old_results(files, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    assert run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)[0] == 0
+    before = snapshot(out)
+    calls = []
+
+    def fail_on_third(path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device", str(path))
+        return real(path, *args, **kwargs)
+
+    import rv_parcellation.core.results as results
+
+    real = results.write_vtk_tetra
+    monkeypatch.setattr(results, "write_vtk_tetra", fail_on_third)
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out,
+                         "--overwrite")
+    assert status == 2 and err.endswith(f"{out / 'ed_apical.vtk'}: No space left on device\n")
+    assert snapshot(out) == before and listing(out) == sorted(before)  # nothing half-new, no staging left
+
+
+def test_links_are_never_followed(files, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = tmp_path / "elsewhere.json"
+    os.symlink(target, out / "result.json")  # dangling
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)
+    assert status == 2 and "already holds results (result.json)" in err
+    assert not target.exists()
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out,
+                         "--overwrite")
+    assert status == 0, err
+    assert not target.exists() and not (out / "result.json").is_symlink()
+    assert json.loads((out / "result.json").read_text())["files"][-1] == "result.json"
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p.write_text("x"), "exists and is not a folder"),
+    (lambda p: (p.parent / "blocker").write_text("x"), "cannot write results"),
+])
+def test_an_output_folder_that_cannot_be_made_is_refused(tmp_path, make, message):
+    target = tmp_path / "out"
+    make(target)
+    where = target if message != "cannot write results" else tmp_path / "blocker" / "out"
+    with pytest.raises(OutputError, match=message):
+        OutputFolder(where, ["volumes.csv", "result.json"])
+
+
+def test_a_new_folder_appears_whole(tmp_path):
+    folder = OutputFolder(tmp_path / "new", ["a.txt", "result.json"])
+    assert not (tmp_path / "new").exists()
+    for name in folder.names:
+        folder.path(name).write_text(name)
+    assert not (tmp_path / "new").exists()  # nothing visible until commit
+    paths = folder.commit()
+    assert [p.read_text() for p in paths] == ["a.txt", "result.json"]
+    assert listing(tmp_path) == ["new"]
+
+
+def test_a_bug_exits_1_with_a_log_and_one_line(files, tmp_path, capsys, monkeypatch):
+    def broken(*args, **kwargs):
+        raise TypeError("unsupported operand type(s)")
+
+    monkeypatch.setattr("rv_parcellation.core.parcellation.harmonic_extension", broken)
+    out = tmp_path / "out"
+    status, stdout, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)
+    assert status == 1 and stdout == ""
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("rvparc: internal error (a bug in rv-parcellation; please report it): TypeError:")
+    assert line.endswith(f"traceback in {out / cli.ERROR_LOG}")
+    log = (out / cli.ERROR_LOG).read_text()
+    assert "Traceback (most recent call last)" in log and "unsupported operand" in log
+    assert listing(out) == [cli.ERROR_LOG]  # no results, no staging folder
+    status, _, err = run(capsys, "--debug", "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json")
+    assert status == 1 and "Traceback (most recent call last)" in err and "the traceback is above" in err
+
+
+def test_a_missing_file_names_its_path(tmp_path, capsys):
+    status, _, err = run(capsys, "parcellate", tmp_path / "nowhere.vtk")
+    assert status == 2 and str(tmp_path / "nowhere.vtk") in err and err.count("\n") == 1
+
+
+def test_negative_ef_is_warned_and_recorded(files, tmp_path, capsys):
+    out = tmp_path / "out"
+    status, _, err = run(capsys, "parcellate", files / "es.vtk", files / "ed.vtk", "--landmarks", files / "lm.json",
+                         "--out", out)
+    assert status == 0
+    assert "warning: the ES frame" in err and "is larger than the ED frame" in err
+    warnings = json.loads((out / "result.json").read_text())["warnings"]
+    assert len(warnings) == 1 and "may be swapped" in warnings[0]
+    ef = json.loads((out / "result.json").read_text())["ejection_fraction_percent"]
+    assert all(np.asarray(list(ef.values())) < 0)

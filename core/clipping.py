@@ -40,8 +40,16 @@ _PRISM_SPLIT_B = np.array([[0, 1, 2, 4], [0, 4, 2, 5], [0, 4, 5, 3]])  # diagona
 class PartitionedMesh:
     """Tetrahedral mesh of the cavity cut along the region borders (each region's part conforming).
 
-    points_mm (k, 3); fields (k, c) the interpolated fields at the points; tets (t, 4) positively
-    oriented; region (t,) index into REGIONS for each tetrahedron.
+    Attributes
+    ----------
+    points_mm : (k, 3) float64 array
+        Points (mm): those of the mesh that was cut, then the cut points.
+    fields : (k, 3) float64 array
+        The interpolated fields u_t, u_p, u_a at the points (mm).
+    tets : (t, 4) int64 array
+        0-based point indices, positively oriented.
+    region : (t,) int64 array
+        Index into :data:`REGIONS` of each tetrahedron.
     """
 
     points_mm: np.ndarray
@@ -50,7 +58,13 @@ class PartitionedMesh:
     region: np.ndarray
 
     def volumes_ml(self) -> dict[str, float]:
-        """Exact volume (ml) of each region."""
+        """Exact volume of each region.
+
+        Returns
+        -------
+        dict of str to float
+            Region name (:data:`REGIONS`) -> the sum of its tetrahedra's volumes (ml).
+        """
         vol = tetra_volumes_mm3(self.points_mm, self.tets)
         sums = np.bincount(self.region, weights=vol, minlength=len(REGIONS)) / MM3_PER_ML
         return {name: float(sums[i]) for i, name in enumerate(REGIONS)}
@@ -77,13 +91,13 @@ class _Cutter:
         self.fields = np.asarray(fields, dtype=np.float64)
         self._edge_cache: dict[tuple[int, int], dict[int, int]] = {}
 
-    def keep_negative(self, tets: np.ndarray, pair: tuple[int, int]) -> np.ndarray:
+    def keep_negative(self, tets: np.ndarray, pair: tuple[int, int], inclusive: bool = False) -> np.ndarray:
         """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``.
 
         ``tets`` must be positively oriented (combinatorially); so are the pieces.
         """
         level = self.fields[:, pair[0]] - self.fields[:, pair[1]]
-        negative = level[tets] < 0
+        negative = level[tets] <= 0 if inclusive else level[tets] < 0
         count = negative.sum(axis=1)
         parts = [tets[count == 4]]
         for n_neg in (1, 2, 3):
@@ -124,9 +138,13 @@ class _Cutter:
         return _prism(corner(0), corner(1), corner(2), cut(0, 3), cut(1, 3), cut(2, 3))
 
     def _edge_points(self, neg: np.ndarray, pos: np.ndarray, level: np.ndarray, pair) -> np.ndarray:
-        """Index of the zero of ``level`` on each edge (neg, pos): one point per edge, made once."""
-        result = pos.copy()  # where level[pos] == 0 the zero is the positive end itself
-        todo = np.flatnonzero(level[pos] != 0)
+        """Index of the zero of ``level`` on each edge (neg, pos): one point per edge, made once.
+
+        Where an end is itself on the zero set (level 0: the positive end when the negative side is
+        strict, the negative end when it is inclusive) that end is the cut point.
+        """
+        result = np.where(level[pos] == 0, pos, neg)
+        todo = np.flatnonzero((level[pos] != 0) & (level[neg] != 0))
         keys, first, inverse = np.unique(edge_keys(neg[todo], pos[todo], _KEY_BASE), return_index=True,
                                          return_inverse=True)
         cache = self._edge_cache.setdefault(tuple(sorted(pair)), {})
@@ -173,9 +191,26 @@ _REGION_FIELD = {"inlet": 0, "outflow": 1, "apical": 2}
 def partition_volume(points_mm: np.ndarray, tets: np.ndarray, fields: np.ndarray) -> PartitionedMesh:
     """Cut a tetrahedral mesh into inlet, outflow and apical regions (paper eq. 3), exactly.
 
-    ``fields`` (k, 3): the harmonic extensions u_t, u_p, u_a (mm) at the mesh points. A tetrahedron
-    whose four vertices lie in one region lies in it whole (regions are convex in a tetrahedron) and
-    is returned unchanged; only the others are cut.
+    A tetrahedron whose four vertices lie in one region lies in it whole (regions are convex in a
+    tetrahedron) and is returned unchanged; only the others are cut. Ties go to the first region in
+    :data:`REGIONS` order (region k is u_k < u_j for j before k and u_k <= u_j for j after k), so every
+    point belongs to exactly one region even where two fields are equal over a whole tetrahedron, and
+    the regional volumes always add up to the mesh's.
+
+    Parameters
+    ----------
+    points_mm : (k, 3) float array
+        Mesh points (mm).
+    tets : (t, 4) int array
+        0-based point indices, positively oriented.
+    fields : (k, 3) float array
+        The harmonic extensions u_t, u_p, u_a (mm) at the mesh points.
+
+    Returns
+    -------
+    PartitionedMesh
+        The mesh's points followed by the cut points, and the tetrahedra of the regions in
+        :data:`REGIONS` order (each region's whole tetrahedra, then its cut pieces).
     """
     tets = np.asarray(tets, dtype=np.int64)
     fields = np.asarray(fields, dtype=np.float64)
@@ -184,12 +219,13 @@ def partition_volume(points_mm: np.ndarray, tets: np.ndarray, fields: np.ndarray
     for label, name in enumerate(REGIONS):
         k = _REGION_FIELD[name]
         others = [j for j in range(3) if j != k]
-        inside = fields[tets][:, :, [k]] <= fields[tets][:, :, others]  # (t, 4, 2)
+        own, other = fields[tets][:, :, [k]], fields[tets][:, :, others]
+        inside = np.where(np.array(others) > k, own <= other, own < other)  # (t, 4, 2)
         whole = inside.all(axis=(1, 2))
         touching = inside.any(axis=1).all(axis=1) & ~whole
         part = tets[touching]
         for j in others:
-            part = cutter.keep_negative(part, (k, j))
+            part = cutter.keep_negative(part, (k, j), inclusive=j > k)
         region_tets = np.concatenate([tets[whole], part])
         pieces.append(region_tets)
         labels.append(np.full(len(region_tets), label))

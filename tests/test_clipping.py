@@ -1,11 +1,9 @@
 """Exactness of the region clipping (METHOD.md §4) on single tetrahedra and on a real volume mesh."""
 import numpy as np
 import pytest
-
 from rv_parcellation.core.clipping import REGIONS, partition_volume
 from rv_parcellation.core.tetrahedralise import VolumeMesh, tetrahedralise
 from rv_parcellation.core.volume import enclosed_volume_ml, tetra_volumes_mm3
-
 from shapes import uv_sphere
 
 
@@ -65,3 +63,31 @@ def test_regions_of_a_volume_mesh_are_closed_and_their_surfaces_enclose_their_vo
         _, counts = np.unique(edges, axis=0, return_counts=True)
         assert np.all(counts == 2), f"{name}: the region surface is not closed (the cut is not conforming)"
         assert enclosed_volume_ml(parts.points_mm, surface) == pytest.approx(volumes[name], rel=1e-9)
+
+
+@pytest.mark.parametrize("apex_values", [[5.0, 5.0, 5.0, 5.0], [-1.0, 2.0, 0.5, 3.0]])
+def test_fields_tied_over_a_whole_tetrahedron_go_to_the_first_region_once(apex_values):
+    """u_t == u_p at all four vertices: that part belongs to the inlet only (ties go to the first region);
+    a crossing third field still takes its share, and the regions add up to the tetrahedron."""
+    rng = np.random.default_rng(3)
+    points, tets = random_tet(rng)
+    tied = rng.normal(size=4)
+    fields = np.column_stack([tied, tied, apex_values])
+    parts = partition_volume(points, tets, fields)
+    volumes = parts.volumes_ml()
+    total_ml = tetra_volumes_mm3(points, tets).sum() / 1000
+    assert sum(volumes.values()) == pytest.approx(total_ml, rel=1e-12)
+    assert volumes["outflow"] == 0.0
+    weights = rng.dirichlet(np.ones(4), size=200_000)
+    apical_share = np.mean((weights @ fields)[:, 2] < (weights @ fields)[:, 0])
+    assert volumes["apical"] / total_ml == pytest.approx(apical_share, abs=5e-3)
+
+
+def test_rounded_fields_with_many_ties_still_partition_a_mesh_exactly():
+    vertices, faces = uv_sphere(20.0, 24, 12)
+    mesh = tetrahedralise(vertices, faces)
+    rng = np.random.default_rng(0)
+    fields = np.round(rng.normal(size=(len(mesh.points_mm), 3)), 0)  # values -3..3: ties everywhere
+    parts = partition_volume(mesh.points_mm, mesh.tets, fields)
+    assert sum(parts.volumes_ml().values()) == pytest.approx(mesh.volume_ml, rel=1e-12)
+    assert np.all(tetra_volumes_mm3(parts.points_mm, parts.tets) >= -1e-9)

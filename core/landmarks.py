@@ -49,7 +49,18 @@ def _listed(values: np.ndarray) -> str:
 def validate_landmarks(landmarks: Landmarks, n_vertices: int | None) -> None:
     """LandmarkError for an empty set, a non-integer or out-of-range index, or two sets sharing vertices.
 
-    ``n_vertices`` None skips the upper range check (mesh unknown).
+    Parameters
+    ----------
+    landmarks : Landmarks
+        The three sets.
+    n_vertices : int or None
+        The mesh's vertex count; None skips the upper range check (mesh unknown).
+
+    Raises
+    ------
+    LandmarkError
+        A set that is empty or not a 1-D integer array, an index below 0 or not below ``n_vertices``, or
+        a vertex in two sets.
     """
     sets = {}
     for name in LANDMARK_NAMES:
@@ -82,7 +93,28 @@ def validate_landmarks(landmarks: Landmarks, n_vertices: int | None) -> None:
 
 
 def remap_landmarks(landmarks: Landmarks, vertex_map: np.ndarray) -> Landmarks:
-    """Landmarks carried to a repaired surface's numbering (``RepairedSurface.vertex_map``)."""
+    """Landmarks carried to a repaired surface's numbering (``RepairedSurface.vertex_map``).
+
+    Parameters
+    ----------
+    landmarks : Landmarks
+        0-based vertex indices of the input surface.
+    vertex_map : (n,) int array
+        Output index of each input vertex, -1 for a dropped one.
+
+    Returns
+    -------
+    Landmarks
+        Each set's distinct output indices, sorted (int64 for the repair's ``vertex_map``); vertices
+        merged by the repair count once.
+
+    Raises
+    ------
+    LandmarkError
+        Landmarks that do not fit the input (:func:`validate_landmarks` with n = ``len(vertex_map)``),
+        that use a vertex the repair dropped, or whose sets share a vertex once coincident vertices
+        are merged.
+    """
     vertex_map = np.asarray(vertex_map)
     validate_landmarks(landmarks, vertex_map.size)
     out = {}
@@ -91,6 +123,10 @@ def remap_landmarks(landmarks: Landmarks, vertex_map: np.ndarray) -> Landmarks:
         if np.any(mapped < 0):
             raise LandmarkError(f"landmark set '{name}' uses vertices that no face uses (dropped by the repair)")
         out[name] = np.unique(mapped)
+    try:
+        validate_landmarks(Landmarks(**out), None)
+    except LandmarkError as error:
+        raise LandmarkError(f"after the repair merged coincident vertices, {error}") from None
     return Landmarks(**out)
 
 
@@ -262,12 +298,52 @@ def load_landmarks_json(
     path: str | Path, vertices_mm: np.ndarray | None = None, n_vertices: int | None = None,
     max_snap_mm: float = MAX_SNAP_MM,
 ) -> Landmarks:
-    """:func:`read_landmarks_json` without the report."""
+    """:func:`read_landmarks_json` without the report.
+
+    Parameters
+    ----------
+    path : str or Path
+        JSON file (see :func:`read_landmarks_json`).
+    vertices_mm : (n, 3) float array, optional
+        The mesh vertices (mm); needed for sets given as points, and fixes ``n_vertices``.
+    n_vertices : int, optional
+        The mesh's vertex count, for the range check.
+    max_snap_mm : float
+        Farthest a point may lie from its vertex (mm).
+
+    Returns
+    -------
+    Landmarks
+        The validated sets as int64 arrays of 0-based vertex indices.
+
+    Raises
+    ------
+    LandmarkError
+        One line naming the file and the key, for any malformed, missing or out-of-range value.
+    """
     return read_landmarks_json(path, vertices_mm, n_vertices, max_snap_mm).landmarks
 
 
 def save_landmarks_json(path: str | Path, landmarks: Landmarks) -> Path:
-    """Write the three sets as 0-based vertex index lists (the format :func:`load_landmarks_json` reads)."""
+    """Write the three sets as 0-based vertex index lists (the format :func:`load_landmarks_json` reads).
+
+    Parameters
+    ----------
+    path : str or Path
+        The JSON file to write (UTF-8; replaced if it exists).
+    landmarks : Landmarks
+        The sets to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    LandmarkError
+        Landmarks that :func:`validate_landmarks` refuses (with no vertex count).
+    """
     validate_landmarks(landmarks, None)
     path = Path(path)
     data = {name: [int(i) for i in np.asarray(getattr(landmarks, name))] for name in LANDMARK_NAMES}
@@ -276,12 +352,36 @@ def save_landmarks_json(path: str | Path, landmarks: Landmarks) -> Path:
 
 
 def available_presets() -> list[str]:
-    """Names of the landmark presets shipped in ``presets/landmarks``."""
+    """Names of the landmark presets shipped in ``presets/landmarks``.
+
+    Returns
+    -------
+    list of str
+        The names of the preset JSON files without their extension, sorted.
+    """
     return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
 
 
 def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
-    """Landmarks of a known topology (e.g. ``tomtec_rv_938``); LandmarkError if the mesh has another size."""
+    """Landmarks of a known topology (e.g. ``tomtec_rv_938``); LandmarkError if the mesh has another size.
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`available_presets`.
+    n_vertices : int, optional
+        The mesh's vertex count, checked against the preset's.
+
+    Returns
+    -------
+    Landmarks
+        int64 arrays of 0-based vertex indices of the preset's topology (the input numbering).
+
+    Raises
+    ------
+    LandmarkError
+        No preset of that name, or a mesh of another vertex count.
+    """
     _preset_data(name)  # names the available presets if there is none of that name
     return load_landmarks_json(PRESET_DIR / f"{name}.json", n_vertices=n_vertices)
 

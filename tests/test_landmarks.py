@@ -136,7 +136,7 @@ def test_point_far_from_the_mesh_refused(tmp_path):
 def test_remap_to_repaired_numbering():
     v, f = cube_patches()
     result = repair_surface(v, f)
-    landmarks = make([0], [30, 31], [100, 101])
+    landmarks = make([6], [31, 32], [106, 107])  # inside the patches (corners and edges are shared)
     mapped = remap_landmarks(landmarks, result.vertex_map)
     for name in LANDMARK_NAMES:
         np.testing.assert_allclose(
@@ -263,3 +263,61 @@ def test_detection_needs_two_holes(n_holes):
     assert len(surface.holes) == n_holes
     with pytest.raises(LandmarkError, match=f"found {n_holes} open valve holes.*landmarks must be given"):
         detect_landmarks(surface.vertices_mm, surface.faces, surface.holes)
+
+
+# --- hostile landmark files: one-line LandmarkError naming the key, never a traceback --------------------
+
+@pytest.mark.parametrize("text, pattern", [
+    ('{"n_vertices": [938], "apex": [1], "tricuspid": [2], "pulmonary": [3]}', r"key 'n_vertices' in lm\.json must"),
+    ('{"n_vertices": {"a": 1}, "apex": [1], "tricuspid": [2], "pulmonary": [3]}', r"key 'n_vertices'"),
+    ('{"n_vertices": 1e400, "apex": [1], "tricuspid": [2], "pulmonary": [3]}', r"key 'n_vertices' .* it is 'Infinity'"),
+    ('{"n_vertices": true, "apex": [1], "tricuspid": [2], "pulmonary": [3]}', r"key 'n_vertices'"),
+    ('{"apex": {"points_mm": {"x": 1}}, "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json: points_mm must"),
+    ('{"apex": {"points_mm": [[1, 2]]}, "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json: points_mm must"),
+    ('{"apex": {"points_mm": [[1, 2, NaN]]}, "tricuspid": [2], "pulmonary": [3]}', r"points_mm must be .* numbers"),
+    ('{"apex": {"point": [[1, 2, 3]]}, "tricuspid": [2], "pulmonary": [3]}', r"only key allowed is 'points_mm'"),
+    ('{"apex": [9223372036854775808], "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json has index "
+                                                                          r"'9223372036854775808', which no mesh"),
+    ('{"apex": [1e30], "tricuspid": [2], "pulmonary": [3]}', r"'apex' .* has index '1e\+30', which no mesh has"),
+    ('{"apex": [-1], "tricuspid": [2], "pulmonary": [3]}', r"'apex' has index -1 out of range"),
+    ('{"apex": [[1]], "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list of 0-based"),
+    ('{"apex": [true], "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list .* holds 'true'"),
+    ('{"apex": "906", "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list .* holds '906'"),
+    ('[1, 2, 3]', r"must hold a JSON object"),
+    ("[" * 100_000 + "]" * 100_000, r"nests lists or objects too deeply|is not valid JSON"),
+    ('{"apex": [1], "tricuspid": [2], "pulmonary": [3]', r"is not valid JSON"),
+])
+def test_hostile_landmark_files_give_one_line(tmp_path, text, pattern):
+    path = tmp_path / "lm.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(LandmarkError, match=pattern) as raised:
+        read_landmarks_json(path, vertices_mm=np.zeros((10, 3)))
+    assert "\n" not in str(raised.value) and len(str(raised.value)) < 400
+
+
+def test_utf16_and_byte_order_marked_files_are_read(tmp_path):
+    text = '{"apex": [1], "tricuspid": [2, 3], "pulmonary": [4]}'
+    for encoding in ("utf-16", "utf-8-sig", "utf-32"):
+        path = tmp_path / f"lm-{encoding}.json"
+        path.write_text(text, encoding=encoding)
+        assert load_landmarks_json(path, n_vertices=10).tricuspid.tolist() == [2, 3]
+    latin = b'{"apex": [1], "tricuspid": [2], "pulmonary": [3], "_about": "\xe9\xff\xfe"}'
+    (tmp_path / "latin.json").write_bytes(latin)
+    with pytest.raises(LandmarkError, match="not UTF-8"):
+        load_landmarks_json(tmp_path / "latin.json")
+
+
+def test_a_preset_name_is_never_a_path():
+    with pytest.raises(LandmarkError, match="no landmark preset '../landmarks/tomtec_rv_938'"):
+        landmarks_preset("../landmarks/tomtec_rv_938")
+
+
+def test_sets_that_meet_once_coincident_vertices_merge_are_refused():
+    v, f = sphere()
+    vertices = np.vstack([v, v[10]])  # vertex 500 duplicates vertex 10 (a seam) ...
+    faces = f.copy()
+    k = np.flatnonzero(np.any(f == 10, axis=1))[0]
+    faces[k][faces[k] == 10] = 500  # ... and one face uses it: the repair merges it into 10
+    with pytest.raises(LandmarkError, match=r"after the repair merged coincident vertices, landmark sets 'apex' and "
+                                            r"'tricuspid' share vertices \[10\]"):
+        remap_landmarks(make([500], [10, 11], [200]), repair_surface(vertices, faces).vertex_map)

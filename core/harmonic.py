@@ -19,7 +19,17 @@ from .volume import tetra_volumes_mm3
 
 @dataclass(frozen=True)
 class ClosestPoints:
-    """For each query point: the nearest surface face, barycentric weights (q, 3), distance_mm."""
+    """For each query point, its closest point on a triangle surface.
+
+    Attributes
+    ----------
+    face : (q,) int64 array
+        0-based index of the surface face the closest point lies on.
+    barycentric : (q, 3) float64 array
+        Weights of that face's three corners (in the order of its row of ``faces``), summing to 1.
+    distance_mm : (q,) float64 array
+        Distance from the query to its closest point (mm).
+    """
 
     face: np.ndarray
     barycentric: np.ndarray
@@ -60,6 +70,21 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
     Candidates come from the nearest face centroids; a query is settled once no face whose centroid
     is farther can be closer (centroid distance minus the largest centroid-to-corner radius exceeds
     the best distance); unsettled queries are retried with more candidates.
+
+    Parameters
+    ----------
+    query_mm : (q, 3) float array
+        Query points (mm).
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    candidates : int
+        Faces tried first per query; four times as many for each retry.
+
+    Returns
+    -------
+    ClosestPoints
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
     tri = v[np.asarray(faces)]  # (m, 3, 3)
@@ -89,20 +114,48 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
 
 def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray,
                       vertex_values: np.ndarray) -> np.ndarray:
-    """Vertex fields (n, c) interpolated at the closest surface point of each query (q, c)."""
+    """Vertex fields interpolated at the closest surface point of each query.
+
+    Parameters
+    ----------
+    query_mm : (q, 3) float array
+        Query points (mm).
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    vertex_values : (n, c) float array
+        Fields at the surface vertices (2-D; their units are kept, mm for distances).
+
+    Returns
+    -------
+    (q, c) float64 array
+        ``vertex_values`` interpolated barycentrically at each query's closest point on the surface.
+    """
     cp = closest_points(query_mm, vertices_mm, faces)
     corner_values = np.asarray(vertex_values, dtype=np.float64)[np.asarray(faces)[cp.face]]  # (q, 3, c)
     return np.einsum("qj,qjc->qc", cp.barycentric, corner_values)
 
 
 def stiffness_matrix(mesh: VolumeMesh):
-    """P1 Laplace stiffness matrix (scipy CSR) of a tetrahedral mesh, assembled by scikit-fem.
+    """P1 Laplace stiffness matrix of a tetrahedral mesh, assembled by scikit-fem.
 
     Tetrahedra that are flat to rounding (fTetWild leaves some when its optimisation is off) have no
     measure: they add nothing to the Dirichlet energy and are left out of the assembly. A point used
     only by flat tetrahedra would then be unattached, so the mesh's graph Laplacian, scaled to 1e-10
     of the stiffness, is added: such a point takes the mean of its neighbours, every other value moves
     by about 1e-10 relative.
+
+    Parameters
+    ----------
+    mesh : VolumeMesh
+        Points (k, 3) in mm and positively oriented tetrahedra (t, 4).
+
+    Returns
+    -------
+    (k, k) scipy.sparse.csr_matrix, float64
+        Symmetric K_ij = integral of grad(phi_i) . grad(phi_j) over the mesh (mm), plus the small graph
+        Laplacian.
     """
     from skfem import Basis, ElementTetP1, MeshTet
     from skfem.models.poisson import laplace
@@ -130,7 +183,24 @@ def _graph_laplacian(tets: np.ndarray, n_points: int):
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:
-    """Solve Δu = 0 inside with u = boundary_values (b, c) on boundary_nodes; returns u (k, c)."""
+    """Solve Δu = 0 inside the mesh with u = ``boundary_values`` on ``boundary_nodes`` (P1, Dirichlet).
+
+    One sparse LU factorisation of the interior block serves all c fields.
+
+    Parameters
+    ----------
+    mesh : VolumeMesh
+        Points (k, 3) in mm and tetrahedra (t, 4).
+    boundary_nodes : (b,) int array
+        Distinct 0-based indices of the points whose values are given.
+    boundary_values : (b, c) float array
+        The values at those points (their units are kept, mm for distances).
+
+    Returns
+    -------
+    (k, c) float64 array
+        u at every point; equal to ``boundary_values`` at ``boundary_nodes``.
+    """
     K = stiffness_matrix(mesh)
     values = np.asarray(boundary_values, dtype=np.float64)
     u = np.zeros((len(mesh.points_mm), values.shape[1]))

@@ -1,9 +1,8 @@
 """Harmonic extension (METHOD.md §3): P1 patch test, closest-point boundary values."""
 import numpy as np
-
+import pytest
 from rv_parcellation.core.harmonic import closest_points, harmonic_extension, surface_values_at
 from rv_parcellation.core.tetrahedralise import tetrahedralise
-
 from shapes import uv_sphere
 
 
@@ -30,3 +29,20 @@ def test_boundary_values_come_from_the_closest_surface_point_not_the_nearest_ver
     field = vertices @ [1.0, 2.0, 3.0]  # linear on the surface: interpolation is exact
     np.testing.assert_allclose(surface_values_at(query, vertices, faces, field[:, None])[:, 0],
                                on_surface @ [1.0, 2.0, 3.0], atol=1e-9)
+
+
+def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
+    """fTetWild (unoptimised) can leave the highest-numbered point on flat slivers only; scikit-fem would
+    then size the matrix one short (one run in about 400 failed with 'inconsistent shapes')."""
+    from rv_parcellation.core.harmonic import harmonic_extension, stiffness_matrix
+    from rv_parcellation.core.tetrahedralise import VolumeMesh
+
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.3, 0.3, 0.0]], dtype=float)
+    tets = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])  # the second is flat (point 4 in the plane z = 0)
+    mesh = VolumeMesh(points, tets)
+    K = stiffness_matrix(mesh)
+    assert K.shape == (5, 5)
+    np.testing.assert_allclose(K @ np.ones(5), 0.0, atol=1e-12)  # constants are harmonic
+    assert K[4, 4] > 0  # attached by the tiny graph Laplacian
+    u = harmonic_extension(mesh, np.array([0, 1, 2, 3]), np.array([[0.0], [1.0], [2.0], [3.0]]))
+    assert u[4, 0] == pytest.approx(np.mean([0.0, 2.0, 1.0]), rel=1e-6)  # the mean of its neighbours 0, 2, 1

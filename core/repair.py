@@ -35,6 +35,8 @@ __all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", 
 
 DEFAULT_MERGE_TOLERANCE = 1e-6
 """Default merge tolerance, as a fraction of the bounding-box diagonal."""
+MAX_FLAT_FACES, MAX_FLAT_FRACTION = 1000, 0.05
+"""More zero-area faces than both of these (a count, a fraction of the faces) are refused, not re-triangulated."""
 MAX_CLOSE_PAIRS_PER_VERTEX = 50
 """More distinct vertex pairs than this per vertex within the merge tolerance: refused (clumped vertices)."""
 
@@ -43,8 +45,22 @@ MAX_CLOSE_PAIRS_PER_VERTEX = 50
 class CappedHole:
     """One boundary loop (open valve orifice) closed by a fan of cap faces around a new centre vertex.
 
-    ``diameter_mm`` is the largest distance between two loop vertices (for a finely sampled circle, its
-    diameter); ``perimeter_mm`` the loop length. Indices are in the output numbering.
+    Indices are in the output numbering (``RepairedSurface``).
+
+    Attributes
+    ----------
+    n_boundary_vertices : int
+        Vertices on the loop.
+    diameter_mm : float
+        The largest distance between two loop vertices (mm; for a finely sampled circle, its diameter).
+    perimeter_mm : float
+        The loop length (mm).
+    loop_vertices : (k,) int64 array
+        The loop's vertices in order, the direction in which the wall faces run along it.
+    centre_vertex : int
+        The new vertex: the loop's edge midpoints weighted by edge length.
+    cap_faces : (k,) int64 array
+        Indices of the cap faces in ``RepairedSurface.faces``.
     """
 
     n_boundary_vertices: int
@@ -59,9 +75,25 @@ class CappedHole:
 class RepairedSurface:
     """A closed, manifold, single-component, outward-oriented surface and what was done to get it.
 
-    ``vertex_map[i]`` is the output index of input vertex ``i`` (-1 if it was dropped as unused);
-    ``face_map[f]`` the output index of input face ``f`` (-1 if dropped). Cap centre vertices and cap
-    faces come last and are flagged by ``valve_faces``.
+    Attributes
+    ----------
+    vertices_mm : (n, 3) float64 array
+        Output vertices (mm); cap centre vertices come last.
+    faces : (m, 3) int64 array
+        Output triangles, 0-based, oriented outward; cap faces come last.
+    valve_faces : (m,) bool array
+        True for the cap faces.
+    vertex_map : (n_in,) int64 array
+        ``vertex_map[i]`` is the output index of input vertex ``i`` (merged vertices share one; -1 if it
+        was dropped as unused).
+    face_map : (m_in,) int64 array
+        ``face_map[f]`` is the output index of input face ``f`` (-1 if dropped).
+    holes : list of CappedHole
+        The capped loops, in the order of their centre vertices.
+    report : list of str
+        One line per repair, in plain words (one 'nothing to repair' line when nothing was needed).
+    changed : bool
+        Whether anything was repaired.
     """
 
     vertices_mm: np.ndarray
@@ -79,6 +111,26 @@ def carry_frame_mm(repaired: RepairedSurface, frame_vertices_mm: np.ndarray, nam
 
     Merged vertices take the coordinates of their first input vertex; cap centres are recomputed on this
     frame from their loops.
+
+    Parameters
+    ----------
+    repaired : RepairedSurface
+        The repair of the reference frame.
+    frame_vertices_mm : (n_in, 3) float array
+        The other frame's vertices (mm), in the input numbering.
+    name : str
+        The frame's name, for messages.
+
+    Returns
+    -------
+    (n, 3) float64 array
+        The frame's vertices (mm) in the output numbering, for ``repaired.faces``.
+
+    Raises
+    ------
+    SurfaceError
+        The frame is not (n_in, 3), or has a coordinate that is not finite or beyond
+        :data:`.surface_checks.MAX_COORDINATE_MM`.
     """
     v = check_frame_correspondence(repaired.vertex_map.size, frame_vertices_mm, name)
     used = np.flatnonzero(repaired.vertex_map >= 0)
@@ -260,6 +312,9 @@ def _retriangulate_flat(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: f
         flat = np.flatnonzero(_flat(v, f, tol))
         if flat.size == 0:
             break
+        if flat.size > max(MAX_FLAT_FACES, MAX_FLAT_FRACTION * len(f)):
+            raise SurfaceError(f"{flat.size} of {len(f)} faces have zero area (collinear vertices): the surface is "
+                               "degenerate, not a ventricle; re-export it")
         tri = v[f[flat]]
         lengths = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)  # edge k runs corner k -> k + 1
         long_edge = np.argmax(lengths, axis=1)
@@ -270,11 +325,10 @@ def _retriangulate_flat(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: f
         order = np.argsort(edges.keys, kind="stable")
         start = np.searchsorted(edges.keys[order], wanted, side="left")
         stop = np.searchsorted(edges.keys[order], wanted, side="right")
-        candidates = [order[a:b] // 3 for a, b in zip(start, stop)]
+        first, second = (order[np.minimum(start + k, len(order) - 1)] // 3 for k in (0, 1))
         # The one other face on the long edge; -1 when there is none or more (the face is then dropped:
         # on a hole's border it closes nothing, on an edge two other faces share it is an extra sliver).
-        neighbour = np.array([next(g for g in c if g != flat[k]) if len(c) == 2 else -1
-                              for k, c in enumerate(candidates)], dtype=np.int64)
+        neighbour = np.where(stop - start == 2, np.where(first == flat, second, first), -1)
         is_flat = np.zeros(len(f), dtype=bool)
         is_flat[flat] = True
         ok = (neighbour >= 0) & ~is_flat[np.maximum(neighbour, 0)]

@@ -205,3 +205,13 @@ def test_clumped_vertices_and_many_components_are_refused_quickly():
     with pytest.raises(SurfaceError, match="20000 separate components"):
         repair_surface(vertices, np.arange(3 * k).reshape(-1, 3))
     assert time.perf_counter() - start < 10
+
+
+def test_a_surface_of_collinear_vertices_is_refused_quickly():
+    n = 50_000
+    vertices = np.column_stack([np.arange(n) * 0.01, np.zeros(n), np.zeros(n)])
+    faces = np.sort(np.random.default_rng(1).integers(0, n, (n, 3)), axis=1)
+    start = time.perf_counter()
+    with pytest.raises(SurfaceError, match=r"faces have zero area \(collinear vertices\): the surface is degenerate"):
+        repair_surface(vertices, faces)
+    assert time.perf_counter() - start < 5

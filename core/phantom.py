@@ -22,6 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull
 
+from .errors import OptionError
 from .landmarks import Landmarks
 from .surface_meshing import (
     Subdivision,
@@ -40,7 +41,39 @@ __all__ = ["PhantomShape", "Phantom", "make_phantom", "subdivide_phantom", "subd
 
 @dataclass(frozen=True)
 class PhantomShape:
-    """Shape and motion parameters (lengths in mm, fractions unitless); directions need not be unit."""
+    """Shape and motion parameters (lengths in mm, fractions unitless); directions need not be unit.
+
+    Attributes
+    ----------
+    half_width_mm : float
+        Ellipsoid semi-axis along x (inlet-outflow).
+    outflow_widening : float
+        In [0, 1): the outflow half is (1 + w/2), the inlet half (1 - w/2) as wide.
+    half_depth_mm : float
+        Semi-axis along y (free wall-septum).
+    half_length_mm : float
+        Semi-axis along z (apex-base).
+    apical_taper : float
+        Section scale at the apex relative to the base.
+    base_flatness : float
+        In [0, 1): 0 an ellipsoidal dome, towards 1 a flat base.
+    crescent : float
+        Septal bulge: horn rise / half-depth at the equator (> 1: a crescent section).
+    tricuspid_normal, pulmonary_normal : tuple of 3 floats
+        Outward orifice normals; the pulmonary one is also the RVOT lift direction.
+    tricuspid_diameter_mm, pulmonary_diameter_mm : float
+        Area-equivalent orifice diameters.
+    outflow_lift_mm : float
+        How far the outflow region is lifted along the pulmonary normal.
+    outflow_core_radius_mm, outflow_flare_radius_mm : float
+        Fully lifted within the core radius of the RVOT axis, not lifted beyond the flare radius.
+    lv_radius_mm : float
+        The ES contraction keeps this circle round the LV axis.
+    radial_contraction_inlet, radial_contraction_outflow, radial_contraction_apex : float
+        Fractions of the distance beyond the LV circle lost at ES, blended smoothly between the regions.
+    long_axis_shortening : float
+        Fraction of the base-apex distance lost at ES (towards the base).
+    """
 
     half_width_mm: float = 38.0  # ellipsoid semi-axis along x (inlet-outflow)
     outflow_widening: float = 0.3  # in [0, 1): the outflow half is (1 + w/2), the inlet half (1 - w/2) wide
@@ -68,7 +101,20 @@ class PhantomShape:
 class Phantom:
     """ED and ES surfaces in vertex correspondence (mm), outward faces, valve-cap flags and landmarks.
 
-    Landmarks: apex = the apex vertex; tricuspid / pulmonary = annulus ring plus cap vertices.
+    Attributes
+    ----------
+    name : str
+        The phantom's name.
+    ed_vertices_mm, es_vertices_mm : (n, 3) float64 array
+        End-diastolic and end-systolic vertices (mm), in the frame of the module docstring.
+    faces : (m, 3) int64 array
+        Triangles, 0-based, oriented outward; shared by both frames.
+    valve_faces : (m,) bool array
+        True for the faces of the two planar valve caps.
+    landmarks : Landmarks
+        apex = the apex vertex; tricuspid / pulmonary = annulus ring plus cap vertices (int64).
+    tricuspid_ring, pulmonary_ring : (r,) int64 array
+        Annulus vertex indices in order round each orifice.
     """
 
     name: str
@@ -203,7 +249,8 @@ def _section_radii(body: _Body, centre, normal, level, beta, refine: int = 30, n
     if below[:, 0].any() or not below.any(axis=1).all():
         if refine == 0:
             return np.full(len(beta), np.nan)
-        raise ValueError("an orifice plane does not cut a dome off the surface")
+        raise OptionError("an orifice plane does not cut a dome off the phantom's surface: choose another orifice "
+                          "normal or diameter")
     k = np.argmax(below, axis=1)
     rows = np.arange(len(beta))
     lo, hi = r[k - 1], r[k]
@@ -280,7 +327,8 @@ def _wall_faces(faces: np.ndarray, n: int, rings: list[np.ndarray], seed_vertex:
     if len(faces) - wall.sum() != sum(len(r) - 2 for r in rings) or not np.array_equal(
         np.sort(boundary[0][boundary[1] == 1]), np.sort(cut)
     ):
-        raise RuntimeError("the annuli are not clean loops of the wall triangulation")
+        raise OptionError("the phantom's annuli are not clean loops of its wall triangulation: raise the resolution "
+                          "or choose other shape parameters")
     return faces[wall]
 
 
@@ -346,9 +394,32 @@ def make_phantom(
 
     Target edge length = tricuspid annulus perimeter / resolution (mm); the vertex count grows as
     resolution^2 (36: ~1,550 vertices, 46: ~2,500; 16 is about the least the default shape allows).
+
+    Parameters
+    ----------
+    resolution : int
+        Vertices on the tricuspid annulus, at least 8 (the pulmonary annulus gets as many as keep the
+        edge length, at least 8).
+    shape : PhantomShape
+        Shape and motion parameters.
+    relax_iterations : int
+        Rounds of wall relaxation (valence-3 vertex removal, Delaunay flips, tangential smoothing).
+    name : str
+        The phantom's name.
+
+    Returns
+    -------
+    Phantom
+        Wall faces first, then the tricuspid and the pulmonary cap.
+
+    Raises
+    ------
+    OptionError
+        ``resolution`` below 8, orifices less than two edges apart, an orifice plane that cuts no dome
+        off the surface, or annuli that are not clean loops of the wall triangulation.
     """
     if resolution < 8:
-        raise ValueError("resolution must be at least 8")
+        raise OptionError(f"resolution is {resolution}: it must be at least 8 (vertices on the tricuspid annulus)")
     body = _Body(shape)
     orifices = [
         _orifice(body, shape.tricuspid_normal, shape.tricuspid_diameter_mm),
@@ -360,7 +431,7 @@ def make_phantom(
     rings_u = [_ring_parameters(body, o, k) for o, k in zip(orifices, counts)]
     gap_mm = np.linalg.norm(fine[0][:, None] - fine[1][None], axis=2).min()
     if gap_mm < 2 * spacing:
-        raise ValueError(
+        raise OptionError(
             f"the orifices are {gap_mm:.1f} mm apart, less than two edges ({2 * spacing:.1f} mm):"
             " raise the resolution or move them apart"
         )
@@ -430,7 +501,19 @@ def subdivide_phantom(phantom: Phantom, levels: int = 1) -> Phantom:
     """Midpoint-subdivide both frames ``levels`` times (flat: volumes unchanged).
 
     Apex keeps its vertex; each valve landmark becomes all the vertices of its valve faces, each ring
-    gains its edge midpoints in order.
+    gains its edge midpoints in order. The ES vertices of the new midpoints are the midpoints of the ES
+    edges, so the frames stay in correspondence; '-subdivided' is appended to the name at each level.
+
+    Parameters
+    ----------
+    phantom : Phantom
+        The phantom to subdivide.
+    levels : int
+        Number of subdivisions; each multiplies the face count by 4.
+
+    Returns
+    -------
+    Phantom
     """
     p = phantom
     for _ in range(levels):

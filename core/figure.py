@@ -22,10 +22,30 @@ BORDER_MM = 0.5  # where the two smallest distances differ by less than this, th
 
 def render_regions(vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray,
                    valve_faces: np.ndarray | None = None, height_px: int = 420) -> np.ndarray:
-    """RGB image (h, w, 3) uint8: two views (front and back along the surface's thinnest axis).
+    """Picture of the regions on a surface: two views side by side, front and back along its thinnest axis.
 
-    ``distances_mm`` (n, 3): d_t, d_p, d_a per vertex. The long axis of the surface is vertical, the
-    apex at the bottom; inlet blue, RVOT orange, apical green, valve faces grey.
+    The long axis of the surface is vertical, the apex (the vertex of smallest d_a) at the bottom;
+    orthographic views, flat shading. Each pixel takes the region of the smallest of the three distances
+    interpolated there: inlet blue, RVOT orange, apical green; where the two smallest differ by less than
+    :data:`BORDER_MM` the pixel is dark (a border); valve faces are grey.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based, oriented outward (only faces turned towards the viewer are drawn).
+    distances_mm : (n, 3) float array
+        d_t, d_p, d_a per vertex (mm), as :meth:`.geodesics.SurfaceDistances.as_columns` gives them.
+    valve_faces : (m,) bool array, optional
+        Faces drawn grey.
+    height_px : int
+        Image height (pixels); each view's width follows from the surface's proportions.
+
+    Returns
+    -------
+    (height_px, w, 3) uint8 array
+        RGB image on a white background.
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
     centred = v - v.mean(axis=0)
@@ -91,7 +111,20 @@ def _barycentric(corners: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarra
 
 
 def write_png(path, image: np.ndarray) -> Path:
-    """Write an RGB uint8 image (h, w, 3) as an 8-bit PNG."""
+    """Write an RGB image as an 8-bit PNG (zlib only, no imaging library).
+
+    Parameters
+    ----------
+    path : str or Path
+        File to write; its folder must exist.
+    image : (h, w, 3) uint8 array
+        RGB pixels, row 0 at the top.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     h, w, _ = image.shape
     raw = b"".join(b"\x00" + image[row].tobytes() for row in range(h))

@@ -14,19 +14,51 @@ from .landmarks import Landmarks
 
 @dataclass(frozen=True)
 class SurfaceDistances:
-    """Geodesic distance (mm) from every surface vertex to the nearest vertex of each landmark set."""
+    """Geodesic distance (mm) from every surface vertex to the nearest vertex of each landmark set.
+
+    Attributes
+    ----------
+    tricuspid_mm, pulmonary_mm, apex_mm : (n,) float64 array
+        d_t, d_p, d_a of eq. 1 at each surface vertex (mm).
+    """
 
     tricuspid_mm: np.ndarray
     pulmonary_mm: np.ndarray
     apex_mm: np.ndarray
 
     def as_columns(self) -> np.ndarray:
-        """(n, 3) array with columns tricuspid, pulmonary, apex (mm)."""
+        """The three distances side by side.
+
+        Returns
+        -------
+        (n, 3) float64 array
+            Columns tricuspid, pulmonary, apex (mm).
+        """
         return np.column_stack([self.tricuspid_mm, self.pulmonary_mm, self.apex_mm])
 
 
 def geodesic_distance_mm(vertices_mm: np.ndarray, faces: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """Exact geodesic distance (mm) from every vertex to the nearest of ``sources`` (vertex indices)."""
+    """Exact geodesic distance (mm) from every vertex to the nearest of ``sources``.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    sources : (k,) int array
+        0-based indices of the source vertices.
+
+    Returns
+    -------
+    (n,) float64 array
+        Distance along the surface to the nearest source (mm); 0 at the sources.
+
+    Raises
+    ------
+    SurfaceError
+        Some vertices cannot be reached from the sources (the surface is not one connected piece).
+    """
     from pygeodesic.geodesic import PyGeodesicAlgorithmExact
 
     algorithm = PyGeodesicAlgorithmExact(
@@ -42,7 +74,27 @@ def geodesic_distance_mm(vertices_mm: np.ndarray, faces: np.ndarray, sources: np
 
 
 def landmark_distances(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks) -> SurfaceDistances:
-    """The three distance fields d_t, d_p, d_a of eq. 1 (mm)."""
+    """The three distance fields d_t, d_p, d_a of eq. 1 (mm).
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    landmarks : Landmarks
+        The three vertex index sets, in the numbering of ``vertices_mm``.
+
+    Returns
+    -------
+    SurfaceDistances
+        Per-vertex geodesic distance (mm) to the nearest vertex of each set.
+
+    Raises
+    ------
+    SurfaceError
+        A vertex cannot be reached along the surface from a landmark set.
+    """
     return SurfaceDistances(
         tricuspid_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.tricuspid),
         pulmonary_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.pulmonary),

@@ -18,7 +18,22 @@ VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "
 
 
 def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None]) -> list[dict]:
-    """One row per frame: regional volumes (ml), their sum, the enclosed volume, the mesh difference (%)."""
+    """One row per frame for volumes.csv and result.json.
+
+    Parameters
+    ----------
+    frames : dict of str to Parcellation
+        Frame name ('ed', 'es') -> its parcellation, in output order.
+    times_ms : dict of str to float or None
+        Frame name -> frame time (ms); None (or absent) when unknown.
+
+    Returns
+    -------
+    list of dict
+        Keys :data:`VOLUME_COLUMNS`: ``frame``, ``time_ms``; ``inlet_ml``, ``outflow_ml``, ``apical_ml``
+        and their sum ``sum_ml`` (ml); ``enclosed_ml``, the surface's enclosed volume (ml);
+        ``mesh_vs_enclosed_percent``, 100 (volume-mesh volume - enclosed) / enclosed (%).
+    """
     rows = []
     for frame, r in frames.items():
         row = {"frame": frame, "time_ms": times_ms.get(frame)}
@@ -30,7 +45,21 @@ def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None
 
 
 def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = None) -> str:
-    """A plain-text table of regional volumes (ml) per frame and, for a beat, regional EF (%)."""
+    """A plain-text table of regional volumes per frame and, for a beat, regional EF.
+
+    Parameters
+    ----------
+    frames : dict of str to Parcellation
+        Frame name -> parcellation; one row '<frame> (ml)' each.
+    beat : EjectionResult, optional
+        Adds a row 'EF (%)': the ejection fraction of each region and in total (%).
+
+    Returns
+    -------
+    str
+        Columns Inlet, RVOT, Apical, Sum, Enclosed: volumes in ml (two decimals), EF in % (one decimal,
+        the total under Sum); no final newline.
+    """
     names = [REGION_LABELS[r] for r in REGIONS] + ["Sum", "Enclosed"]
     lines = [f"{'':10}" + "".join(f"{n:>10}" for n in names)]
     for frame, r in frames.items():
@@ -43,7 +72,19 @@ def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = 
 
 
 def output_names(frames) -> list[str]:
-    """The file names :func:`write_outputs` writes for these frames ('ed', 'es'), result.json last."""
+    """The file names :func:`write_outputs` writes for these frames, result.json last.
+
+    Parameters
+    ----------
+    frames : iterable of str
+        Frame names ('ed', 'es'), in output order.
+
+    Returns
+    -------
+    list of str
+        volumes.csv; per frame <frame>_regions.png, <frame>_surface_distances.vtk and <frame>_<region>.vtk
+        for each of :data:`.clipping.REGIONS`; then result.json.
+    """
     names = ["volumes.csv"]
     for frame in frames:
         names += [f"{frame}_regions.png", f"{frame}_surface_distances.vtk"] + [f"{frame}_{r}.vtk" for r in REGIONS]
@@ -53,11 +94,36 @@ def output_names(frames) -> list[str]:
 def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict[str, np.ndarray], faces: np.ndarray,
                   summary: dict, times_ms: dict[str, float | None],
                   valve_faces: np.ndarray | None = None) -> list[Path]:
-    """Write volumes.csv, result.json and, per frame, a picture of the regions on the surface, the
-    surface with its distances and the region meshes; returns the paths (:func:`output_names`).
+    """Write the tables, pictures and meshes of a parcellation into a folder.
 
-    ``result.json`` holds ``summary``, the per-frame rows and the list of files written (``"files"``), by
-    which a later run with --overwrite knows which files were this tool's.
+    volumes.csv (:func:`frame_rows`), result.json and, per frame, a picture of the regions on the
+    surface (<frame>_regions.png), the surface with its distances (<frame>_surface_distances.vtk, point
+    data d_tricuspid_mm, d_pulmonary_mm, d_apex_mm in mm and region, an index into
+    :data:`.clipping.REGIONS`) and the region meshes (<frame>_<region>.vtk, tetrahedra in mm).
+    ``result.json`` holds ``summary``, the per-frame rows (``"frames"``) and the list of files written
+    (``"files"``), by which a later run with --overwrite knows which files were this tool's.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Existing folder; files of these names in it are replaced.
+    frames : dict of str to Parcellation
+        Frame name -> parcellation, in output order.
+    surfaces : dict of str to (n, 3) float array
+        Frame name -> surface vertices (mm), in the numbering of ``faces``.
+    faces : (m, 3) int array
+        Triangles shared by all frames, 0-based.
+    summary : dict
+        JSON-serialisable summary (numpy scalars and arrays are converted).
+    times_ms : dict of str to float or None
+        Frame name -> frame time (ms).
+    valve_faces : (m,) bool array, optional
+        Faces drawn grey in the pictures.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of :func:`output_names`.
     """
     out_dir = Path(out_dir)
     rows = frame_rows(frames, times_ms)

@@ -18,7 +18,22 @@ __all__ = ["Subdivision", "subdivide_midpoint", "delaunay_flips", "centroid_targ
 
 @dataclass(frozen=True)
 class Subdivision:
-    """Result of a midpoint subdivision: old vertices keep their indices, edge midpoints are appended."""
+    """Result of a midpoint subdivision: old vertices keep their indices, edge midpoints are appended.
+
+    Unpacks as ``vertices_mm, faces, valve_faces, parents``.
+
+    Attributes
+    ----------
+    vertices_mm : (n + k, 3) float64 array
+        The n old vertices, then the midpoints of the k edges (mm).
+    faces : (4m, 3) int64 array
+        Face i of the input is split into faces i, i+m, i+2m (its corners) and i+3m (the middle), all
+        wound like it.
+    valve_faces : (4m,) bool array or None
+        The input's per-face flags carried to its four faces; None if none were given.
+    parents : (k, 2) int64 array
+        The two old vertices of each midpoint, smaller first; rows sorted by edge.
+    """
 
     vertices_mm: np.ndarray
     faces: np.ndarray
@@ -26,7 +41,18 @@ class Subdivision:
     parents: np.ndarray  # (k, 2) the two old vertices of each appended midpoint, sorted by edge
 
     def carry(self, values: np.ndarray) -> np.ndarray:
-        """Extend a per-vertex array (old vertices first) to the new vertices by averaging the parents."""
+        """Extend a per-vertex array (old vertices first) to the new vertices by averaging the parents.
+
+        Parameters
+        ----------
+        values : (n, ...) array
+            Values at the old vertices, e.g. another frame's coordinates (mm).
+
+        Returns
+        -------
+        (n + k, ...) array
+            ``values``, then the mean of each midpoint's two parents (float64 for integer values).
+        """
         values = np.asarray(values)
         return np.concatenate([values, values[self.parents].mean(axis=1)])
 
@@ -38,14 +64,39 @@ class Subdivision:
         return tuple(self)[index]
 
     def midpoint(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """New vertex index of the midpoint of each old edge (a, b)."""
+        """New vertex index of the midpoint of each old edge (a, b).
+
+        Parameters
+        ----------
+        a, b : (e,) int array
+            Old vertex indices of edges of the input, in either order (not checked: a pair that is not an
+            edge gives a wrong index).
+
+        Returns
+        -------
+        (e,) int64 array
+            Index in ``vertices_mm`` of each edge's midpoint.
+        """
         n_old = len(self.vertices_mm) - len(self.parents)
         keys = edge_keys(self.parents[:, 0], self.parents[:, 1], n_old)
         return n_old + np.searchsorted(keys, edge_keys(a, b, n_old))
 
 
 def polygon_area_centroid(points: np.ndarray) -> tuple[float, np.ndarray]:
-    """Area (mm^2) and area centroid of a closed, nearly planar polygon."""
+    """Area and area centroid of a closed, nearly planar polygon.
+
+    Parameters
+    ----------
+    points : (k, 3) float array
+        The polygon's vertices in order (mm).
+
+    Returns
+    -------
+    area : float
+        The norm of the polygon's vector area (mm²).
+    centroid : (3,) float64 array
+        Area-weighted centroid of the triangles fanned from the vertices' mean (mm).
+    """
     centre = points.mean(axis=0)
     a, b = points - centre, np.roll(points, -1, axis=0) - centre
     cross = np.cross(a, b)
@@ -55,7 +106,25 @@ def polygon_area_centroid(points: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def zip_rings(outer: np.ndarray, t_outer: np.ndarray, inner: np.ndarray, t_inner: np.ndarray) -> np.ndarray:
-    """Triangles joining two closed vertex rings ordered alike, ``t`` their increasing positions in [0, 1)."""
+    """Triangles joining two closed vertex rings ordered alike.
+
+    Parameters
+    ----------
+    outer : (n1,) int array
+        Vertex indices of one ring, in order.
+    t_outer : (n1,) float array
+        Their increasing positions along the ring, in [0, 1).
+    inner : (n2,) int array
+        Vertex indices of the other ring, in the same direction.
+    t_inner : (n2,) float array
+        Their increasing positions, in [0, 1).
+
+    Returns
+    -------
+    (n1 + n2, 3) int array
+        The band's triangles (dtype of the rings), each with two vertices on one ring and one on the
+        other; counter-clockwise when the rings run counter-clockwise and ``inner`` lies inside.
+    """
     n1, n2 = len(outer), len(inner)
     is_inner = np.concatenate([np.zeros(n1, bool), np.ones(n2, bool)])
     w = is_inner[np.lexsort((is_inner, np.concatenate([t_outer, t_inner])))]
@@ -111,13 +180,43 @@ def _flip_pass(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray) -> int
 
 
 def delaunay_flips(x: np.ndarray, faces: np.ndarray, ring_vertex: np.ndarray, max_passes: int = 50) -> None:
+    """Delaunay edge flips, in place, in rounds of independent flips until none is left or ``max_passes``.
+
+    An edge is flipped when the two angles opposite it sum to more than π. Boundary edges are never
+    flipped, two ``ring_vertex`` vertices are never joined, a flip never folds a triangle pair nor makes
+    an edge that exists.
+
+    Parameters
+    ----------
+    x : (n, 3) float array
+        Vertex positions (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based; modified in place.
+    ring_vertex : (n,) bool array
+        Vertices that no new edge may join to each other (annulus vertices).
+    max_passes : int
+        Most rounds.
+    """
     for _ in range(max_passes):
         if _flip_pass(x, faces, ring_vertex) == 0:
             return
 
 
 def centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted mean of the incident face centroids, per vertex (mm)."""
+    """Area-weighted mean of the incident face centroids, per vertex (mm).
+
+    Parameters
+    ----------
+    x : (n, 3) float array
+        Vertex positions (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+
+    Returns
+    -------
+    (n, 3) float64 array
+        Smoothing target of each vertex (mm); (0, 0, 0) for a vertex no face uses.
+    """
     tri = x[faces]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     idx = faces.ravel()
@@ -130,8 +229,25 @@ def centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def drop_valence3(faces: np.ndarray, movable: np.ndarray, ring: np.ndarray | None = None):
     """Remove movable vertices of valence 3 (no flip can improve them): their three faces become one.
 
-    Not when all three neighbours are ``ring`` vertices (the new face would lie across an orifice).
-    Returns the new faces (old numbering) and a mask of the vertices kept.
+    Not when all three neighbours are ``ring`` vertices (the new face would lie across an orifice); of
+    candidates that share a face, none is removed (they wait for the next round).
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    movable : (n,) bool array
+        Vertices that may be removed.
+    ring : (n,) bool array, optional
+        Annulus vertices.
+
+    Returns
+    -------
+    faces : (m - 2d, 3) int array
+        The new faces in the old numbering: the kept faces, then one face (wound like the three it
+        replaces) per removed vertex.
+    keep : (n,) bool array
+        False for the d removed vertices (see :func:`compact_faces`).
     """
     n = len(movable)
     drop = (np.bincount(faces.ravel(), minlength=n) == 3) & movable
@@ -156,12 +272,46 @@ def drop_valence3(faces: np.ndarray, movable: np.ndarray, ring: np.ndarray | Non
 
 
 def compact_faces(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Renumber faces after dropping the vertices not in ``keep``."""
+    """Renumber faces after dropping the vertices not in ``keep``.
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+        Triangles in the old numbering, using kept vertices only.
+    keep : (n,) bool array
+        The vertices kept.
+
+    Returns
+    -------
+    (m, 3) int64 array
+        The faces in the numbering of ``vertices[keep]``.
+    """
     return (np.cumsum(keep) - 1)[faces]
 
 
 def planar_disc(ring_xyz: np.ndarray, spacing_mm: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Planar disc closing a planar annulus (local indices, ring first): interior vertices (mm), faces."""
+    """Planar disc closing a planar annulus (local indices, ring first): interior vertices (mm), faces.
+
+    Concentric rings shrunk towards the ring's area centroid, zipped together and closed by a fan, then
+    ``iterations`` rounds of valence-3 removal, Delaunay flips and smoothing of the interior vertices.
+
+    Parameters
+    ----------
+    ring_xyz : (n, 3) float array
+        The annulus vertices in order (mm), nearly planar.
+    spacing_mm : float
+        Target edge length (mm).
+    iterations : int
+        Rounds of relaxation.
+
+    Returns
+    -------
+    interior : (p, 3) float64 array
+        The new vertices inside the ring (mm).
+    faces : (f, 3) int64 array
+        Triangles in local indices: 0..n-1 the ring vertices (in ``ring_xyz`` order), n..n+p-1 the
+        interior ones; counter-clockwise seen from where the ring runs counter-clockwise.
+    """
     n = len(ring_xyz)
     area, centre = polygon_area_centroid(ring_xyz)
     n_rings = max(1, int(round(np.sqrt(area / np.pi) / (0.87 * spacing_mm))))
@@ -195,7 +345,22 @@ def planar_disc(ring_xyz: np.ndarray, spacing_mm: float, iterations: int = 6) ->
 def subdivide_midpoint(
     vertices_mm: np.ndarray, faces: np.ndarray, valve_faces: np.ndarray | None = None
 ) -> Subdivision:
-    """Split every triangle into 4 at shared, flat edge midpoints (the geometry is unchanged)."""
+    """Split every triangle into 4 at shared, flat edge midpoints (the geometry is unchanged).
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    valve_faces : (m,) bool array, optional
+        Per-face flags to carry to the new faces.
+
+    Returns
+    -------
+    Subdivision
+        n + k vertices (k = number of edges) and 4m faces.
+    """
     v = np.asarray(vertices_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     n = len(v)

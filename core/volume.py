@@ -7,14 +7,40 @@ MM3_PER_ML = 1000.0
 
 
 def enclosed_volume_ml(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
-    """Signed volume (ml) enclosed by a closed triangulated surface; positive when oriented outward."""
+    """Signed volume enclosed by a closed triangulated surface (divergence theorem).
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based, consistently wound.
+
+    Returns
+    -------
+    float
+        Volume (ml); positive when the faces are oriented outward.
+    """
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0 / MM3_PER_ML)
 
 
 def tetra_volumes_mm3(points_mm: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """Signed volume (mm³) of each tetrahedron (positive for the right-handed ordering)."""
+    """Signed volume of each tetrahedron.
+
+    Parameters
+    ----------
+    points_mm : (k, 3) float array
+        Points (mm).
+    tets : (t, 4) int array
+        0-based point indices.
+
+    Returns
+    -------
+    (t,) float64 array
+        (p1 - p0) . ((p2 - p0) x (p3 - p0)) / 6 (mm³): positive for the right-handed ordering.
+    """
     p = np.asarray(points_mm, dtype=np.float64)
     t = np.asarray(tets)
     a = p[t[:, 0]]
@@ -22,7 +48,20 @@ def tetra_volumes_mm3(points_mm: np.ndarray, tets: np.ndarray) -> np.ndarray:
 
 
 def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
-    """Area (mm²) of a triangulated surface."""
+    """Area of a triangulated surface.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+
+    Returns
+    -------
+    float
+        Sum of the triangle areas (mm²).
+    """
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
     return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())

@@ -17,7 +17,30 @@ __all__ = ["MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tom
 
 
 def read_mesh(path) -> MeshData:
-    """Read a triangulated surface (mm), choosing the reader by the extension (case-insensitive)."""
+    """Read a triangulated surface (mm), choosing the reader by the extension (case-insensitive).
+
+    .vtk (:func:`.vtk.read_vtk`), .obj, .ply, .stl and .ucd (:func:`.ucd.read_ucd`); polygons are
+    fan-triangulated.
+
+    Parameters
+    ----------
+    path : str or Path
+        The mesh file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based, and
+        the file's point and cell arrays.
+
+    Raises
+    ------
+    MeshFileError
+        The extension is not supported (for a '.zip' the message points to :func:`read_tomtec_zip`), or
+        the file cannot be read as a surface.
+    OSError
+        The file cannot be opened.
+    """
     path = Path(path)
     reader = _READERS.get(path.suffix.lower())
     if reader is None:

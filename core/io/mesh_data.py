@@ -17,7 +17,22 @@ INT64_MAX = 2**63 - 1
 
 @dataclass(frozen=True)
 class MeshData:
-    """A triangulated surface: vertices (n,3) in mm, faces (m,3) 0-based, per-vertex and per-face arrays."""
+    """A triangulated surface: vertices (n,3) in mm, faces (m,3) 0-based, per-vertex and per-face arrays.
+
+    Attributes
+    ----------
+    vertices_mm : (n, 3) float64 array
+        Vertices (mm, as written in the file).
+    faces : (m, 3) int64 array
+        Triangles, 0-based.
+    point_data : dict of str to array
+        Per-vertex arrays, (n,) or (n, k), float64 (floating data) or int64 (integer or boolean data).
+    cell_data : dict of str to array
+        Per-face arrays, (m,) or (m, k), float64 or int64: a file polygon's row is repeated for each of
+        its triangles.
+    source : str
+        The path the surface was read from.
+    """
 
     vertices_mm: np.ndarray
     faces: np.ndarray
@@ -27,13 +42,53 @@ class MeshData:
 
 
 def fan_triangles(offsets: np.ndarray, conn: np.ndarray, cells=None) -> tuple[np.ndarray, np.ndarray]:
-    """Fan-triangulate polygons given as offsets (ncells+1) into conn; returns (triangles, owning cell)."""
+    """Fan-triangulate polygons given as offsets (ncells+1) into conn; returns (triangles, owning cell).
+
+    Polygon i is conn[offsets[i]:offsets[i + 1]]; one of k >= 3 vertices v0..v(k-1) gives the k - 2
+    triangles (v0, vj, vj+1), j = 1..k-2, with its winding; one of fewer than 3 vertices gives none.
+
+    Parameters
+    ----------
+    offsets : (c + 1,) int array
+        Start of each polygon in ``conn``, then the end of the last.
+    conn : (s,) int array
+        Vertex indices.
+    cells : (p,) int array, optional
+        The polygons to triangulate, in this order (default all).
+
+    Returns
+    -------
+    triangles : (t, 3) int array
+        Vertex indices (dtype of ``conn``).
+    owner : (t,) int64 array
+        The polygon each triangle comes from.
+    """
     owner, first, j = _runs(offsets, cells)
     return np.stack([conn[first], conn[first + j + 1], conn[first + j + 2]], axis=1), owner
 
 
 def strip_triangles(offsets: np.ndarray, conn: np.ndarray, cells=None) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles of triangle strips (odd ones flipped to keep the winding), degenerate ones dropped."""
+    """Triangles of triangle strips (odd ones flipped to keep the winding), degenerate ones dropped.
+
+    A strip of k vertices gives the k - 2 triangles of consecutive vertices, less those with a
+    repeated vertex.
+
+    Parameters
+    ----------
+    offsets : (c + 1,) int array
+        Start of each strip in ``conn``, then the end of the last.
+    conn : (s,) int array
+        Vertex indices.
+    cells : (p,) int array, optional
+        The strips to triangulate, in this order (default all).
+
+    Returns
+    -------
+    triangles : (t, 3) int array
+        Vertex indices (dtype of ``conn``).
+    owner : (t,) int64 array
+        The strip each triangle comes from.
+    """
     owner, first, j = _runs(offsets, cells)
     a, b, c = conn[first + j], conn[first + j + 1], conn[first + j + 2]
     odd = (j % 2).astype(bool)
@@ -53,16 +108,58 @@ def _runs(offsets, cells):
 
 
 def normalized(values) -> np.ndarray:
-    """Data arrays as float64 (floating input) or int64 (integer or boolean input)."""
+    """Data arrays as float64 (floating input) or int64 (integer or boolean input).
+
+    Parameters
+    ----------
+    values : array_like
+        A data array of any shape.
+
+    Returns
+    -------
+    float64 or int64 array
+        The same shape.
+    """
     values = np.asarray(values)
     return values.astype(np.float64 if values.dtype.kind in "fc" else np.int64)
 
 
 def make_mesh(path, name: str, vertices, tris, owner=None, ncells=None, point_data=None, cell_data=None,
               where=None) -> MeshData:
-    """Check a parsed surface and build MeshData; cell_data has one row per file cell (ncells), and owner
-    maps each triangle to its file cell (default: the triangles are the cells). ``where(k)``, if given, names
-    the place of vertex k in the file (such as ``"line 12"``) for the message about a non-finite coordinate."""
+    """Check a parsed surface and build MeshData.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file read (kept as ``MeshData.source``).
+    name : str
+        The file's name, for messages.
+    vertices : array_like
+        Coordinates (mm), reshaped to (n, 3) float64.
+    tris : array_like
+        Triangles, 0-based, reshaped to (t, 3) int64.
+    owner : (t,) int array, optional
+        The file cell each triangle comes from; default: the triangles are the cells.
+    ncells : int, optional
+        Number of file cells, the rows of ``cell_data``; needed with ``owner``.
+    point_data : dict of str to array, optional
+        One row per vertex.
+    cell_data : dict of str to array, optional
+        One row per file cell, repeated for each of its triangles.
+    where : callable, optional
+        ``where(k)`` names the place of vertex k in the file (such as ``"line 12"``) for the message
+        about a non-finite coordinate.
+
+    Returns
+    -------
+    MeshData
+
+    Raises
+    ------
+    MeshFileError
+        A coordinate that is not finite, no triangles, a face index outside the vertices, or a data
+        array with another number of rows.
+    """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
     check_finite(name, vertices, where)
@@ -80,7 +177,22 @@ def make_mesh(path, name: str, vertices, tris, owner=None, ncells=None, point_da
 
 
 def check_finite(name: str, vertices: np.ndarray, where=None) -> None:
-    """Refuse a vertex with a NaN or infinite coordinate; ``where(k)`` names the place of vertex k in the file."""
+    """Refuse a vertex with a NaN or infinite coordinate.
+
+    Parameters
+    ----------
+    name : str
+        The file's name, for the message.
+    vertices : (n, 3) float array
+        Coordinates (mm).
+    where : callable, optional
+        ``where(k)`` names the place of vertex k (0-based) in the file.
+
+    Raises
+    ------
+    MeshFileError
+        Naming the first such vertex (1-based) and its coordinates.
+    """
     bad = ~np.isfinite(vertices).all(axis=1)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
@@ -106,6 +218,16 @@ def parse_count(token, what: str, most: int, fail, least: int = 0) -> int:
         Raises the reader's MeshFileError (with its line or byte) for a message.
     least : int
         The smallest count that makes sense (1 for a number of components).
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    MeshFileError
+        Through ``fail``, for a token that is not a whole number from ``least`` to ``most``.
     """
     try:
         value = int(token)
@@ -122,7 +244,19 @@ def parse_count(token, what: str, most: int, fail, least: int = 0) -> int:
 
 def to_numbers(tokens, dtype) -> np.ndarray | None:
     """``tokens`` (a list of str or bytes) as an int64 or float64 array; None if one of them is not a number
-    of that kind (or an integer beyond 64 bits)."""
+    of that kind (or an integer beyond 64 bits).
+
+    Parameters
+    ----------
+    tokens : list of str or bytes
+        Number tokens.
+    dtype : numpy.int64 or numpy.float64
+        The kind of number.
+
+    Returns
+    -------
+    (k,) array of ``dtype``, or None
+    """
     try:
         return np.array(tokens, dtype=dtype)
     except (ValueError, OverflowError, TypeError):
@@ -130,7 +264,20 @@ def to_numbers(tokens, dtype) -> np.ndarray | None:
 
 
 def first_bad(tokens, dtype) -> int:
-    """The index of the first token that ``to_numbers`` refuses (there must be one); O(len(tokens)) by halving."""
+    """The index of the first token that ``to_numbers`` refuses (there must be one); O(len(tokens)) by halving.
+
+    Parameters
+    ----------
+    tokens : list of str or bytes
+        Tokens of which :func:`to_numbers` refuses at least one.
+    dtype : numpy.int64 or numpy.float64
+        The kind of number.
+
+    Returns
+    -------
+    int
+        0-based index into ``tokens``.
+    """
     lo, hi = 0, len(tokens)
     while hi - lo > 1:
         mid = (lo + hi) // 2
@@ -139,7 +286,18 @@ def first_bad(tokens, dtype) -> int:
 
 
 def kind_of(dtype) -> str:
-    """'an integer' or 'a number', for messages about a token that does not parse as ``dtype``."""
+    """'an integer' or 'a number', for messages about a token that does not parse as ``dtype``.
+
+    Parameters
+    ----------
+    dtype : numpy dtype
+        The type the token should have had.
+
+    Returns
+    -------
+    str
+        'an integer (64-bit)' for an integer dtype, else 'a number'.
+    """
     return "an integer (64-bit)" if np.dtype(dtype).kind in "iu" else "a number"
 
 
@@ -152,7 +310,22 @@ def _sized(name, kind, key, values, count):
 
 
 def output_path(path) -> Path:
-    """The path to write, after checking that its folder exists (writers never create folders)."""
+    """The path to write, after checking that its folder exists (writers never create folders).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    FileNotFoundError
+        The folder does not exist.
+    """
     path = Path(path)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist; create it first or choose another path")
@@ -160,7 +333,29 @@ def output_path(path) -> Path:
 
 
 def checked_cells(points, cells, width: int, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """Points (n,3) float64 and cells (m,width) int64 for a writer, or a one-line SurfaceError."""
+    """Points and cells for a writer, or a one-line SurfaceError.
+
+    Parameters
+    ----------
+    points : (n, 3) float array
+        Coordinates (mm).
+    cells : (m, width) int array
+        0-based point indices.
+    width : int
+        Points per cell (3 for triangles, 4 for tetrahedra).
+    what : str
+        The cells' name, for messages ("faces", "tets").
+
+    Returns
+    -------
+    points : (n, 3) float64 array
+    cells : (m, width) int64 array
+
+    Raises
+    ------
+    SurfaceError
+        Points not (n, 3) or not finite, cells not (m, width) integers, or an index outside 0..n-1.
+    """
     points = np.asarray(points, dtype=np.float64)
     cells = np.asarray(cells)
     if points.ndim != 2 or points.shape[1] != 3:

@@ -10,7 +10,30 @@ from .mesh_data import INT64_MAX, MeshData, MeshFileError, checked_cells, fan_tr
 
 
 def read_obj(path) -> MeshData:
-    """Read an OBJ surface; polygons are fan-triangulated."""
+    """Read an OBJ surface; polygons are fan-triangulated.
+
+    Only `v` and `f` records are read (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn`` corners; negative
+    indices count back from the last vertex so far); other records are ignored.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .obj file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based;
+        no point or cell data.
+
+    Raises
+    ------
+    MeshFileError
+        A malformed `v` or `f` record, a face of fewer than 3 vertices or with index 0, an index outside
+        the vertices, a coordinate that is not finite, or no faces.
+    OSError
+        The file cannot be opened.
+    """
     name = Path(path).name
     vertices, conn, sizes, face_lines = [], [], [], []
     with open(path, encoding="latin-1") as f:
@@ -65,7 +88,25 @@ def _vertex_line(path, k: int) -> str:
 
 
 def write_obj(path, vertices_mm, faces) -> None:
-    """Write a triangulated surface (mm) as OBJ: `v` then 1-based `f` records."""
+    """Write a triangulated surface (mm) as OBJ: `v` then 1-based `f` records.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    vertices_mm : (n, 3) float array
+        Vertices (mm), written with 17 significant digits.
+    faces : (m, 3) int array
+        Triangles, 0-based.
+
+    Raises
+    ------
+    SurfaceError
+        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..n-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
     vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
     with open(output_path(path), "w", encoding="ascii") as f:
         f.write("# rv_parcellation\n")

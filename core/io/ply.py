@@ -36,7 +36,33 @@ _NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int
 
 
 def read_ply(path) -> MeshData:
-    """Read a PLY surface; polygons are fan-triangulated, extra vertex/face properties become point/cell data."""
+    """Read a PLY surface; polygons are fan-triangulated, extra vertex/face properties become point/cell data.
+
+    ascii, binary_little_endian or binary_big_endian; vertex x, y, z and a face ``vertex_indices`` (or
+    ``vertex_index``) list of any count and index type. Scalar properties of the vertex and face
+    elements other than x, y, z become point and cell data; other elements are read past and dropped.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .ply file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based;
+        point and cell data float64 or int64 per property (a face's row repeated for each of its
+        triangles).
+
+    Raises
+    ------
+    MeshFileError
+        A malformed header, a truncated body, a value that does not fit its type, no vertex x, y, z or no
+        face index list, float indices that are not whole numbers, an index outside the vertices, a
+        coordinate that is not finite, or no triangles.
+    OSError
+        The file cannot be opened.
+    """
     name = Path(path).name
     data = Path(path).read_bytes()
     endian, elements, body = _header(data, name)
@@ -305,7 +331,27 @@ class _Ascii:
 
 
 def write_ply(path, vertices_mm, faces, binary: bool = True) -> None:
-    """Write a triangulated surface (mm) as PLY (binary little-endian or ascii; double x,y,z, int indices)."""
+    """Write a triangulated surface (mm) as PLY (binary little-endian or ascii; double x,y,z, int indices).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    vertices_mm : (n, 3) float array
+        Vertices (mm), written as double.
+    faces : (m, 3) int array
+        Triangles, 0-based, written as 32-bit ints in a list with a uchar count.
+    binary : bool
+        binary_little_endian (default) or ascii (17 significant digits).
+
+    Raises
+    ------
+    SurfaceError
+        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..n-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
     vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
     head = (f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\ncomment rv_parcellation\n"
             f"element vertex {len(vertices)}\nproperty double x\nproperty double y\nproperty double z\n"

@@ -18,7 +18,31 @@ _BINARY_ROW = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("a
 
 
 def read_stl(path) -> MeshData:
-    """Read an STL surface into shared vertices (first-occurrence order) and triangles."""
+    """Read an STL surface into shared vertices (first-occurrence order) and triangles.
+
+    ASCII or binary (binary recognised by its size, 84 + 50 n bytes for the n triangles its header
+    announces); corners with exactly identical coordinates become one vertex. Normals and attribute
+    bytes are ignored.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .stl file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based;
+        no point or cell data.
+
+    Raises
+    ------
+    MeshFileError
+        A truncated file, an ASCII facet without exactly three vertices or with a coordinate that is not
+        a number, a coordinate that is not finite, or no triangles.
+    OSError
+        The file cannot be opened.
+    """
     name = Path(path).name
     data = Path(path).read_bytes()
     count = int(np.frombuffer(data, "<u4", 1, 80)[0]) if len(data) >= 84 else -1

@@ -56,9 +56,25 @@ _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, LZMAError, 
 
 @dataclass(frozen=True)
 class TomtecSequence:
-    """Frames of one surface in vertex correspondence: faces (m, 3) int64, frames_mm (F, n, 3) float64,
-    times_ms (F,) frame times; ed_time_ms / es_time_ms the header's end-diastole / end-systole times as
-    written (None if absent); rr_duration_ms the header's average RR duration."""
+    """Frames of one surface in vertex correspondence, read from a TomTec zip.
+
+    Attributes
+    ----------
+    faces : (m, 3) int64 array
+        Triangles, 0-based, shared by all frames (in the first frame's vertex order).
+    frames_mm : (F, n, 3) float64 array
+        Vertices of each frame (mm), frames in the order of their '_NN' numbers.
+    times_ms : (F,) float64 array
+        Frame times (ms), from the header's '# Timestamps' section.
+    rr_duration_ms : float or None
+        The header's average RR duration (ms); None if absent.
+    ed_time_ms, es_time_ms : float or None
+        The header's end-diastole / end-systole times (ms) as written; None if absent.
+    header : dict of str to str
+        All 'key<TAB>value' properties of the header.
+    frame_names : tuple of str
+        The frames' member names in the zip, in frame order.
+    """
 
     faces: np.ndarray
     frames_mm: np.ndarray
@@ -71,12 +87,34 @@ class TomtecSequence:
 
     @property
     def ed_index(self) -> int | None:
-        """The frame at the header's end-diastole time (None if it gives none); FrameError outside the beat."""
+        """The frame at the header's end-diastole time (None if it gives none); FrameError outside the beat.
+
+        Returns
+        -------
+        int or None
+            0-based frame position (see :func:`.frames.frame_at_time`).
+
+        Raises
+        ------
+        FrameError
+            The time lies outside the beat.
+        """
         return self._frame_at(self.ed_time_ms, "end-diastole")
 
     @property
     def es_index(self) -> int | None:
-        """The frame at the header's end-systole time (None if it gives none); FrameError outside the beat."""
+        """The frame at the header's end-systole time (None if it gives none); FrameError outside the beat.
+
+        Returns
+        -------
+        int or None
+            0-based frame position (see :func:`.frames.frame_at_time`).
+
+        Raises
+        ------
+        FrameError
+            The time lies outside the beat.
+        """
         return self._frame_at(self.es_time_ms, "end-systole")
 
     def _frame_at(self, time_ms, what) -> int | None:
@@ -84,7 +122,31 @@ class TomtecSequence:
 
 
 def read_ucd(path) -> MeshData:
-    """Read an AVS UCD ASCII surface (tri/quad cells; node and cell data blocks become point/cell data)."""
+    """Read an AVS UCD ASCII surface (tri/quad cells; node and cell data blocks become point/cell data).
+
+    Node ids need not start at 0 or 1 nor be sorted: vertices keep the order of the node lines. Each
+    data component becomes one float64 array named by its label, (n,) or (n, size).
+
+    Parameters
+    ----------
+    path : str or Path
+        The .ucd file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based rows
+        of the node lines, and the data blocks.
+
+    Raises
+    ------
+    MeshFileError
+        A malformed, truncated or inconsistent file: counts or sizes that do not add up, a repeated id,
+        a reference to an undefined id, a cell that is not tri or quad, a value that is not a number, a
+        coordinate that is not finite, or no triangles.
+    OSError
+        The file cannot be opened.
+    """
     return _parse(Path(path).read_bytes(), Path(path).name, path)[0]
 
 
@@ -312,7 +374,30 @@ def _uniform_cells(lines: list[str]):
 
 def read_tomtec_zip(path) -> TomtecSequence:
     """Read a TomTec `*.UCD.data.zip`: the `*_header.txt` and the `*_NN.ucd` frames (sorted by NN). Members are
-    inflated with a ceiling (MEMBER_CAP each, TOTAL_CAP together) and never written to disk."""
+    inflated with a ceiling (MEMBER_CAP each, TOTAL_CAP together) and never written to disk.
+
+    Every frame must have the first frame's node ids and triangles; its vertices are put in the first
+    frame's order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The zip.
+
+    Returns
+    -------
+    TomtecSequence
+
+    Raises
+    ------
+    MeshFileError
+        A zip that cannot be read (corrupt, encrypted, an unknown compression, a member beyond the
+        ceiling); not exactly one header; no frames, or two with one number; a frame or timestamp count
+        that disagrees with the frames; frames of different topologies; a malformed frame or header
+        number.
+    OSError
+        The file cannot be opened.
+    """
     path = Path(path)
     with open(path, "rb") as f, _open_zip(f, path.name) as z:  # OSError for a path that cannot be opened
         infos = [i for i in z.infolist() if not i.is_dir()]

@@ -39,7 +39,23 @@ _NONSPACE, _TOKEN, _NL = re.compile(rb"\S"), re.compile(rb"\S+"), b"\n"
 @dataclass(frozen=True)
 class VtkCells:
     """A legacy VTK file's points (mm), cells as offsets (ncells+1) into connectivity with VTK cell types,
-    and point/cell arrays (one row per point / per cell)."""
+    and point/cell arrays (one row per point / per cell).
+
+    Attributes
+    ----------
+    points_mm : (n, 3) float64 array
+        Points (mm, as written in the file).
+    offsets : (c + 1,) int64 array
+        Cell i's points are ``connectivity[offsets[i]:offsets[i + 1]]``.
+    connectivity : (s,) int64 array
+        0-based point indices (not checked against the points).
+    cell_types : (c,) int64 array
+        VTK cell type of each cell: POLYDATA sections give 1 (vertices), 3 (lines), 7 (polygons) and 6
+        (strips); UNSTRUCTURED_GRID cells have their CELL_TYPES.
+    point_data, cell_data : dict of str to array
+        Arrays by name, (rows,) or (rows, k), float64 or int64, with the rows the POINT_DATA / CELL_DATA
+        line announces (lookup tables are not kept).
+    """
 
     points_mm: np.ndarray
     offsets: np.ndarray
@@ -50,7 +66,30 @@ class VtkCells:
 
 
 def read_vtk(path) -> MeshData:
-    """Read a legacy .vtk surface (triangles, polygons, quads and strips become triangles)."""
+    """Read a legacy .vtk surface (triangles, polygons, quads and strips become triangles).
+
+    Other cells (vertices, lines, volume cells) are ignored; triangles keep the file's cell order and a
+    polygon's or strip's cell data is repeated for each of its triangles.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .vtk file.
+
+    Returns
+    -------
+    MeshData
+        vertices_mm (n, 3) float64 (mm, as written in the file) and faces (m, 3) int64, 0-based, and
+        the file's point and cell arrays.
+
+    Raises
+    ------
+    MeshFileError
+        What :func:`read_vtk_cells` refuses, no surface cells, an index outside the points, or a data
+        array with another number of rows.
+    OSError
+        The file cannot be opened.
+    """
     cells = read_vtk_cells(path)
     fan = np.flatnonzero(np.isin(cells.cell_types, _FAN_TYPES))
     strips = np.flatnonzero(cells.cell_types == _STRIP_TYPE)
@@ -67,7 +106,25 @@ def read_vtk(path) -> MeshData:
 
 
 def read_vtk_cells(path) -> VtkCells:
-    """Read any legacy POLYDATA / UNSTRUCTURED_GRID file into its points, cells and arrays."""
+    """Read any legacy POLYDATA / UNSTRUCTURED_GRID file into its points, cells and arrays.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .vtk file, ASCII or BINARY (big-endian).
+
+    Returns
+    -------
+    VtkCells
+
+    Raises
+    ------
+    MeshFileError
+        Not a legacy VTK file, another dataset, an unsupported data type, a malformed, inconsistent or
+        truncated section, a point coordinate that is not finite, or no POINTS.
+    OSError
+        The file cannot be opened.
+    """
     return _Parser(path).parse()
 
 
@@ -343,13 +400,63 @@ def _encode(name: str) -> str:
 
 
 def write_vtk_polydata(path, vertices_mm, faces, point_data=None, cell_data=None) -> None:
-    """Write a triangulated surface (mm) as legacy ASCII VTK 4.2 POLYDATA; arrays as double or int."""
+    """Write a triangulated surface (mm) as legacy ASCII VTK 4.2 POLYDATA; arrays as double or int.
+
+    1-D arrays become SCALARS, 2-D arrays one FIELD block; floating arrays are written as double,
+    integer and boolean ones as int (vtktypeint64 when a value does not fit 32 bits). Names are
+    %XX-encoded where VTK needs it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    point_data : dict of str to (n,) or (n, k) array, optional
+        Per-vertex arrays.
+    cell_data : dict of str to (m,) or (m, k) array, optional
+        Per-face arrays.
+
+    Raises
+    ------
+    SurfaceError
+        Points, faces or an array of the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..n-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
     points, faces = checked_cells(vertices_mm, faces, 3, "faces")
     _write(path, "POLYDATA", "POLYGONS", points, faces, None, point_data, cell_data)
 
 
 def write_vtk_tetra(path, points_mm, tets, point_data=None, cell_data=None) -> None:
-    """Write a tetrahedral mesh (mm) as legacy ASCII VTK 4.2 UNSTRUCTURED_GRID (cell type 10)."""
+    """Write a tetrahedral mesh (mm) as legacy ASCII VTK 4.2 UNSTRUCTURED_GRID (cell type 10).
+
+    Arrays are written as by :func:`write_vtk_polydata`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    points_mm : (k, 3) float array
+        Points (mm).
+    tets : (t, 4) int array
+        Tetrahedra, 0-based point indices (positively oriented, as VTK expects).
+    point_data : dict of str to (k,) or (k, j) array, optional
+        Per-point arrays.
+    cell_data : dict of str to (t,) or (t, j) array, optional
+        Per-tetrahedron arrays.
+
+    Raises
+    ------
+    SurfaceError
+        Points, tets or an array of the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..k-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
     points, tets = checked_cells(points_mm, tets, 4, "tets")
     _write(path, "UNSTRUCTURED_GRID", "CELLS", points, tets, _TETRA_TYPE, point_data, cell_data)
 

@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.ejection import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh
@@ -53,13 +52,15 @@ def tomtec_figures(repeats: int) -> None:
         start = time.perf_counter()
         pairs.append(parcellate_ed_es(ed.vertices_mm, es.vertices_mm, ed.faces, landmarks))
         pair_walls.append(time.perf_counter() - start)
-    print(f"ED+ES pair: median {statistics.median(pair_walls):.3f} s wall; ES stages: {median_stages([p.es for p in pairs])}")
+    print(f"ED+ES pair: median {statistics.median(pair_walls):.3f} s wall; "
+          f"ES stages: {median_stages([p.es for p in pairs])}")
     for frame in ("ed", "es"):
         v = np.array([vols(getattr(p, frame)) for p in pairs])
         err = 100 * (np.median(v, axis=0) / REFERENCE_ML[frame] - 1)
         spread = 100 * (v.max(axis=0) - v.min(axis=0)) / np.median(v, axis=0)
         print(f"{frame}: median regional volumes {np.round(np.median(v, axis=0), 3).tolist()} ml vs reference "
-              f"{list(REFERENCE_ML[frame])}: {np.round(err, 2).tolist()} %; run-to-run spread {np.round(spread, 4).tolist()} %")
+              f"{list(REFERENCE_ML[frame])}: {np.round(err, 2).tolist()} %; "
+              f"run-to-run spread {np.round(spread, 4).tolist()} %")
     # fTetWild refines towards its target edge length only when it optimises, so the finer reference
     # meshes are optimised ones; the default mesh is not.
     coarse_v = np.median([vols(r) for r in singles], axis=0)

@@ -2,8 +2,10 @@
 
 One module per step of the method (Bernardino, Hodzic et al., Medical Image Analysis 2021):
 ``geodesics`` (eq. 1) → ``tetrahedralise`` → ``harmonic`` (eq. 2) → ``clipping`` (eq. 3) →
-``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF). Input: ``io`` (files), ``repair``
-(checks and repairs), ``landmarks``; ``subject`` joins them; ``phantom`` makes a test ventricle.
+``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF). Input: ``io`` (files),
+``surface_checks`` and ``repair``, ``landmarks``; ``prepare`` joins repair and landmarks for every front
+end and ``subject`` adds the files; ``phantom`` makes a test ventricle. Every input error is an
+:class:`~.errors.RVParcellationError`.
 """
 from importlib import import_module
 
@@ -15,8 +17,10 @@ _EXPORTS = {
     "read_mesh": "io", "read_tomtec_zip": "io",
     "Landmarks": "landmarks", "landmarks_preset": "landmarks", "load_landmarks_json": "landmarks",
     "Parcellation": "parcellation", "parcellate": "parcellation",
-    "repair_surface": "repair",
-    "load_subject": "subject",
+    "repair_surface": "repair", "check_surface": "surface_checks",
+    "prepare_surface": "prepare", "PreparedSurface": "prepare",
+    "load_subject": "subject", "Subject": "subject",
+    "RVParcellationError": "errors",
 }
 __all__ = sorted(_EXPORTS)
 

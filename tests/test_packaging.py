@@ -52,3 +52,48 @@ def test_public_names_resolve_and_load_lazily():
             "assert not missing, missing\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    command = next(line.split("#")[0].strip() for line in readme.splitlines() if "pytest" in line and "pip" in line)
+    lines = (ROOT / ".ci" / "run").read_text().splitlines()
+    ci = [line for line in lines if line and not line.startswith(("#", "set", "cd"))]
+    assert ci == [command]
+
+
+def _core_imports() -> dict[str, set[str]]:
+    """Module-level relative imports between core modules (function-level imports are lazy and excluded)."""
+    import ast
+
+    graph = {}
+    for path in (ROOT / "core").rglob("*.py"):
+        module = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+        targets = set()
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+                targets.add(target)
+        graph[module] = targets
+    return graph
+
+
+def test_core_modules_import_each_other_without_cycles():
+    graph = _core_imports()
+    state = {}
+
+    def visit(module, trail):
+        if state.get(module) == "done":
+            return
+        assert state.get(module) != "open", " -> ".join(trail + [module])
+        state[module] = "open"
+        for target in graph.get(module, ()):
+            visit(target, trail + [module])
+        state[module] = "done"
+
+    for module in graph:
+        visit(module, [])
+    assert graph["core.landmarks"] == {"core.errors"}  # the landmarks type imports nothing else of ours
+    assert graph["core.errors"] == set()

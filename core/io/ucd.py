@@ -87,34 +87,12 @@ class TomtecSequence:
 
     @property
     def ed_index(self) -> int | None:
-        """The frame at the header's end-diastole time (None if it gives none); FrameError outside the beat.
-
-        Returns
-        -------
-        int or None
-            0-based frame position (see :func:`.frames.frame_at_time`).
-
-        Raises
-        ------
-        FrameError
-            The time lies outside the beat.
-        """
+        """0-based frame at the header's end-diastole time (None if it gives none); FrameError outside the beat."""
         return self._frame_at(self.ed_time_ms, "end-diastole")
 
     @property
     def es_index(self) -> int | None:
-        """The frame at the header's end-systole time (None if it gives none); FrameError outside the beat.
-
-        Returns
-        -------
-        int or None
-            0-based frame position (see :func:`.frames.frame_at_time`).
-
-        Raises
-        ------
-        FrameError
-            The time lies outside the beat.
-        """
+        """0-based frame at the header's end-systole time (None if it gives none); FrameError outside the beat."""
         return self._frame_at(self.es_time_ms, "end-systole")
 
     def _frame_at(self, time_ms, what) -> int | None:

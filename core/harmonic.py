@@ -14,7 +14,6 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .tetrahedralise import VolumeMesh
-from .volume import tetra_volumes_mm3
 
 
 @dataclass(frozen=True)
@@ -64,12 +63,15 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
 
 
 def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray,
-                   candidates: int = 32) -> ClosestPoints:
+                   candidates: int = 16) -> ClosestPoints:
     """Exact closest points on a triangle surface.
 
-    Candidates come from the nearest face centroids; a query is settled once no face whose centroid
-    is farther can be closer (centroid distance minus the largest centroid-to-corner radius exceeds
-    the best distance); unsettled queries are retried with more candidates.
+    The faces are grouped by their centroid-to-corner radius (classes within a factor of 2), each class
+    with a k-d tree of its centroids. For each class, a query takes the faces of the nearest centroids
+    and is settled once no face of the class whose centroid is farther can be closer (centroid distance
+    minus the class's largest radius exceeds the best distance so far); unsettled queries are retried
+    with more candidates. Long thin faces (fan-capped valves) thus no longer make every query test many
+    faces: the work stays about linear in the number of queries.
 
     Parameters
     ----------
@@ -80,7 +82,7 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
     faces : (m, 3) int array
         Triangles, 0-based.
     candidates : int
-        Faces tried first per query; four times as many for each retry.
+        Faces of each class tried first per query; four times as many for each retry.
 
     Returns
     -------
@@ -89,26 +91,29 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
     v = np.asarray(vertices_mm, dtype=np.float64)
     tri = v[np.asarray(faces)]  # (m, 3, 3)
     centroid = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max()
-    tree = cKDTree(centroid)
+    radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
     q = np.asarray(query_mm, dtype=np.float64)
     face = np.zeros(len(q), dtype=np.int64)
     bary = np.zeros((len(q), 3))
-    dist = np.zeros(len(q))
-    todo = np.arange(len(q))
-    k = min(candidates, len(centroid))
-    while len(todo):
-        cdist, cand = tree.query(q[todo], k=k)
-        cdist, cand = cdist.reshape(len(todo), -1), cand.reshape(len(todo), -1)
-        t = tri[cand]  # (r, k, 3, 3)
-        w = _closest_on_triangles(q[todo][:, None, :], t[:, :, 0], t[:, :, 1], t[:, :, 2])
-        pts = np.einsum("rkj,rkji->rki", w, t)
-        d = np.linalg.norm(pts - q[todo][:, None, :], axis=2)
-        best = np.argmin(d, axis=1)
-        rows = np.arange(len(todo))
-        face[todo], bary[todo], dist[todo] = cand[rows, best], w[rows, best], d[rows, best]
-        settled = (cdist[:, -1] - radius >= dist[todo]) | (k == len(centroid))
-        todo, k = todo[~settled], min(4 * k, len(centroid))
+    dist = np.full(len(q), np.inf)
+    size_class = np.floor(np.log2(np.maximum(radius, 1e-300) / max(radius.min(), 1e-300))).astype(np.int64)
+    for cls in np.unique(size_class):  # the smallest faces (most of them) first: good bounds early
+        members = np.flatnonzero(size_class == cls)
+        tree, reach = cKDTree(centroid[members]), radius[members].max()
+        todo, k = np.arange(len(q)), min(candidates, len(members))
+        while len(todo):
+            cdist, cand = tree.query(q[todo], k=k)
+            cdist, cand = cdist.reshape(len(todo), -1), members[cand.reshape(len(todo), -1)]
+            t = tri[cand]  # (r, k, 3, 3)
+            w = _closest_on_triangles(q[todo][:, None, :], t[:, :, 0], t[:, :, 1], t[:, :, 2])
+            d = np.linalg.norm(np.einsum("rkj,rkji->rki", w, t) - q[todo][:, None, :], axis=2)
+            best = np.argmin(d, axis=1)
+            rows = np.arange(len(todo))
+            better = d[rows, best] < dist[todo]
+            hit = todo[better]
+            face[hit], bary[hit], dist[hit] = cand[rows, best][better], w[rows, best][better], d[rows, best][better]
+            settled = (cdist[:, -1] - reach >= dist[todo]) | (k == len(members))
+            todo, k = todo[~settled], min(4 * k, len(members))
     return ClosestPoints(face, bary, dist)
 
 
@@ -137,14 +142,69 @@ def surface_values_at(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.n
     return np.einsum("qj,qjc->qc", cp.barycentric, corner_values)
 
 
-def stiffness_matrix(mesh: VolumeMesh):
-    """P1 Laplace stiffness matrix of a tetrahedral mesh, assembled by scikit-fem.
+FLAT_VOLUME = 1e-9
+"""Tetrahedra enter the stiffness with a volume of at least this times their mesh's mean edge cubed."""
 
-    Tetrahedra that are flat to rounding (fTetWild leaves some when its optimisation is off) have no
-    measure: they add nothing to the Dirichlet energy and are left out of the assembly. A point used
-    only by flat tetrahedra would then be unattached, so the mesh's graph Laplacian, scaled to 1e-10
-    of the stiffness, is added: such a point takes the mean of its neighbours, every other value moves
-    by about 1e-10 relative.
+
+class P1Stiffness:
+    """P1 Laplace stiffness matrices of one tetrahedral connectivity, for any positions of its points.
+
+    The sparsity pattern and the place of every element entry in it are worked out once; each matrix
+    is then a few vectorised products and one weighted count, so the frames of a sequence (one mesh
+    moved to each frame) cost little each.
+
+    Tetrahedra that are flat to rounding (fTetWild leaves some when its optimisation is off, and
+    uniform refinement splits each into 8 flat ones) have no measure, but they are not left out: the P1
+    energy of a nearly flat tetrahedron grows as 1/V and in the limit demands that its four values be
+    those of one linear function. Leaving such a tetrahedron out drops that condition and breaks the
+    reproduction of linear fields at its vertices (measured: errors of 2 mm on a refined mesh). So each
+    element enters with its volume kept at or above :data:`FLAT_VOLUME` times the mean edge cubed: a
+    stiff penalty that linear fields satisfy exactly. The mesh's graph Laplacian, scaled to 1e-10 of the
+    stiffness, is added for points that no tetrahedron with a face of some area holds (every other
+    value moves by about 1e-10 relative).
+
+    Parameters
+    ----------
+    tets : (t, 4) int array
+        Tetrahedra, 0-based point indices.
+    n_points : int
+        Number of points (the matrices are n_points x n_points, whatever the tetrahedra use).
+    """
+
+    def __init__(self, tets: np.ndarray, n_points: int):
+        self.tets = np.asarray(tets, dtype=np.int64)
+        self.n = int(n_points)
+        rows = np.repeat(self.tets, 4, axis=1).ravel()
+        cols = np.tile(self.tets, (1, 4)).ravel()
+        keys, self._slot = np.unique(rows * self.n + cols, return_inverse=True)
+        self._slot = self._slot.ravel()
+        self._rows, self._cols = keys // self.n, keys % self.n
+        self._indptr = np.searchsorted(self._rows, np.arange(self.n + 1)).astype(np.int64)
+        off_diagonal = self._rows != self._cols
+        self._graph = np.where(off_diagonal, -1.0, 0.0)  # unit-weight graph Laplacian in the same slots
+        degree = np.bincount(self._rows[off_diagonal], minlength=self.n)
+        self._diagonal = np.flatnonzero(~off_diagonal)
+        self._graph[self._diagonal] = degree[self._rows[self._diagonal]]
+
+    def matrix(self, points_mm: np.ndarray) -> csr_matrix:
+        """The (n, n) symmetric CSR matrix K_ij = integral of grad(phi_i) . grad(phi_j) (mm), plus the
+        small graph Laplacian, for points (n, 3) in mm."""
+        x = np.asarray(points_mm, dtype=np.float64)[self.tets]  # (t, 4, 3)
+        e1, e2, e3 = (x[:, i] - x[:, 0] for i in (1, 2, 3))
+        # 6V grad(lambda_i) for i = 1, 2, 3 are the cross products of the other two edges; lambda_0 closes.
+        c = np.stack([np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)], axis=1)
+        six_volume = np.abs(np.einsum("ti,ti->t", e1, c[:, 0]))
+        floor = 6.0 * FLAT_VOLUME * np.linalg.norm(e1, axis=1).mean() ** 3
+        c = np.concatenate([-c.sum(axis=1, keepdims=True), c], axis=1)  # (t, 4, 3)
+        # V grad(phi_i) . grad(phi_j) = c_i . c_j / (36 V), with V kept off zero (module docstring)
+        element = np.einsum("tia,tja->tij", c, c) / (6.0 * np.maximum(six_volume, floor))[:, None, None]
+        data = np.bincount(self._slot, weights=element.ravel(), minlength=len(self._rows))
+        data += 1e-10 * np.median(data[self._diagonal]) * self._graph
+        return csr_matrix((data, self._cols, self._indptr), shape=(self.n, self.n))
+
+
+def stiffness_matrix(mesh: VolumeMesh) -> csr_matrix:
+    """P1 Laplace stiffness matrix of a tetrahedral mesh (see :class:`P1Stiffness`).
 
     Parameters
     ----------
@@ -157,29 +217,9 @@ def stiffness_matrix(mesh: VolumeMesh):
         Symmetric K_ij = integral of grad(phi_i) . grad(phi_j) over the mesh (mm), plus the small graph
         Laplacian.
     """
-    from skfem import Basis, ElementTetP1, MeshTet
-    from skfem.models.poisson import laplace
-
-    p, t = mesh.points_mm, mesh.tets
-    edge = np.linalg.norm(p[t[:, 1]] - p[t[:, 0]], axis=1).mean()
-    solid = tetra_volumes_mm3(p, t) > 1e-12 * edge**3
-    basis = Basis(MeshTet(np.ascontiguousarray(p.T), np.ascontiguousarray(t[solid].T)), ElementTetP1())
-    K = laplace.assemble(basis).tocoo()
-    # scikit-fem sizes the matrix by the largest point index its tetrahedra use: a last point used only
-    # by flat tetrahedra would make it one short, so the size is set here.
-    K = csr_matrix((K.data, (K.row, K.col)), shape=(len(p), len(p)))
-    return (K + 1e-10 * np.median(K.diagonal()) * _graph_laplacian(t, len(p))).tocsr()
-
-
-def _graph_laplacian(tets: np.ndarray, n_points: int):
-    """Graph Laplacian (unit weights) of the edges of a tetrahedral mesh."""
-    from scipy.sparse import coo_matrix, diags
-
-    tails, heads = tets[:, [0, 0, 0, 1, 1, 2]].ravel(), tets[:, [1, 2, 3, 2, 3, 3]].ravel()
-    rows, cols = np.concatenate([tails, heads]), np.concatenate([heads, tails])
-    adjacency = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_points, n_points)).tocsr()
-    adjacency.data[:] = 1.0  # an edge shared by several tetrahedra counts once
-    return diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
+    if "stiffness" not in mesh.topology:
+        mesh.topology["stiffness"] = P1Stiffness(mesh.tets, len(mesh.points_mm))
+    return mesh.topology["stiffness"].matrix(mesh.points_mm)
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:
@@ -207,6 +247,6 @@ def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_va
     u[boundary_nodes] = values
     interior = np.setdiff1d(np.arange(len(mesh.points_mm)), boundary_nodes)
     if len(interior):
-        rhs = -(K[interior][:, boundary_nodes] @ values)
-        u[interior] = splu(K[interior][:, interior].tocsc()).solve(rhs)
+        rows = K[interior]
+        u[interior] = splu(rows[:, interior].tocsc()).solve(-(rows[:, boundary_nodes] @ values))
     return u

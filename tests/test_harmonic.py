@@ -32,8 +32,8 @@ def test_boundary_values_come_from_the_closest_surface_point_not_the_nearest_ver
 
 
 def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
-    """fTetWild (unoptimised) can leave the highest-numbered point on flat slivers only; scikit-fem would
-    then size the matrix one short (one run in about 400 failed with 'inconsistent shapes')."""
+    """fTetWild (unoptimised) can leave the highest-numbered point on flat slivers only; scikit-fem sized
+    the matrix one short then (one run in about 400 failed with 'inconsistent shapes')."""
     from rv_parcellation.core.harmonic import harmonic_extension, stiffness_matrix
     from rv_parcellation.core.tetrahedralise import VolumeMesh
 
@@ -43,6 +43,26 @@ def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
     K = stiffness_matrix(mesh)
     assert K.shape == (5, 5)
     np.testing.assert_allclose(K @ np.ones(5), 0.0, atol=1e-12)  # constants are harmonic
-    assert K[4, 4] > 0  # attached by the tiny graph Laplacian
+    assert K[4, 4] > 0  # held by the flat tetrahedron's stiff penalty
     u = harmonic_extension(mesh, np.array([0, 1, 2, 3]), np.array([[0.0], [1.0], [2.0], [3.0]]))
-    assert u[4, 0] == pytest.approx(np.mean([0.0, 2.0, 1.0]), rel=1e-6)  # the mean of its neighbours 0, 2, 1
+    # the flat tetrahedron's four values are those of one linear function: u = x + 2y on the face 0, 1, 2
+    assert u[4, 0] == pytest.approx(0.3 + 2 * 0.3, rel=1e-6)
+
+
+def test_closest_points_are_exact_on_a_surface_with_long_fan_triangles():
+    """Fan-capped valves put 15 mm triangles beside 2 mm ones: the radius classes must stay exact."""
+    from rv_parcellation.core.harmonic import _closest_on_triangles
+    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
+    from rv_parcellation.core.prepare import prepare_surface
+
+    surface = prepare_surface(*open_two_patch_export(make_phantom()), "auto")
+    v, f = surface.vertices_mm, surface.faces
+    rng = np.random.default_rng(0)
+    queries = v[rng.integers(0, len(v), 400)] + rng.normal(scale=3.0, size=(400, 3))
+    found = closest_points(queries, v, f)
+    tri = v[f]
+    w = _closest_on_triangles(queries[:, None, :], tri[None, :, 0], tri[None, :, 1], tri[None, :, 2])
+    brute = np.linalg.norm(np.einsum("qmj,mji->qmi", w, tri) - queries[:, None, :], axis=2).min(axis=1)
+    np.testing.assert_allclose(found.distance_mm, brute, rtol=0, atol=1e-12)
+    points = np.einsum("qj,qji->qi", found.barycentric, tri[found.face])
+    np.testing.assert_allclose(np.linalg.norm(points - queries, axis=1), found.distance_mm, atol=1e-12)

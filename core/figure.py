@@ -59,7 +59,11 @@ def render_regions(vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.
 
 
 def _render_view(p: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray, valve_faces, height_px: int):
-    """Orthographic view down -z of points p (x right, y up, z towards the viewer)."""
+    """Orthographic view down -z of points p (x right, y up, z towards the viewer), vectorised.
+
+    Every (face, pixel of its bounding box) pair is a candidate; candidates inside their face keep the
+    nearest face per pixel (a z-buffer by sorting), processed in chunks so that memory stays bounded.
+    """
     margin = 0.05 * np.ptp(p[:, 1])
     lo, hi = p[:, :2].min(axis=0) - margin, p[:, :2].max(axis=0) + margin
     scale = (height_px - 1) / (hi[1] - lo[1])
@@ -67,47 +71,60 @@ def _render_view(p: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray, val
     xy = (p[:, :2] - lo) * scale
     xy[:, 1] = height_px - 1 - xy[:, 1]
     image = np.full((height_px, width_px, 3), BACKGROUND_RGB, dtype=np.uint8)
-    depth = np.full((height_px, width_px), -np.inf)
     tri = p[faces]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     shade = 0.35 + 0.65 * np.abs(normal[:, 2]) / np.maximum(np.linalg.norm(normal, axis=1), 1e-300)
-    palette = np.array([REGION_RGB[r] for r in REGIONS], dtype=np.float64)
-    d = np.asarray(distances_mm, dtype=np.float64)
-    for k in np.flatnonzero(normal[:, 2] > 0):  # faces turned towards the viewer (closed surface)
-        corners = xy[faces[k]]
-        x0, y0 = np.floor(corners.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
-        gx, gy = np.meshgrid(np.arange(max(x0, 0), min(x1, width_px - 1) + 1),
-                             np.arange(max(y0, 0), min(y1, height_px - 1) + 1))
-        w = _barycentric(corners, gx.ravel(), gy.ravel())
+    front = np.flatnonzero(normal[:, 2] > 0)  # faces turned towards the viewer (closed surface)
+    corners = xy[faces[front]]  # (F, 3, 2)
+    low = np.clip(np.floor(corners.min(axis=1)).astype(np.int64), 0, [width_px - 1, height_px - 1])
+    high = np.clip(np.ceil(corners.max(axis=1)).astype(np.int64), 0, [width_px - 1, height_px - 1])
+    box = high - low + 1
+    count = box[:, 0] * box[:, 1]
+    best_depth = np.full(height_px * width_px, -np.inf)
+    best = np.full(height_px * width_px, -1, dtype=np.int64)  # candidate face (index into front)
+    best_w = np.zeros((height_px * width_px, 3))
+    for chunk in np.array_split(np.arange(len(front)), max(1, int(count.sum() // _CANDIDATES_PER_CHUNK) + 1)):
+        k = np.repeat(chunk, count[chunk])
+        local = np.arange(len(k)) - np.repeat(np.cumsum(count[chunk]) - count[chunk], count[chunk])
+        px, py = low[k, 0] + local % box[k, 0], low[k, 1] + local // box[k, 0]
+        w = _barycentric_many(corners[k], px, py)
         inside = np.all(w >= -1e-9, axis=1)
-        if not inside.any():
-            continue
-        w, px, py = w[inside], gx.ravel()[inside], gy.ravel()[inside]
-        z = w @ tri[k, :, 2]
-        nearer = z > depth[py, px]
-        w, px, py, z = w[nearer], px[nearer], py[nearer], z[nearer]
-        depth[py, px] = z
-        if valve_faces is not None and valve_faces[k]:
-            colour = np.tile(VALVE_RGB, (len(z), 1)).astype(np.float64)
-        else:
-            field = w @ d[faces[k]]  # (pixels, 3)
-            ordered = np.sort(field, axis=1)
-            colour = palette[np.argmin(field, axis=1)]
-            colour[ordered[:, 1] - ordered[:, 0] < BORDER_MM] = 30.0
-        image[py, px] = np.clip(colour * shade[k], 0, 255).astype(np.uint8)
+        k, px, py, w = k[inside], px[inside], py[inside], w[inside]
+        z = np.einsum("ij,ij->i", w, tri[front[k], :, 2])
+        pixel = py * width_px + px
+        order = np.lexsort((-z, pixel))  # per pixel, the nearest first
+        first = order[np.r_[True, pixel[order][1:] != pixel[order][:-1]]]
+        nearer = z[first] > best_depth[pixel[first]]
+        first = first[nearer]
+        best_depth[pixel[first]], best[pixel[first]], best_w[pixel[first]] = z[first], k[first], w[first]
+    drawn = np.flatnonzero(best >= 0)
+    face = front[best[drawn]]
+    w = best_w[drawn]
+    field = np.einsum("ij,ijc->ic", w, np.asarray(distances_mm, dtype=np.float64)[faces[face]])  # (pixels, 3)
+    palette = np.array([REGION_RGB[r] for r in REGIONS], dtype=np.float64)
+    colour = palette[np.argmin(field, axis=1)]
+    ordered = np.sort(field, axis=1)
+    colour[ordered[:, 1] - ordered[:, 0] < BORDER_MM] = 30.0
+    if valve_faces is not None:
+        colour[np.asarray(valve_faces, dtype=bool)[face]] = VALVE_RGB
+    image.reshape(-1, 3)[drawn] = np.clip(colour * shade[face][:, None], 0, 255).astype(np.uint8)
     return image
 
 
-def _barycentric(corners: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Barycentric weights (k, 3) of pixel centres in a 2-D triangle (zeros for a degenerate one)."""
-    (ax, ay), (bx, by), (cx, cy) = corners
+_CANDIDATES_PER_CHUNK = 2_000_000
+
+
+def _barycentric_many(corners: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Barycentric weights (k, 3) of pixel centres (x, y) in 2-D triangles (k, 3, 2); -1 for degenerate ones."""
+    (ax, ay), (bx, by), (cx, cy) = (corners[:, i].T for i in range(3))
     det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
-    if abs(det) < 1e-12:
-        return np.full((len(x), 3), -1.0)
+    ok = np.abs(det) >= 1e-12
+    det = np.where(ok, det, 1.0)
     w0 = ((by - cy) * (x - cx) + (cx - bx) * (y - cy)) / det
     w1 = ((cy - ay) * (x - cx) + (ax - cx) * (y - cy)) / det
-    return np.column_stack([w0, w1, 1 - w0 - w1])
+    w = np.column_stack([w0, w1, 1 - w0 - w1])
+    w[~ok] = -1.0
+    return w
 
 
 def write_png(path, image: np.ndarray) -> Path:

@@ -216,10 +216,11 @@ def partition_volume(points_mm: np.ndarray, tets: np.ndarray, fields: np.ndarray
     fields = np.asarray(fields, dtype=np.float64)
     cutter = _Cutter(points_mm, fields)
     pieces, labels = [], []
+    at_corners = fields[tets]  # (t, 4, 3)
     for label, name in enumerate(REGIONS):
         k = _REGION_FIELD[name]
         others = [j for j in range(3) if j != k]
-        own, other = fields[tets][:, :, [k]], fields[tets][:, :, others]
+        own, other = at_corners[:, :, [k]], at_corners[:, :, others]
         inside = np.where(np.array(others) > k, own <= other, own < other)  # (t, 4, 2)
         whole = inside.all(axis=(1, 2))
         touching = inside.any(axis=1).all(axis=1) & ~whole

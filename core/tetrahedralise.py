@@ -5,7 +5,7 @@ import os
 import tempfile
 import threading
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,10 +25,14 @@ class VolumeMesh:
     tets : (t, 4) int64 array
         0-based point indices of each tetrahedron, positively oriented (see
         :func:`.volume.tetra_volumes_mm3`).
+    topology : dict
+        What depends on the tetrahedra only (the boundary points, the stiffness assembler), worked out
+        once and shared by the copies :meth:`with_points` makes (a mesh carried to other frames).
     """
 
     points_mm: np.ndarray
     tets: np.ndarray
+    topology: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def volume_ml(self) -> float:
@@ -57,7 +61,13 @@ class VolumeMesh:
         (b,) int64 array
             Sorted, distinct 0-based point indices used by :meth:`boundary_faces`.
         """
-        return np.unique(self.boundary_faces())
+        if "boundary_nodes" not in self.topology:
+            self.topology["boundary_nodes"] = np.unique(self.boundary_faces())
+        return self.topology["boundary_nodes"]
+
+    def with_points(self, points_mm: np.ndarray) -> "VolumeMesh":
+        """The same tetrahedra on other points (k, 3) in mm (a moved copy; it shares :attr:`topology`)."""
+        return VolumeMesh(np.asarray(points_mm, dtype=np.float64), self.tets, self.topology)
 
     def transformed(self, matrix: np.ndarray, offset_mm=(0.0, 0.0, 0.0)) -> "VolumeMesh":
         """This mesh with points x -> matrix @ x + offset (orientation kept positive).
@@ -81,6 +91,8 @@ class VolumeMesh:
 
 
 _CWD_LOCK = threading.Lock()
+MAX_TETRAHEDRA = 3_000_000
+"""Uniform refinement stops before the mesh would exceed this many tetrahedra (memory)."""
 
 
 @contextmanager
@@ -95,13 +107,81 @@ def _in_scratch_folder():
             os.chdir(previous)
 
 
-def tetrahedralise(
-    vertices_mm: np.ndarray,
-    faces: np.ndarray,
-    edge_length_fraction: float = 0.05,
-    envelope_fraction: float = 1e-3,
-    optimize: bool = False,
-) -> VolumeMesh:
+@dataclass(frozen=True)
+class MeshSettings:
+    """How the cavity is meshed: fTetWild, then uniform refinement to a target edge length.
+
+    fTetWild's quality optimisation costs time in proportion to the density of the input surface (28 s
+    on an 11k-face surface, against 1.3 s on TomTec's 1.9k faces) and is not needed where the input's
+    triangles are well shaped: its unoptimised mesh follows the surface and is accurate, if coarse.
+    So by default it optimises only when the input's triangles are poor (median aspect ratio above
+    :data:`POOR_TRIANGLES`), and any mesh coarser than the target is then split uniformly
+    (:func:`refine_tetrahedra`, each tetrahedron into 8), which costs little.
+
+    Attributes
+    ----------
+    max_edge_fraction : float or None
+        Target mean edge length of the final mesh, as a fraction of the surface's bounding-box diagonal;
+        the mesh is refined uniformly until it is reached. None: never refine.
+    optimize : bool or None
+        Run fTetWild's optimisation: True, False, or None to decide from the input's triangles.
+    edge_length_fraction : float
+        fTetWild's own target edge length (fraction of the diagonal); it acts only when optimising.
+    envelope_fraction : float
+        How far (fraction of the diagonal) the mesh boundary may lie from the surface.
+    stop_energy : float
+        The optimisation stops once the worst conformal AMIPS energy is below this (fTetWild's default
+        is 10; 1 is a regular tetrahedron).
+    max_iterations : int
+        At most this many optimisation passes (fTetWild's default is 80).
+    threads : int
+        Threads fTetWild may use; 0 = all cores.
+    """
+
+    max_edge_fraction: float | None = 0.035
+    optimize: bool | None = None
+    edge_length_fraction: float = 0.05
+    envelope_fraction: float = 1e-3
+    stop_energy: float = 100.0
+    max_iterations: int = 1
+    threads: int = 0
+
+    def finer(self, factor: float = 0.5) -> "MeshSettings":
+        """The same settings with the target edge length times ``factor`` (a convergence check)."""
+        target = self.max_edge_fraction if self.max_edge_fraction is not None else self.edge_length_fraction
+        return replace(self, max_edge_fraction=target * factor)
+
+
+POOR_TRIANGLES = 3.0
+"""Median triangle aspect ratio (longest edge² / (area·4/√3); 1 for equilateral) above which fTetWild
+optimises by default. Measured: TomTec frames 2.0-2.3, phantoms 1.3-1.5, an anisotropically refined
+phantom 3.6 (where the unoptimised mesh was 0.35-0.54% off the converged volumes)."""
+DEFAULT_MESH = MeshSettings()
+"""The default (see the README's accuracy table for why)."""
+CONVERGED_MESH = MeshSettings(max_edge_fraction=None, optimize=True, edge_length_fraction=0.0125, stop_energy=10.0,
+                              max_iterations=80)
+"""The reference of the accuracy target: a quarter of fTetWild's default edge length, fully optimised."""
+REFINED_REFERENCE_MESH = MeshSettings(max_edge_fraction=0.015, optimize=True, edge_length_fraction=0.025,
+                                      stop_energy=10.0, max_iterations=80)
+"""A cheaper reference of the same density: half the edge length, fully optimised, refined once (within
+0.11% of :data:`CONVERGED_MESH` on the shared TomTec frames and the phantom, in a third of the time)."""
+
+
+def median_triangle_aspect(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
+    """Median over the faces of longest edge² / (area · 4/√3): 1 for equilateral triangles."""
+    t = np.asarray(vertices_mm, dtype=np.float64)[np.asarray(faces)]
+    longest = (np.linalg.norm(t - np.roll(t, -1, axis=1), axis=2) ** 2).max(axis=1)
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    return float(np.median(longest / np.maximum(area * 4.0 / np.sqrt(3.0), 1e-300)))
+
+
+def mean_edge_mm(mesh: "VolumeMesh") -> float:
+    """Mean length (mm) of the tetrahedra's edges (each edge counted once per tetrahedron)."""
+    p, t = mesh.points_mm, mesh.tets
+    return float(np.linalg.norm(p[t[:, [0, 0, 0, 1, 1, 2]]] - p[t[:, [1, 2, 3, 2, 3, 3]]], axis=2).mean())
+
+
+def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSettings = DEFAULT_MESH) -> VolumeMesh:
     """fTetWild tetrahedra of the volume enclosed by a closed surface.
 
     fTetWild does not keep the input vertices. Its surface simplification is off: on finely subdivided
@@ -115,14 +195,8 @@ def tetrahedralise(
         Vertices of the closed surface (mm).
     faces : (m, 3) int array
         Triangles, 0-based.
-    edge_length_fraction : float
-        Target edge length as a fraction of the bounding-box diagonal (fTetWild refines towards it only
-        when it optimises; otherwise the surface sets the size).
-    envelope_fraction : float
-        How far (fraction of the diagonal) the mesh boundary may lie from the surface.
-    optimize : bool
-        Run fTetWild's quality optimisation. False (the default) is several times faster, and the P1
-        fields and region volumes do not need it.
+    settings : MeshSettings
+        Optimisation, refinement, edge lengths and envelope (default :data:`DEFAULT_MESH`).
 
     Returns
     -------
@@ -137,14 +211,20 @@ def tetrahedralise(
     """
     import pytetwild
 
+    optimize = settings.optimize
+    if optimize is None:
+        optimize = median_triangle_aspect(vertices_mm, faces) > POOR_TRIANGLES
     with _in_scratch_folder():
         try:
             points, tets = pytetwild.tetrahedralize(
                 np.ascontiguousarray(vertices_mm, dtype=np.float64),
                 np.ascontiguousarray(faces, dtype=np.int32),
-                edge_length_fac=edge_length_fraction,
-                epsilon=envelope_fraction,
+                edge_length_fac=settings.edge_length_fraction,
+                epsilon=settings.envelope_fraction,
                 optimize=optimize,
+                stop_energy=settings.stop_energy,
+                num_opt_iter=settings.max_iterations,
+                num_threads=settings.threads,
                 simplify=False,
                 quiet=True,
             )
@@ -160,4 +240,73 @@ def tetrahedralise(
     # rounded volume says nothing about its orientation.
     if tetra_volumes_mm3(points, tets).sum() < 0:
         tets = tets[:, [1, 0, 2, 3]]
-    return VolumeMesh(points, tets)
+    mesh = VolumeMesh(points, tets)
+    if settings.max_edge_fraction is not None:
+        v = np.asarray(vertices_mm, dtype=np.float64)
+        target_mm = settings.max_edge_fraction * float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+        while mean_edge_mm(mesh) > target_mm and 8 * len(mesh.tets) <= MAX_TETRAHEDRA:
+            mesh = refine_tetrahedra(mesh)
+    return mesh
+
+
+# Uniform ("red") refinement: local edges, the four corner tetrahedra and, per choice of the interior
+# octahedron's diagonal, the four tetrahedra around it (the equator as a cycle of edge midpoints).
+_TET_EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+_MID = {edge: 4 + k for k, edge in enumerate(_TET_EDGES)}  # local labels: corners 0-3, midpoints 4-9
+_CORNER_CHILDREN = [[0, _MID[0, 1], _MID[0, 2], _MID[0, 3]], [_MID[0, 1], 1, _MID[1, 2], _MID[1, 3]],
+                    [_MID[0, 2], _MID[1, 2], 2, _MID[2, 3]], [_MID[0, 3], _MID[1, 3], _MID[2, 3], 3]]
+_DIAGONALS = {((0, 1), (2, 3)): ((0, 2), (0, 3), (1, 3), (1, 2)),
+              ((0, 2), (1, 3)): ((0, 1), (0, 3), (2, 3), (1, 2)),
+              ((0, 3), (1, 2)): ((0, 1), (0, 2), (2, 3), (1, 3))}
+
+
+def _child_patterns() -> np.ndarray:
+    """(3, 8, 4) local labels of the 8 children for each octahedron diagonal, positively oriented."""
+    reference = np.zeros((10, 3))
+    reference[1:4] = np.eye(3)
+    for (i, j), k in _MID.items():
+        reference[k] = (reference[i] + reference[j]) / 2
+    patterns = []
+    for (a, b), ring in _DIAGONALS.items():
+        ring = [_MID[e] for e in ring]
+        children = _CORNER_CHILDREN + [[_MID[a], _MID[b], ring[i], ring[(i + 1) % 4]] for i in range(4)]
+        children = np.array(children)
+        flip = tetra_volumes_mm3(reference, children) < 0
+        children[flip] = children[flip][:, [1, 0, 2, 3]]
+        patterns.append(children)
+    return np.array(patterns)
+
+
+_CHILD_PATTERNS = _child_patterns()
+
+
+def refine_tetrahedra(mesh: VolumeMesh) -> VolumeMesh:
+    """Each tetrahedron split into 8 at its edge midpoints (shared between neighbours: conforming).
+
+    The interior octahedron is split along its shortest diagonal. Children of a positively oriented
+    tetrahedron are positively oriented (read off a reference tetrahedron, not off rounded volumes), and
+    the mesh's volume and boundary surface are unchanged.
+
+    Parameters
+    ----------
+    mesh : VolumeMesh
+        Points (k, 3) in mm and tetrahedra (t, 4).
+
+    Returns
+    -------
+    VolumeMesh
+        k + (number of edges) points, the midpoints appended; 8t tetrahedra.
+    """
+    p, t = mesh.points_mm, mesh.tets
+    ends = np.array(_TET_EDGES)
+    a, b = t[:, ends[:, 0]].ravel(), t[:, ends[:, 1]].ravel()  # (6t,)
+    keys, first, inverse = np.unique(np.minimum(a, b) * len(p) + np.maximum(a, b), return_index=True,
+                                     return_inverse=True)
+    local = np.concatenate([t, len(p) + inverse.reshape(-1, 6)], axis=1)  # (t, 10): corners, midpoints
+    midpoints = (p[a[first]] + p[b[first]]) / 2
+    diagonal_mm = np.stack([np.linalg.norm(midpoints[inverse.reshape(-1, 6)[:, i]] -
+                                           midpoints[inverse.reshape(-1, 6)[:, j]], axis=1)
+                            for i, j in ((0, 5), (1, 4), (2, 3))], axis=1)
+    choice = np.argmin(diagonal_mm, axis=1)
+    children = np.take_along_axis(local, _CHILD_PATTERNS[choice].reshape(len(t), -1), axis=1)
+    return VolumeMesh(np.vstack([p, midpoints]), children.reshape(-1, 4))

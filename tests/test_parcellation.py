@@ -72,12 +72,19 @@ def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere)
     vertices, faces, landmarks, result = sphere
     # On the boundary the harmonic field equals the surface distance at the closest point, which for
     # the apex distance on a sphere is close to the great-circle distance (the mesh is polyhedral).
+    from rv_parcellation.core.harmonic import surface_values_at
+
     nodes = result.volume_mesh.boundary_nodes()
     p = result.volume_mesh.points_mm[nodes]
+    exact = surface_values_at(p, vertices, faces, result.distances.as_columns())
+    np.testing.assert_allclose(result.fields[nodes], exact, rtol=0, atol=1e-9)
     apex = vertices[landmarks.apex[0]]
     cosine = np.clip(p @ apex / (np.linalg.norm(p, axis=1) * 30.0), -1, 1)
     great_circle = 30.0 * np.arccos(cosine)
-    np.testing.assert_allclose(result.fields[nodes, 2], great_circle, atol=0.6)
+    # away from the apex (a cone point) and its antipode (a cusp), where linear interpolation on the
+    # faces departs from the smooth great-circle distance
+    smooth = (great_circle > 10.0) & (great_circle < 0.85 * np.pi * 30.0)
+    np.testing.assert_allclose(result.fields[nodes, 2][smooth], great_circle[smooth], atol=0.6)
 
 
 def test_tetrahedralisation_leaves_the_working_folder_alone(tmp_path, monkeypatch):

@@ -30,13 +30,16 @@ from .surface_meshing import (
     compact_faces,
     delaunay_flips,
     drop_valence3,
+    jitter_tangentially,
     planar_disc,
     polygon_area_centroid,
+    refine_along,
     subdivide_midpoint,
 )
-from .topology import HalfEdges, edge_keys
+from .topology import HalfEdges, compact, edge_keys
 
-__all__ = ["PhantomShape", "Phantom", "make_phantom", "subdivide_phantom", "subdivide_midpoint", "Subdivision"]
+__all__ = ["PhantomShape", "Phantom", "make_phantom", "subdivide_phantom", "subdivide_midpoint", "Subdivision",
+           "open_two_patch_export", "irregular_variants", "phantom_sequence"]
 
 
 @dataclass(frozen=True)
@@ -535,3 +538,83 @@ def subdivide_phantom(phantom: Phantom, levels: int = 1) -> Phantom:
             pulmonary_ring=rings[1],
         )
     return p
+
+
+def open_two_patch_export(phantom: Phantom, frame: str = "ed", flip_every: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """A CMR-style export of a phantom frame, as model-fitting pipelines write them.
+
+    The valve faces are removed (two open orifices), the wall is in two patches (faces split by the sign
+    of their centroid's x) whose seam vertices are duplicated, and every ``flip_every``-th face is wound
+    the other way. :func:`.prepare.prepare_surface` repairs it.
+
+    Returns
+    -------
+    (vertices_mm (n', 3) float64, faces (m', 3) int64)
+    """
+    keep = phantom.faces[~phantom.valve_faces]
+    used, faces = compact(keep)
+    vertices = getattr(phantom, f"{frame}_vertices_mm")[used]
+    second = vertices[faces].mean(axis=1)[:, 0] >= 0
+    copy_of = np.unique(faces[second])  # the second patch gets its own copy of every vertex it uses
+    renumber = np.full(len(vertices), -1)
+    renumber[copy_of] = len(vertices) + np.arange(len(copy_of))
+    faces[second] = renumber[faces[second]]
+    vertices = np.vstack([vertices, vertices[copy_of]])
+    faces[::flip_every] = faces[::flip_every, ::-1]
+    return vertices, faces
+
+
+def irregular_variants(phantom: Phantom) -> dict[str, tuple[np.ndarray, np.ndarray, object]]:
+    """The phantom's ED frame triangulated as real files are: the accuracy test set.
+
+    Returns
+    -------
+    dict
+        name -> (vertices_mm (n, 3), faces (m, 3), landmarks): the landmarks are :class:`Landmarks` of
+        these vertices, or 'auto' where the surface has open valves for :func:`.prepare.prepare_surface`
+        to cap (with fans of long thin triangles) and detect.
+    """
+    v, f, lm = phantom.ed_vertices_mm, phantom.faces, phantom.landmarks
+    wall = np.ones(len(v), dtype=bool)
+    wall[f[phantom.valve_faces].ravel()] = False
+    anisotropic = refine_along(v, f, (0.0, 0.0, 1.0), rounds=2)  # aspect ratios ~4
+    open_faces = compact(f[~phantom.valve_faces])
+    return {
+        "phantom": (v, f, lm),
+        "phantom, anisotropic": (anisotropic.vertices_mm, anisotropic.faces, lm),
+        "phantom, jittered": (jitter_tangentially(v, f, 0.15, seed=1, movable=wall), f, lm),
+        "phantom, fan-capped valves": (v[open_faces[0]], open_faces[1], "auto"),
+        "phantom, open two patches": (*open_two_patch_export(phantom), "auto"),
+    }
+
+
+def phantom_sequence(phantom: Phantom, n_frames: int = 25, beat_ms: float = 800.0,
+                     systole_fraction: float = 0.4) -> tuple[np.ndarray, np.ndarray]:
+    """A beat of the phantom: ED at time 0, ES at ``systole_fraction`` of the beat, back to ED.
+
+    Each frame is ED + s(t) (ES − ED) with s rising smoothly from 0 to 1 over systole and falling back
+    over diastole (a raised cosine on each), so every frame is in vertex correspondence with ED.
+
+    Parameters
+    ----------
+    phantom : Phantom
+        The ED and ES frames.
+    n_frames : int
+        Frames over one beat (the last one before the next ED).
+    beat_ms : float
+        The beat's duration (ms).
+    systole_fraction : float
+        Where ES falls, as a fraction of the beat.
+
+    Returns
+    -------
+    (frames_mm (F, n, 3) float64, times_ms (F,) float64)
+    """
+    if n_frames < 2:
+        raise OptionError(f"n_frames is {n_frames}: a beat needs at least 2 frames")
+    t = np.arange(n_frames) / n_frames
+    systole = t <= systole_fraction
+    phase = np.where(systole, t / systole_fraction, (1.0 - t) / (1.0 - systole_fraction))
+    s = 0.5 * (1.0 - np.cos(np.pi * np.clip(phase, 0.0, 1.0)))
+    frames = phantom.ed_vertices_mm[None] + s[:, None, None] * (phantom.es_vertices_mm - phantom.ed_vertices_mm)[None]
+    return frames, t * beat_ms

@@ -12,7 +12,8 @@ import numpy as np
 
 from .topology import HalfEdges, edge_keys
 
-__all__ = ["Subdivision", "subdivide_midpoint", "delaunay_flips", "centroid_targets", "drop_valence3",
+__all__ = ["Subdivision", "subdivide_midpoint", "Refinement", "bisect_edges", "refine_along", "jitter_tangentially",
+           "delaunay_flips", "centroid_targets", "drop_valence3",
            "compact_faces", "planar_disc", "zip_rings", "polygon_area_centroid"]
 
 
@@ -384,3 +385,141 @@ def subdivide_midpoint(
         valve_faces=new_valve,
         parents=parents,
     )
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """Result of :func:`bisect_edges`: old vertices keep their indices, edge midpoints are appended.
+
+    Attributes
+    ----------
+    vertices_mm : (n + k, 3) float64 array
+        Vertices (mm); the last k are the midpoints of the split edges.
+    faces : (m', 3) int64 array
+        Triangles, wound as their parent faces.
+    parent_face : (m',) int64 array
+        The input face each face lies in.
+    """
+
+    vertices_mm: np.ndarray
+    faces: np.ndarray
+    parent_face: np.ndarray
+
+
+def bisect_edges(vertices_mm: np.ndarray, faces: np.ndarray, split: np.ndarray) -> Refinement:
+    """Split the marked edges at their midpoints and re-triangulate the faces around them, conformingly.
+
+    A face with one split edge becomes two triangles, with two becomes three, with three becomes four;
+    faces keep their winding and the surface does not move.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    split : (E,) bool array
+        Per undirected edge, in the order of :class:`.topology.HalfEdges` ``pairs``: split it.
+    """
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    half = HalfEdges(f, len(v))
+    split = np.asarray(split, dtype=bool)
+    new_index = np.full(len(split), -1, dtype=np.int64)
+    new_index[split] = len(v) + np.arange(np.count_nonzero(split))
+    mid = new_index[half.edge].reshape(-1, 3)  # midpoint of edge (corner k, k+1), or -1
+    marked = mid >= 0
+    count = marked.sum(axis=1)
+    out_faces, parents = [f[count == 0]], [np.flatnonzero(count == 0)]
+    for n_marked in (1, 2):
+        rows = np.flatnonzero(count == n_marked)
+        # Rotate each face so that its pattern is canonical: one split edge first (corner 0 -> 1), or
+        # two split edges 0 -> 1 and 1 -> 2.
+        start = np.argmax(marked[rows] & (n_marked == 1 or ~np.roll(marked[rows], 1, axis=1)), axis=1)
+        roll = (start[:, None] + np.arange(3)) % 3
+        a, b, c = np.take_along_axis(f[rows], roll, axis=1).T
+        m_ab, m_bc, _ = np.take_along_axis(mid[rows], roll, axis=1).T
+        if n_marked == 1:
+            pieces = [np.column_stack([a, m_ab, c]), np.column_stack([m_ab, b, c])]
+        else:
+            pieces = [np.column_stack([m_ab, b, m_bc]), np.column_stack([a, m_ab, m_bc]),
+                      np.column_stack([a, m_bc, c])]
+        out_faces += pieces
+        parents += [rows] * len(pieces)
+    rows = np.flatnonzero(count == 3)
+    a, b, c = f[rows].T
+    m_ab, m_bc, m_ca = mid[rows].T
+    out_faces += [np.column_stack(x) for x in ((a, m_ab, m_ca), (b, m_bc, m_ab), (c, m_ca, m_bc),
+                                                (m_ab, m_bc, m_ca))]
+    parents += [rows] * 4
+    return Refinement(np.vstack([v, v[half.pairs[split]].mean(axis=1)]), np.vstack(out_faces),
+                      np.concatenate(parents))
+
+
+def refine_along(vertices_mm: np.ndarray, faces: np.ndarray, direction, rounds: int = 2,
+                 within_deg: float = 35.0) -> Refinement:
+    """Anisotropic refinement: edges within ``within_deg`` of ``direction`` are halved, ``rounds`` times.
+
+    Triangles become short along ``direction`` and long across it (an aspect ratio of about 2**rounds),
+    the surface does not move: a test of robustness to anisotropic triangulations.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based.
+    direction : (3,) float array
+        The direction along which the triangles are shortened.
+    """
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    v, f = np.asarray(vertices_mm, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    parent = np.arange(len(f))
+    for _ in range(rounds):
+        pairs = HalfEdges(f, len(v)).pairs
+        edge = v[pairs[:, 1]] - v[pairs[:, 0]]
+        cosine = np.abs(edge @ d) / np.linalg.norm(edge, axis=1)
+        step = bisect_edges(v, f, cosine >= np.cos(np.radians(within_deg)))
+        v, f, parent = step.vertices_mm, step.faces, parent[step.parent_face]
+    return Refinement(v, f, parent)
+
+
+def jitter_tangentially(vertices_mm: np.ndarray, faces: np.ndarray, fraction: float = 0.25, seed: int = 0,
+                        movable: np.ndarray | None = None) -> np.ndarray:
+    """Vertices moved at random in their tangent planes by about ``fraction`` of their mean edge length.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Vertices (mm) of a surface.
+    faces : (m, 3) int array
+        Its triangles, oriented alike.
+    fraction : float
+        Standard deviation of the move per tangent direction, as a fraction of each vertex's mean edge.
+    seed : int
+        Random seed (the result is deterministic).
+    movable : (n,) bool array, optional
+        Only these vertices move (default: all).
+
+    Returns
+    -------
+    (n, 3) float64 array
+        The moved vertices (mm).
+    """
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    half = HalfEdges(f, len(v))
+    length = np.linalg.norm(v[half.heads] - v[half.tails], axis=1)
+    mean_edge = np.bincount(half.tails, weights=length, minlength=len(v)) / np.maximum(
+        np.bincount(half.tails, minlength=len(v)), 1)
+    tri = v[f]
+    face_normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = np.column_stack([np.bincount(f.ravel(), weights=np.repeat(face_normal[:, k], 3), minlength=len(v))
+                              for k in range(3)])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    step = np.random.default_rng(seed).normal(size=v.shape) * (fraction * mean_edge)[:, None]
+    step -= np.einsum("ij,ij->i", step, normal)[:, None] * normal
+    if movable is not None:
+        step[~np.asarray(movable, dtype=bool)] = 0.0
+    return v + step

@@ -29,24 +29,6 @@ def equator_landmarks(n_lon: int = 48, n_lat: int = 24) -> Landmarks:
     return Landmarks(apex=at(0), tricuspid=at(1), pulmonary=at(2))
 
 
-def open_two_patch_surface(phantom, flip_every: int = 7):
-    """A CMR-style export of a phantom frame: valve faces removed (two open orifices), the wall in two
-    patches (faces by the sign of their centroid's x) whose seam vertices are duplicated, and every
-    ``flip_every``-th face wound the other way. Returns (vertices_mm, faces)."""
-    keep = phantom.faces[~phantom.valve_faces]
-    used, faces = np.unique(keep, return_inverse=True)
-    faces = faces.reshape(-1, 3)
-    vertices = phantom.ed_vertices_mm[used]
-    second = vertices[faces].mean(axis=1)[:, 0] >= 0
-    copy_of = np.unique(faces[second])  # the second patch gets its own copy of every vertex it uses
-    renumber = np.full(len(vertices), -1)
-    renumber[copy_of] = len(vertices) + np.arange(len(copy_of))
-    faces[second] = renumber[faces[second]]
-    vertices = np.vstack([vertices, vertices[copy_of]])
-    faces[::flip_every] = faces[::flip_every, ::-1]
-    return vertices, faces
-
-
 def write_tomtec_zip(path, frames_mm, faces, times_ms, ed_ms=None, es_ms=None, stem="subject"):
     """A TomTec-style *.UCD.data.zip of frames in correspondence: a header and one AVS UCD per frame."""
     import zipfile

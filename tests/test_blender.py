@@ -431,11 +431,10 @@ def test_open_two_patch_surface_gets_the_command_lines_repair_and_volumes(blende
                                                                        capsys):
     from rv_parcellation.core.cli import main
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom
-    from shapes import open_two_patch_surface
+    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
 
     bpy = blender.bpy
-    vertices, faces = open_two_patch_surface(make_phantom())
+    vertices, faces = open_two_patch_export(make_phantom())
     vertices = vertices.astype(np.float32).astype(np.float64)  # what a Blender mesh holds
     obj = _mesh_object(bpy, "open", vertices, faces, {})  # no landmark groups: found automatically
     _make_active(bpy, obj)

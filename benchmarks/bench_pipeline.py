@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.ejection import parcellate_ed_es
+from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.landmarks import landmarks_preset
 from rv_parcellation.core.parcellation import parcellate

@@ -13,7 +13,8 @@ from importlib import import_module
 # (as the Blender add-on does) does not load them all (scipy and the mesh libraries).
 _EXPORTS = {
     "REGIONS": "clipping", "REGION_LABELS": "clipping",
-    "EjectionResult": "ejection", "parcellate_ed_es": "ejection",
+    "EjectionResult": "ejection", "parcellate_ed_es": "cycle",
+    "parcellate_cycle": "cycle", "CycleResult": "cycle",
     "read_mesh": "io", "read_tomtec_zip": "io",
     "Landmarks": "landmarks", "landmarks_preset": "landmarks", "load_landmarks_json": "landmarks",
     "Parcellation": "parcellation", "parcellate": "parcellation",

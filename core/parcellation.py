@@ -13,7 +13,7 @@ from .geodesics import SurfaceDistances, landmark_distances
 from .harmonic import harmonic_extension, surface_values_at
 from .landmarks import Landmarks, validate_landmarks
 from .surface_checks import check_surface
-from .tetrahedralise import VolumeMesh, tetrahedralise
+from .tetrahedralise import DEFAULT_MESH, MeshSettings, VolumeMesh, tetrahedralise
 from .topology import compact
 from .volume import MM3_PER_ML, enclosed_volume_ml, tetra_volumes_mm3
 
@@ -89,9 +89,8 @@ def parcellate(
     *,
     distances: SurfaceDistances | None = None,
     volume_mesh: VolumeMesh | None = None,
-    edge_length_fraction: float = 0.05,
-    envelope_fraction: float = 1e-3,
-    optimize_tetrahedra: bool = False,
+    boundary_values: np.ndarray | None = None,
+    mesh_settings: MeshSettings = DEFAULT_MESH,
     name: str | None = None,
 ) -> Parcellation:
     """Parcellate one closed, outward-oriented surface into inlet, outflow and apical volumes.
@@ -109,8 +108,13 @@ def parcellate(
         Instead of ``landmarks``: distances carried from another frame by vertex correspondence
         (METHOD.md §5).
     volume_mesh : VolumeMesh, optional
-        Tetrahedra of this surface, to skip the tetrahedralisation; otherwise the next three options go
-        to :func:`.tetrahedralise.tetrahedralise`.
+        Tetrahedra of this surface, to skip the tetrahedralisation.
+    boundary_values : (b, 3) float array, optional
+        With ``volume_mesh``: d_t, d_p, d_a (mm) at its boundary points (``volume_mesh.boundary_nodes()``),
+        instead of interpolating the distances at their closest surface points (a mesh carried from ED
+        keeps its points' places on the surface: :mod:`.mesh_motion`).
+    mesh_settings : MeshSettings
+        How fTetWild meshes the cavity when no ``volume_mesh`` is given.
     name : str, optional
         What the frame is ("ES frame"), for messages.
 
@@ -146,8 +150,7 @@ def parcellate(
             distances = landmark_distances(vertices_mm, faces, landmarks)
     if volume_mesh is None:
         with clock.stage("tetrahedralise"):
-            volume_mesh = tetrahedralise(vertices_mm, faces, edge_length_fraction, envelope_fraction,
-                                         optimize_tetrahedra)
+            volume_mesh = tetrahedralise(vertices_mm, faces, mesh_settings)
     enclosed_ml = enclosed_volume_ml(vertices_mm, faces)
     mesh_ml = volume_mesh.volume_ml
     if not abs(mesh_ml - enclosed_ml) <= MAX_VOLUME_MISMATCH * enclosed_ml:
@@ -157,7 +160,13 @@ def parcellate(
             "regions would not measure this surface; check it for self-intersections or gaps")
     with clock.stage("boundary_values"):
         nodes = volume_mesh.boundary_nodes()
-        values = surface_values_at(volume_mesh.points_mm[nodes], vertices_mm, faces, distances.as_columns())
+        if boundary_values is None:
+            values = surface_values_at(volume_mesh.points_mm[nodes], vertices_mm, faces, distances.as_columns())
+        elif np.shape(boundary_values) != (len(nodes), 3):
+            raise OptionError(f"boundary_values have shape {np.shape(boundary_values)}: the volume mesh has "
+                              f"{len(nodes)} boundary points, one row of (d_t, d_p, d_a) each")
+        else:
+            values = np.asarray(boundary_values, dtype=np.float64)
     with clock.stage("laplace"):
         fields = harmonic_extension(volume_mesh, nodes, values)
     with clock.stage("clipping"):

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.ejection import parcellate_ed_es
+from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.errors import MeshingError, RVParcellationError, SurfaceError
 from rv_parcellation.core.geodesics import SurfaceDistances
 from rv_parcellation.core.io import write_vtk_polydata

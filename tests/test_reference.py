@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.ejection import parcellate_ed_es
+from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh, read_tomtec_zip
 from rv_parcellation.core.landmarks import landmarks_preset
 from rv_parcellation.core.parcellation import parcellate

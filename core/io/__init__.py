@@ -10,10 +10,11 @@ from .stl import read_stl
 from .ucd import TomtecSequence, read_tomtec_zip, read_ucd
 from .vtk import read_vtk, write_vtk_polydata, write_vtk_tetra
 
-_READERS = {".vtk": read_vtk, ".obj": read_obj, ".ply": read_ply, ".stl": read_stl, ".ucd": read_ucd}
+READERS = {".vtk": read_vtk, ".obj": read_obj, ".ply": read_ply, ".stl": read_stl, ".ucd": read_ucd}
+"""File extension (lower case) -> reader of one surface."""
 
-__all__ = ["MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip", "write_obj", "write_ply",
-           "write_vtk_polydata", "write_vtk_tetra"]
+__all__ = ["READERS", "MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip", "write_obj",
+           "write_ply", "write_vtk_polydata", "write_vtk_tetra"]
 
 
 def read_mesh(path) -> MeshData:
@@ -42,9 +43,9 @@ def read_mesh(path) -> MeshData:
         The file cannot be opened.
     """
     path = Path(path)
-    reader = _READERS.get(path.suffix.lower())
+    reader = READERS.get(path.suffix.lower())
     if reader is None:
         hint = "; for a TomTec '*.UCD.data.zip' use read_tomtec_zip" if path.suffix.lower() == ".zip" else ""
         raise MeshFileError(path.name, f"extension '{path.suffix}' is not supported; use one of "
-                                       f"{', '.join(_READERS)}{hint}")
+                                       f"{', '.join(READERS)}{hint}")
     return reader(path)

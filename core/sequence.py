@@ -1,0 +1,228 @@
+"""Sequences of frames in vertex correspondence: read from files, repaired once, ED and ES chosen.
+
+A sequence comes as a TomTec ``*.UCD.data.zip`` (frames and times from its header), a folder of frame
+files, a glob pattern or a list of files (VTK, OBJ, PLY, STL, UCD), ordered naturally by name
+(``frame_2`` before ``frame_10``), or a single file (one frame). All frames must share the first frame's
+topology. The ED surface is repaired once, and the same repair (merged seams, dropped faces, flips, caps
+with their centres recomputed per frame) is applied to every frame, so an open or patched sequence keeps
+one topology (:mod:`.prepare`).
+"""
+from __future__ import annotations
+
+import glob
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FrameError, OptionError, quoted
+from .frames import choose_ed_es
+from .io import READERS, read_mesh, read_tomtec_zip
+from .landmarks import Landmarks
+from .prepare import LandmarkSpec, prepare_surface
+from .volume import enclosed_volume_ml
+
+__all__ = ["FrameSequence", "PreparedSequence", "read_sequence", "load_sequence", "natural_key"]
+
+
+@dataclass(frozen=True)
+class FrameSequence:
+    """Frames as read, before any repair.
+
+    Attributes
+    ----------
+    frames_mm : (F, n, 3) float64 array
+        Vertices of every frame (mm).
+    faces : (m, 3) int64 array
+        The shared triangles.
+    names : tuple of str
+        Each frame's file (or zip member) name.
+    times_ms : (F,) float64 array or None
+        Frame times, when the input gives them (a TomTec header).
+    header_ed_ms, header_es_ms : float or None
+        The input's end-diastole and end-systole times.
+    source : str
+        What was read, for messages.
+    """
+
+    frames_mm: np.ndarray
+    faces: np.ndarray
+    names: tuple[str, ...]
+    times_ms: np.ndarray | None = None
+    header_ed_ms: float | None = None
+    header_es_ms: float | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class PreparedSequence:
+    """A sequence ready to parcellate: every frame on the repaired ED topology.
+
+    Attributes
+    ----------
+    name : str
+        The subject's name (the input's stem).
+    frames_mm : (F, n, 3) float64 array
+        Every frame's vertices in the repaired numbering (mm).
+    faces : (m, 3) int64 array
+        The repaired, closed, outward faces.
+    valve_faces : (m,) bool array
+        Faces that are valve, not myocardium.
+    landmarks : Landmarks
+        In the repaired numbering.
+    ed, es : int
+        The ED and ES frames.
+    times_ms : (F,) float64 array or None
+        Frame times.
+    names : tuple of str
+        Each frame's file name.
+    report : list of str
+        Every repair and choice ('warning: ...' lines call for a look).
+    """
+
+    name: str
+    frames_mm: np.ndarray
+    faces: np.ndarray
+    valve_faces: np.ndarray
+    landmarks: Landmarks
+    ed: int
+    es: int
+    times_ms: np.ndarray | None
+    names: tuple[str, ...]
+    report: list[str] = field(default_factory=list)
+
+    @property
+    def warnings(self) -> list[str]:
+        """The report lines that are warnings."""
+        return [line for line in self.report if line.startswith("warning:")]
+
+
+def natural_key(name: str) -> list:
+    """Sort key that orders the digit runs of a name by value: 'frame_2' < 'frame_10'."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+
+
+def _frame_files(inputs) -> tuple[list[Path], str]:
+    """The frame files of a folder, a glob pattern or a list, in natural order, and what was given."""
+    if isinstance(inputs, (str, Path)):
+        inputs = [inputs]
+    paths: list[Path] = []
+    for item in inputs:
+        text = str(item)
+        path = Path(item)
+        if path.is_dir():
+            found = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in READERS]
+            if not found:
+                raise FrameError(f"folder {path} holds no frame files ({', '.join(READERS)})")
+            paths += found
+        elif any(c in text for c in "*?[") and not path.exists():
+            found = [Path(p) for p in glob.glob(text) if Path(p).is_file()]
+            if not found:
+                raise FrameError(f"no file matches {quoted(text)}")
+            paths += found
+        else:
+            if not path.is_file():
+                raise FileNotFoundError(2, "does not exist (or is not a file): check the path", text)
+            paths.append(path)
+    paths = sorted(dict.fromkeys(paths), key=lambda p: natural_key(p.name))
+    single = Path(inputs[0])
+    name = single.name if len(inputs) == 1 and single.is_dir() else re.sub(r"[\W_]*\d+$", "", paths[0].stem)
+    return paths, name or paths[0].stem
+
+
+def read_sequence(inputs) -> FrameSequence:
+    """Read a sequence: a TomTec zip, a folder, a glob pattern, a list of files, or one file.
+
+    Parameters
+    ----------
+    inputs : str, Path or list of them
+        See the module docstring. Files of a folder, pattern or list are taken in natural order of
+        their names.
+
+    Returns
+    -------
+    FrameSequence
+
+    Raises
+    ------
+    FrameError
+        No frames, or a frame whose vertex count or faces differ from the first frame's (named).
+    MeshFileError
+        A file that cannot be read.
+    """
+    items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
+    if not items:
+        raise OptionError("no input given: name a TomTec zip, a folder of frames, a pattern or files")
+    if len(items) == 1 and str(items[0]).lower().endswith(".zip"):
+        zip_path = Path(items[0])
+        if not zip_path.is_file():
+            raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(zip_path))
+        seq = read_tomtec_zip(zip_path)
+        return FrameSequence(seq.frames_mm, seq.faces, seq.frame_names, seq.times_ms, seq.ed_time_ms,
+                             seq.es_time_ms, zip_path.name)
+    paths, source = _frame_files(items)
+    if any(p.name.lower().endswith(".zip") for p in paths):
+        raise OptionError("a TomTec zip holds a whole sequence: give it alone")
+    first = read_mesh(paths[0])
+    frames = [first.vertices_mm]
+    for path in paths[1:]:
+        mesh = read_mesh(path)
+        if len(mesh.vertices_mm) != len(first.vertices_mm) or not np.array_equal(mesh.faces, first.faces):
+            what = (f"{len(mesh.vertices_mm)} vertices, {paths[0].name} has {len(first.vertices_mm)}"
+                    if len(mesh.vertices_mm) != len(first.vertices_mm) else "other faces")
+            raise FrameError(f"{path.name} has {what}: every frame of a sequence must be the first frame's mesh "
+                             f"tracked over the beat (vertex correspondence); frames in order: "
+                             f"{', '.join(p.name for p in paths[:4])}{', ...' if len(paths) > 4 else ''}")
+        frames.append(mesh.vertices_mm)
+    return FrameSequence(np.stack(frames), first.faces, tuple(p.name for p in paths), source=source)
+
+
+def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = None,
+                  es: int | None = None) -> PreparedSequence:
+    """Read a sequence, repair its ED surface once for every frame, find its landmarks, choose ED and ES.
+
+    Parameters
+    ----------
+    inputs : str, Path or list of them
+        See :func:`read_sequence`.
+    landmarks : LandmarkSpec
+        See :func:`.prepare.prepare_surface`.
+    ed, es : int, optional
+        Frame positions (0-based); default: the header's times, else the largest and smallest volume
+        (measured on the repaired, closed frames).
+
+    Returns
+    -------
+    PreparedSequence
+
+    Raises
+    ------
+    RVParcellationError
+        Files, frames, surface or landmarks that do not fit, in one line.
+    OSError
+        A file that cannot be opened.
+    """
+    seq = read_sequence(inputs)
+    n_frames = len(seq.frames_mm)
+    first_guess = ed if ed is not None and 0 <= ed < n_frames else 0
+    prepared = prepare_surface(seq.frames_mm[first_guess], seq.faces, landmarks)
+    frames = np.stack([prepared.carry_frame(f, f"frame {k} ({seq.names[k]})") for k, f in enumerate(seq.frames_mm)])
+    if n_frames == 1:
+        if es is not None or (ed or 0) != 0:
+            raise FrameError("the input has one frame: there is no ES frame to choose")
+        choice_ed, choice_es, choice_report = 0, 0, []
+    else:
+        choice = choose_ed_es(n_frames, lambda: [enclosed_volume_ml(f, prepared.faces) for f in frames],
+                              times_ms=seq.times_ms, header_ed_ms=seq.header_ed_ms, header_es_ms=seq.header_es_ms,
+                              ed=ed, es=es, source=f"the header of {seq.source}")
+        choice_ed, choice_es, choice_report = choice.ed, choice.es, choice.report
+        if choice.ed != first_guess:  # the ED surface is the one repaired (and its landmarks found)
+            prepared = prepare_surface(seq.frames_mm[choice.ed], seq.faces, landmarks)
+            frames = np.stack([prepared.carry_frame(f, f"frame {k} ({seq.names[k]})")
+                               for k, f in enumerate(seq.frames_mm)])
+    order = [] if n_frames < 3 or seq.times_ms is not None else [
+        f"{n_frames} frames in the natural order of their names: {', '.join(seq.names[:3])}, ..., {seq.names[-1]}"]
+    name = seq.source.split(".")[0] or "sequence"
+    return PreparedSequence(name, frames, prepared.faces, prepared.valve_faces, prepared.landmarks, choice_ed,
+                            choice_es, seq.times_ms, seq.names, order + choice_report + prepared.report)

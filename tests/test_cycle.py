@@ -1,0 +1,137 @@
+"""The whole beat: sequences read and repaired once, one volume mesh carried to every frame, curves and EF."""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from rv_parcellation.core.cli import main
+from rv_parcellation.core.clipping import REGIONS
+from rv_parcellation.core.cycle import parcellate_cycle
+from rv_parcellation.core.errors import FrameError
+from rv_parcellation.core.io import write_obj, write_vtk_polydata
+from rv_parcellation.core.landmarks import save_landmarks_json
+from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.phantom import make_phantom, open_two_patch_export, phantom_sequence
+from rv_parcellation.core.sequence import load_sequence, natural_key, read_sequence
+
+N_FRAMES = 20
+
+
+@pytest.fixture(scope="module")
+def phantom():
+    return make_phantom(resolution=24)
+
+
+@pytest.fixture(scope="module")
+def beat(phantom):
+    frames, times = phantom_sequence(phantom, N_FRAMES)
+    es = int(np.argmin([abs(t - 0.4 * 800) for t in times]))
+    return frames, times, es, parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, es, times)
+
+
+def volumes(result) -> np.ndarray:
+    return np.array([result.volumes_ml[r] for r in REGIONS])
+
+
+def test_every_frame_on_the_carried_mesh_matches_a_fresh_parcellation(phantom, beat):
+    frames, times, es, cycle = beat
+    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * (N_FRAMES - 1)
+    assert cycle.report == []
+    ed = cycle.ed_parcellation
+    # fTetWild is not deterministic: the fresh meshes' own spread, from two fresh runs of one frame
+    again = [volumes(parcellate(frames[es], phantom.faces, distances=ed.distances)) for _ in range(2)]
+    spread = np.abs(again[0] - again[1]) / again[0]
+    for k in (3, es, 13, N_FRAMES - 1):
+        fresh = volumes(parcellate(frames[k], phantom.faces, distances=ed.distances))
+        carried = volumes(cycle.frames[k])
+        np.testing.assert_array_less(np.abs(carried / fresh - 1), spread + 1e-3, err_msg=f"frame {k}")
+    # The regions of every carried frame add up to its mesh, and the mesh to the surface.
+    for f in cycle.frames:
+        assert f.total_ml == pytest.approx(f.volume_mesh_volume_ml, rel=1e-12)
+        assert f.volume_mesh_volume_ml == pytest.approx(f.enclosed_volume_ml, rel=2e-3)
+
+
+def test_regional_ef_and_curves(beat):
+    frames, times, es, cycle = beat
+    table = cycle.volumes_ml()
+    assert table.shape == (N_FRAMES, 3)
+    assert cycle.es == es and np.argmin(table.sum(axis=1)) == es and np.argmax(table.sum(axis=1)) == 0
+    ef = cycle.ejection_fraction_percent
+    ed_ml, es_ml = table[0], table[es]
+    np.testing.assert_allclose([ef[r] for r in REGIONS], 100 * (ed_ml - es_ml) / ed_ml, rtol=1e-12)
+    assert cycle.warnings == []
+
+
+def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom):
+    v, f = phantom.ed_vertices_mm, phantom.faces
+    tri = v[f]
+    normal = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(normal, f[:, k], np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    centre = np.argmin(v[:, 1])  # the middle of the free wall
+    direction = normal[centre] / np.linalg.norm(normal[centre])
+    dent = v - 14.0 * np.exp(-np.sum((v - v[centre]) ** 2, axis=1) / 25.0)[:, None] * direction  # a sharp fold in
+    cycle = parcellate_cycle(np.stack([v, dent, phantom.es_vertices_mm]), f, phantom.landmarks, 0, 2)
+    assert cycle.frames[1].mesh == "fresh" and cycle.frames[1].n_inverted > 0
+    assert cycle.frames[2].mesh == "carried"
+    assert len(cycle.report) == 1 and cycle.report[0].startswith("frame 1: the carried ED volume mesh would invert")
+    assert cycle.frames[1].total_ml == pytest.approx(cycle.frames[1].enclosed_volume_ml, rel=2e-3)
+
+
+def test_frames_are_read_in_natural_order_and_must_share_a_topology(phantom, tmp_path):
+    frames, _ = phantom_sequence(phantom, 12)
+    for k, x in enumerate(frames):
+        write_vtk_polydata(tmp_path / f"beat_{k + 1}.vtk", x, phantom.faces)
+    sequence = read_sequence(tmp_path)
+    assert sequence.names == tuple(f"beat_{k}.vtk" for k in range(1, 13))  # beat_2 before beat_10
+    np.testing.assert_array_equal(sequence.frames_mm, frames)
+    assert sorted(["f10", "f2", "F1"], key=natural_key) == ["F1", "f2", "f10"]
+    assert read_sequence(str(tmp_path / "beat_*.vtk")).names == sequence.names  # a pattern, the same order
+    assert read_sequence([tmp_path / "beat_10.vtk", tmp_path / "beat_9.vtk"]).names == ("beat_9.vtk", "beat_10.vtk")
+    write_vtk_polydata(tmp_path / "beat_7.vtk", frames[6][:-1], phantom.faces[np.all(phantom.faces < len(frames[6]) - 1,
+                                                                                     axis=1)])
+    with pytest.raises(FrameError, match=r"beat_7\.vtk has \d+ vertices, beat_1\.vtk has \d+: every frame"):
+        read_sequence(tmp_path)
+
+
+def test_an_open_two_patch_sequence_is_repaired_once_into_one_topology(phantom, tmp_path):
+    frames, _ = phantom_sequence(phantom, 6)
+    for k, x in enumerate(frames):
+        write_obj(tmp_path / f"cmr_{k}.obj", *open_two_patch_export(replace(phantom, ed_vertices_mm=x)))
+    sequence = load_sequence(tmp_path)
+    assert sequence.frames_mm.shape[0] == 6 and sequence.faces.max() < sequence.frames_mm.shape[1]
+    assert any(line.startswith("capped an open boundary loop") for line in sequence.report)
+    assert sequence.ed == 0 and sequence.es in (2, 3)  # frames 2 and 3 are equally contracted
+    # every frame is closed with the ED faces, and each cap centre follows its own frame's annulus
+    from rv_parcellation.core.surface_checks import check_surface
+
+    for x in sequence.frames_mm:
+        check_surface(x, sequence.faces, carried=True)
+    cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es)
+    assert all(f.mesh in ("ED", "carried") for f in cycle.frames)
+
+
+def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
+    frames, times = phantom_sequence(phantom, 8)
+    from shapes import write_tomtec_zip
+
+    path = write_tomtec_zip(tmp_path / "p.UCD.data.zip", frames, phantom.faces, times, ed_ms=0, es_ms=times[3])
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    status = main(["cycle", str(path), "--landmarks", str(tmp_path / "lm.json"), "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    assert "frame 5 (500 ms)" in err and "EF (%)" in out
+    rows = list(csv.DictReader(open(tmp_path / "out" / "volumes.csv")))
+    assert [int(r["frame"]) for r in rows] == list(range(8)) and float(rows[5]["time_ms"]) == 500.0
+    assert {r["mesh"] for r in rows} == {"ED", "carried"}
+    summary = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert (summary["ed_frame"], summary["es_frame"]) == (0, 3)
+    for r in REGIONS:
+        ed_ml, es_ml = float(rows[0][f"{r}_ml"]), float(rows[3][f"{r}_ml"])
+        assert summary["ejection_fraction_percent"][r] == pytest.approx(100 * (ed_ml - es_ml) / ed_ml, rel=1e-9)
+    for name in ("volumes.png", "ed_regions.png", "es_regions.png"):
+        assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(summary["files"])

@@ -1,9 +1,10 @@
-"""Command line: ``rvparc parcellate MESH [ES_MESH]`` and ``rvparc demo``.
+"""Command line: ``rvparc parcellate``, ``rvparc cycle``, ``rvparc batch`` and ``rvparc demo``.
 
-Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 1 a bug in
-rv-parcellation (one line on stderr, the traceback in ``rvparc_error.log`` in the output folder or the
-temporary folder, or on stderr with ``--debug``); 130 interrupted. The numerical modules are imported
-only by the command that needs them, so ``--help`` and argument errors are quick.
+Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 3 a batch in which
+some subjects failed (the others finished); 1 a bug in rv-parcellation (one line on stderr, the
+traceback in ``rvparc_error.log`` in the output folder or the temporary folder, or on stderr with
+``--debug``); 130 interrupted. The numerical modules are imported only by the command that needs them,
+so ``--help`` and argument errors are quick.
 """
 from __future__ import annotations
 
@@ -42,37 +43,85 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--ed", type=int, metavar="N", help="ED frame of a TomTec zip (0-based; default: its header)")
     p.add_argument("--es", type=int, metavar="N", help="ES frame of a TomTec zip (0-based; default: its header)")
     _add_output_options(p)
+    c = commands.add_parser(
+        "cycle", help="parcellate every frame of a beat: regional volume curves and EF",
+        description="Parcellate every frame of a tracked sequence on the ED volume mesh carried to each frame: "
+                    "volumes.csv (one row per frame), volumes.png (the curves), the ED and ES region pictures and "
+                    "result.json (frames, ED, ES, regional and total EF, warnings, timings).")
+    c.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="a TomTec *.UCD.data.zip, a folder of frame files, a glob pattern or files (VTK, OBJ, PLY, "
+                        "STL, UCD), taken in natural order of their names (frame_2 before frame_10)")
+    c.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
+    c.add_argument("--ed", type=int, metavar="N", help="ED frame (0-based; default: the header, else largest volume)")
+    c.add_argument("--es", type=int, metavar="N", help="ES frame (0-based; default: the header, else smallest volume)")
+    c.add_argument("--check-convergence", action="store_true",
+                   help="also parcellate the ED frame on a mesh of half the edge length and report the change")
+    _add_mesh_options(c)
+    _add_output_options(c, required=True)
+    b = commands.add_parser(
+        "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
+        description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
+                    "folder (one subject per TomTec zip or sub-folder of frames) into OUT/subjects/<subject>/, and "
+                    "write cohort_volumes.csv, cohort_summary.csv and cohort_ef.png. A second run skips the subjects "
+                    "whose inputs and options are unchanged. Exit status 3 when some subjects failed (their one-line "
+                    "errors are in cohort_summary.csv).")
+    b.add_argument("cohort", type=Path, metavar="MANIFEST.csv|FOLDER")
+    b.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec",
+                   help="for a folder cohort (a manifest names them per subject)")
+    b.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="subjects in parallel (local processes)")
+    b.add_argument("--dask", metavar="ADDRESS", help="run the subjects on this Dask scheduler (tcp://HOST:PORT)")
+    b.add_argument("--force", action="store_true", help="redo subjects whose results are up to date")
+    b.add_argument("--out", type=Path, metavar="DIR", required=True, help="the cohort's output folder")
+    _add_mesh_options(b)
     d = commands.add_parser("demo", help="run the whole method on a generated phantom ventricle (no data needed)",
                             description="Parcellate the built-in phantom RV at ED and ES and print the table.")
     _add_output_options(d)
     return parser
 
 
-def _add_output_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, metavar="DIR", help="write volumes.csv, result.json and region meshes here")
+def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> None:
+    p.add_argument("--out", type=Path, metavar="DIR", required=required, help="write the results here")
     p.add_argument("--overwrite", action="store_true", help="replace result files already in DIR")
+
+
+def _add_mesh_options(p: argparse.ArgumentParser) -> None:
+    from .tetrahedralise import DEFAULT_MESH  # light: numpy only
+
+    p.add_argument("--edge-length", type=float, metavar="F", default=DEFAULT_MESH.edge_length_fraction,
+                   help="target tetrahedron edge length, as a fraction of the surface's bounding-box diagonal "
+                        f"(default {DEFAULT_MESH.edge_length_fraction:g})")
+
+
+def _mesh_settings(args):
+    from dataclasses import replace
+
+    from .errors import OptionError
+    from .tetrahedralise import DEFAULT_MESH
+
+    if not 0.002 <= args.edge_length <= 0.5:
+        raise OptionError(f"--edge-length {args.edge_length:g} is not a fraction of the diagonal between 0.002 and 0.5")
+    return replace(DEFAULT_MESH, edge_length_fraction=args.edge_length)
 
 
 def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _output_folder(args, frames: list[str]):
+def _output_folder(args, names: list[str]):
     """The output folder of a run, checked before any work: a context that discards it on failure (it
     gives None without --out)."""
     from .output_folder import OutputFolder
-    from .results import output_names
 
     if args.out is None:
         return contextlib.nullcontext()
-    return OutputFolder(args.out, output_names(frames), args.overwrite)
+    return OutputFolder(args.out, names, args.overwrite)
 
 
 def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder, times_ms: dict | None = None,
          valve_faces=None) -> str:
     """Parcellate ED (and ES), write the outputs into ``folder`` (an OutputFolder or None), return the table."""
     from .clipping import REGIONS
-    from .ejection import parcellate_ed_es
+    from .cycle import parcellate_ed_es
     from .parcellation import parcellate
     from .results import format_table, write_outputs
 
@@ -105,10 +154,11 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
 
 
 def _parcellate_command(args) -> str:
+    from .results import output_names
     from .subject import load_subject
 
-    is_sequence = args.mesh.name.lower().endswith(".zip")
-    with _output_folder(args, ["ed", "es"] if args.es_mesh is not None or is_sequence else ["ed"]) as folder:
+    pair = args.es_mesh is not None or args.mesh.name.lower().endswith(".zip")
+    with _output_folder(args, output_names(["ed", "es"] if pair else ["ed"])) as folder:
         subject = load_subject(args.mesh, args.es_mesh, args.landmarks, ed=args.ed, es=args.es)
         for line in subject.report:
             _progress(f"{subject.name}: {line}")
@@ -122,14 +172,72 @@ def _parcellate_command(args) -> str:
 
 def _demo_command(args) -> str:
     from .phantom import make_phantom
+    from .results import output_names
 
-    with _output_folder(args, ["ed", "es"]) as folder:
+    with _output_folder(args, output_names(["ed", "es"])) as folder:
         phantom = make_phantom()
         frames = {"ed": phantom.ed_vertices_mm, "es": phantom.es_vertices_mm}
         report = [f"phantom RV: {len(phantom.ed_vertices_mm)} vertices, {len(phantom.faces)} faces"]
         _progress(report[0])
         return _run(frames, phantom.faces, phantom.landmarks, "phantom", report, folder,
                     valve_faces=phantom.valve_faces)
+
+
+def _cycle_command(args) -> str:
+    from .cycle_job import CYCLE_OUTPUTS, format_cycle_table, run_cycle
+
+    settings = _mesh_settings(args)
+    with _output_folder(args, CYCLE_OUTPUTS) as folder:
+        job = run_cycle(args.inputs if len(args.inputs) > 1 else args.inputs[0], folder.staging,
+                        args.landmarks, args.ed, args.es, settings, args.check_convergence, _progress)
+        written = folder.commit()
+    return format_cycle_table(job.cycle) + f"\nwrote {len(written)} files to {folder.target} (volumes.png: the curves)"
+
+
+def _batch_command(args) -> str:
+    from .batch import read_manifest, run_batch, tasks_from_folder
+    from .errors import OptionError
+
+    if args.jobs < 1:
+        raise OptionError(f"-j {args.jobs}: give 1 or more worker processes")
+    if args.cohort.is_dir():
+        tasks = tasks_from_folder(args.cohort, args.landmarks)
+    elif args.cohort.is_file():
+        tasks = read_manifest(args.cohort)
+    else:
+        raise FileNotFoundError(2, "does not exist: give a manifest (CSV) or a folder of subjects", str(args.cohort))
+    bar = _progress_bar(len(tasks))
+
+    def progress(outcome, finished, total):
+        bar.update(1)
+        if outcome.status == "failed":
+            bar.write(f"{outcome.subject}: failed: {outcome.message}", file=sys.stderr)
+
+    with bar:
+        result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, _mesh_settings(args), progress)
+    counts = {s: sum(o.status == s for o in result.outcomes) for s in ("done", "skipped", "failed")}
+    args.exit_status = 3 if counts["failed"] else 0
+    return (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} failed; "
+            f"cohort tables in {args.out} (cohort_summary.csv, cohort_volumes.csv, cohort_ef.png)")
+
+
+def _progress_bar(total: int):
+    """A tqdm progress bar with ETA on stderr (a plain counter when tqdm is missing)."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        class Counter(contextlib.nullcontext):
+            done = 0
+
+            def update(self, n):
+                self.done += n
+                print(f"{self.done}/{total} subjects", file=sys.stderr, flush=True)
+
+            def write(self, text, file=None):
+                print(text, file=file or sys.stderr, flush=True)
+
+        return Counter()
+    return tqdm(total=total, unit="subject", file=sys.stderr, dynamic_ncols=True)
 
 
 def _one_line(error: BaseException) -> str:
@@ -165,9 +273,10 @@ def _write_error_log(out: Path | None) -> Path | None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
-    command = {"parcellate": _parcellate_command, "demo": _demo_command}[args.command]
+    commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "batch": _batch_command,
+                "demo": _demo_command}
     try:
-        print(command(args))
+        print(commands[args.command](args))
     except RVParcellationError as error:  # the user's input: one line, no traceback
         print(f"rvparc: error: {_one_line(error)}", file=sys.stderr)
         return 2
@@ -187,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         kind = "ran out of memory" if isinstance(error, MemoryError) else f"{type(error).__name__}: {_one_line(error)}"
         print(f"rvparc: internal error (a bug in rv-parcellation; please report it): {kind}; {where}", file=sys.stderr)
         return 1
-    return 0
+    return getattr(args, "exit_status", 0)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,200 @@
+"""One subject's whole-beat job: read the sequence, parcellate every frame, write the results.
+
+:func:`run_cycle` is what ``rvparc cycle`` runs, and what each task of ``rvparc batch`` runs for one
+subject, so a cohort's per-subject folders are exactly what ``cycle`` writes: ``volumes.csv`` (one row
+per frame), ``volumes.png`` (the curves, ED and ES marked), ``ed_regions.png`` and ``es_regions.png``
+(the regions on the surface) and ``result.json`` (frames, ED and ES, regional and total EF, warnings,
+report, timings, and the list of files).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .clipping import REGION_LABELS, REGIONS
+from .cycle import CycleResult, FrameVolumes, parcellate_cycle
+from .errors import FrameError
+from .sequence import PreparedSequence, load_sequence
+from .tetrahedralise import DEFAULT_MESH, MeshSettings
+
+__all__ = ["CYCLE_COLUMNS", "CYCLE_OUTPUTS", "CycleJob", "run_cycle", "cycle_rows", "cycle_document",
+           "format_cycle_table", "write_cycle_outputs", "check_convergence"]
+
+CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh")
+CYCLE_OUTPUTS = ["volumes.csv", "volumes.png", "ed_regions.png", "es_regions.png", "result.json"]
+CONVERGENCE_LIMIT_PERCENT = 0.3
+
+
+def cycle_rows(cycle: CycleResult) -> list[dict]:
+    """One row per frame: ``frame``, ``time_ms``, regional volumes and their sum ``total_ml``, the surface's
+    ``enclosed_ml`` (ml), and ``mesh`` ('ED', 'carried' or 'fresh')."""
+    rows = []
+    for f in cycle.frames:
+        row = {"frame": f.frame, "time_ms": f.time_ms, **{f"{r}_ml": f.volumes_ml[r] for r in REGIONS}}
+        row.update(total_ml=f.total_ml, enclosed_ml=f.enclosed_volume_ml, mesh=f.mesh)
+        rows.append(row)
+    return rows
+
+
+def format_cycle_table(cycle: CycleResult) -> str:
+    """Plain text: the volume of each region at ED and ES, and the regional and total EF."""
+    names = [REGION_LABELS[r] for r in REGIONS] + ["Total"]
+    lines = [f"{'':16}" + "".join(f"{n:>10}" for n in names)]
+    for label, frame in (("ED", cycle.ed), ("ES", cycle.es)):
+        f = cycle.frames[frame]
+        values = [f.volumes_ml[r] for r in REGIONS] + [f.total_ml]
+        lines.append(f"{f'{label} frame {frame} (ml)':16}" + "".join(f"{v:10.2f}" for v in values))
+    ef = cycle.ejection_fraction_percent
+    lines.append(f"{'EF (%)':16}" + "".join(f"{ef[k]:10.1f}" for k in (*REGIONS, "total")))
+    return "\n".join(lines)
+
+
+def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: MeshSettings) -> dict:
+    """The ED frame again on a mesh of half the edge length, fully optimised: the regional change (%)."""
+    from .parcellation import parcellate
+
+    finer_settings = settings.finer(0.5)
+    start = time.perf_counter()
+    finer = parcellate(sequence.frames_mm[cycle.ed], sequence.faces, sequence.landmarks, mesh_settings=finer_settings)
+    base = cycle.frames[cycle.ed].volumes_ml
+    change = {r: 100.0 * (base[r] / finer.volumes_ml[r] - 1.0) for r in REGIONS}
+    worst = max(abs(c) for c in change.values())
+    return {"frame": cycle.ed, "finer_edge_length_fraction": finer_settings.edge_length_fraction,
+            "finer_tetrahedra": len(finer.volume_mesh.tets),
+            "default_tetrahedra": len(cycle.ed_parcellation.volume_mesh.tets), "finer_volumes_ml": finer.volumes_ml,
+            "change_percent": change, "within_percent": CONVERGENCE_LIMIT_PERCENT,
+            "converged": worst <= CONVERGENCE_LIMIT_PERCENT, "seconds": time.perf_counter() - start}
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+@dataclass(frozen=True)
+class CycleJob:
+    """A finished whole-beat job: the prepared sequence, the results, and result.json's content."""
+
+    sequence: PreparedSequence
+    cycle: CycleResult
+    document: dict
+
+
+def cycle_document(sequence: PreparedSequence, cycle: CycleResult, summary: dict) -> dict:
+    """result.json's content: ``summary`` and the frames, ED and ES, EF, warnings, timings and files."""
+    document = dict(summary, frames=cycle_rows(cycle), ed_frame=cycle.ed, es_frame=cycle.es,
+                    frame_names=list(sequence.names), ejection_fraction_percent=cycle.ejection_fraction_percent,
+                    warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
+                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS)
+    return json.loads(json.dumps(document, default=_plain))  # plain JSON types, as read back from the file
+
+
+def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
+    """Write :data:`CYCLE_OUTPUTS` into ``folder`` (an existing folder; files of these names are replaced).
+
+    Parameters
+    ----------
+    folder : Path
+        Where to write.
+    job : CycleJob
+        The finished job (the sequence for the pictures' surfaces, the results, the document).
+
+    Returns
+    -------
+    list of Path
+    """
+    from .figure import render_regions, write_png
+    from .plots import plot_volume_curves
+
+    folder, sequence, cycle = Path(folder), job.sequence, job.cycle
+    with open(folder / "volumes.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CYCLE_COLUMNS)
+        writer.writeheader()
+        writer.writerows(job.document["frames"])
+    plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
+                       title=f"{sequence.name}: regional volumes over the beat")
+    for label, result, frame in (("ed", cycle.ed_parcellation, cycle.ed), ("es", cycle.es_parcellation, cycle.es)):
+        image = render_regions(sequence.frames_mm[frame], sequence.faces, result.distances.as_columns(),
+                               sequence.valve_faces)
+        write_png(folder / f"{label}_regions.png", image)
+    (folder / "result.json").write_text(json.dumps(job.document, indent=1) + "\n")
+    return [folder / name for name in CYCLE_OUTPUTS]
+
+
+def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: int | None = None,
+              mesh_settings: MeshSettings = DEFAULT_MESH, convergence: bool = False,
+              progress: Callable[[str], None] | None = None, extra: dict | None = None) -> CycleJob:
+    """Load a sequence, parcellate every frame and, given a folder, write the results there.
+
+    Parameters
+    ----------
+    inputs : str, Path or list of them
+        A TomTec zip, a folder of frames, a pattern or files (:func:`.sequence.read_sequence`).
+    folder : Path, optional
+        An existing (staging) folder to write :data:`CYCLE_OUTPUTS` into.
+    landmarks : LandmarkSpec
+        See :func:`.prepare.prepare_surface`.
+    ed, es : int, optional
+        Frame positions; default: the header's times, else the volume extremes.
+    mesh_settings : MeshSettings
+        How the ED frame is meshed.
+    convergence : bool
+        Also run the ED frame on a finer mesh and record the change (``"convergence"``).
+    progress : callable, optional
+        Receives one line per step (the report, each frame).
+    extra : dict, optional
+        More entries for result.json.
+
+    Returns
+    -------
+    CycleJob
+
+    Raises
+    ------
+    RVParcellationError
+        Any problem with the input, in one line.
+    """
+    say = progress or (lambda line: None)
+    sequence = load_sequence(inputs, landmarks, ed=ed, es=es)
+    for line in sequence.report:
+        say(f"{sequence.name}: {line}")
+    if len(sequence.frames_mm) < 2:
+        raise FrameError(f"{sequence.name} has one frame: a cycle needs two or more (rvparc parcellate takes one)")
+    say(f"{sequence.name}: parcellating {len(sequence.frames_mm)} frames ({len(sequence.faces)} faces), "
+        f"ED = frame {sequence.ed}, ES = frame {sequence.es}")
+
+    def frame_done(summary: FrameVolumes, _result) -> None:
+        volumes = ", ".join(f"{REGION_LABELS[r]} {summary.volumes_ml[r]:.2f}" for r in REGIONS)
+        when = f" ({summary.time_ms:g} ms)" if summary.time_ms is not None else ""
+        say(f"{sequence.name}: frame {summary.frame}{when}: {volumes} ml, {summary.mesh} mesh, "
+            f"{sum(summary.timings_s.values()):.2f} s")
+
+    cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
+                             sequence.times_ms, mesh_settings, progress=frame_done)
+    for line in cycle.report + cycle.warnings:
+        say(f"{sequence.name}: {line}")
+    summary = {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
+               "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
+               "mesh_settings": asdict(mesh_settings), **(extra or {})}
+    if convergence:
+        summary["convergence"] = check_convergence(sequence, cycle, mesh_settings)
+        change = summary["convergence"]["change_percent"]
+        say(f"{sequence.name}: convergence: on a mesh of half the edge length the ED regions change by "
+            + ", ".join(f"{REGION_LABELS[r]} {change[r]:+.3f}%" for r in REGIONS))
+        if not summary["convergence"]["converged"]:
+            summary["warnings"] = [f"warning: the ED regional volumes change by more than {CONVERGENCE_LIMIT_PERCENT}% "
+                                   "on a mesh of half the edge length: the default mesh is too coarse for this surface"]
+            say(f"{sequence.name}: {summary['warnings'][0]}")
+    job = CycleJob(sequence, cycle, cycle_document(sequence, cycle, summary))
+    if folder is not None:
+        write_cycle_outputs(Path(folder), job)
+    return job

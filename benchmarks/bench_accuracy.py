@@ -19,6 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.parcellation import parcellate

@@ -20,6 +20,7 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+
 from rv_parcellation.core.intersections import find_self_intersections
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.phantom import make_phantom, subdivide_phantom

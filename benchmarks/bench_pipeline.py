@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh

@@ -15,7 +15,7 @@ import bpy
 from . import mesh_bridge, results
 
 DEPENDENCIES_MISSING = ("rv_parcellation cannot load its dependencies ({error}): install the extension from its "
-                        "built zip, which carries the scipy, scikit-fem, pygeodesic and pytetwild wheels")
+                        "built zip, which carries the scipy, pygeodesic and pytetwild wheels")
 
 
 class RV_PARCELLATION_OT_parcellate(bpy.types.Operator):

@@ -1,5 +1,6 @@
 """Analytic test surfaces built with numpy (no files)."""
 import numpy as np
+
 from rv_parcellation.core.landmarks import Landmarks
 
 

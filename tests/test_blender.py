@@ -32,7 +32,7 @@ DEV_MODULE = f"bl_ext.{DEV_REPO}.rv_parcellation"
 INSTALLED_MODULE = "bl_ext.user_default.rv_parcellation"
 OPERATOR_CLASS = "RV_PARCELLATION_OT_parcellate"
 PANEL_CLASS = "RV_PARCELLATION_PT_panel"
-WHEEL_MODULES = ("scipy", "skfem", "pygeodesic", "pytetwild")
+WHEEL_MODULES = ("scipy", "pygeodesic", "pytetwild")
 
 
 @pytest.fixture(scope="module")
@@ -585,7 +585,7 @@ def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path, pac
     probe = f"""
 import json, sys
 sys.path[:0] = [{str(site)!r}, {str(package_dir.parent)!r}]
-import numpy, scipy, skfem, pygeodesic, pytetwild
+import numpy, scipy, pygeodesic, pytetwild
 import rv_parcellation
 from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.landmarks import Landmarks
@@ -602,7 +602,7 @@ f += [x for a in range(n_lat - 2) for j in range(n_lon)
 f += [(len(v) - 1, i(n_lat - 2, j + 1), i(n_lat - 2, j)) for j in range(n_lon)]
 row = n_lat // 2 - 1
 r = parcellate(v, np.array(f), Landmarks(*(np.array([i(row, k * n_lon // 3)]) for k in range(3))))
-print(json.dumps({{"files": {{m.__name__: m.__file__ for m in (numpy, scipy, skfem, pygeodesic, pytetwild,
+print(json.dumps({{"files": {{m.__name__: m.__file__ for m in (numpy, scipy, pygeodesic, pytetwild,
                                                             rv_parcellation)}},
                   "volumes": r.volumes_ml}}))
 """

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.phantom import make_phantom

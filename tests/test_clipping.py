@@ -1,10 +1,11 @@
 """Exactness of the region clipping (METHOD.md §4) on single tetrahedra and on a real volume mesh."""
 import numpy as np
 import pytest
+from shapes import uv_sphere
+
 from rv_parcellation.core.clipping import REGIONS, partition_volume
 from rv_parcellation.core.tetrahedralise import VolumeMesh, tetrahedralise
 from rv_parcellation.core.volume import enclosed_volume_ml, tetra_volumes_mm3
-from shapes import uv_sphere
 
 
 def random_tet(rng):

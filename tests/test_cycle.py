@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.cycle import parcellate_cycle

@@ -3,6 +3,7 @@ import struct
 import zlib
 
 import numpy as np
+
 from rv_parcellation.core.figure import REGION_RGB, VALVE_RGB, render_regions, write_png
 from rv_parcellation.core.geodesics import landmark_distances
 from rv_parcellation.core.phantom import make_phantom

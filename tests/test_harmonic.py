@@ -1,9 +1,10 @@
 """Harmonic extension (METHOD.md §3): P1 patch test, closest-point boundary values."""
 import numpy as np
 import pytest
+from shapes import uv_sphere
+
 from rv_parcellation.core.harmonic import closest_points, harmonic_extension, surface_values_at
 from rv_parcellation.core.tetrahedralise import tetrahedralise
-from shapes import uv_sphere
 
 
 def test_linear_boundary_values_are_reproduced_inside_despite_flat_slivers():
@@ -66,3 +67,22 @@ def test_closest_points_are_exact_on_a_surface_with_long_fan_triangles():
     np.testing.assert_allclose(found.distance_mm, brute, rtol=0, atol=1e-12)
     points = np.einsum("qj,qji->qi", found.barycentric, tri[found.face])
     np.testing.assert_allclose(np.linalg.norm(points - queries, axis=1), found.distance_mm, atol=1e-12)
+
+
+def test_p1_stiffness_equals_scikit_fems_on_a_real_mesh():
+    """scikit-fem, an independent finite-element library, is the reference for our own assembly."""
+    from skfem import Basis, ElementTetP1, MeshTet
+    from skfem.models.poisson import laplace
+
+    from rv_parcellation.core.harmonic import P1Stiffness
+    from rv_parcellation.core.tetrahedralise import MeshSettings
+
+    vertices, faces = uv_sphere(20.0, 24, 12)
+    mesh = tetrahedralise(vertices, faces, MeshSettings(optimize=True))  # no flat tetrahedra
+    ours = P1Stiffness(mesh.tets, len(mesh.points_mm)).matrix(mesh.points_mm)
+    theirs = laplace.assemble(Basis(MeshTet(mesh.points_mm.T.copy(), mesh.tets.T.copy()), ElementTetP1())).tocsr()
+    scale = abs(theirs).max()
+    assert abs(ours - theirs).max() <= 1e-8 * scale  # the 1e-10 graph Laplacian (x degree) is the only difference
+    moved = mesh.points_mm * [1.1, 0.9, 1.0]  # the same connectivity on other points: the structure is reused
+    theirs = laplace.assemble(Basis(MeshTet(moved.T.copy(), mesh.tets.T.copy()), ElementTetP1())).tocsr()
+    assert abs(P1Stiffness(mesh.tets, len(moved)).matrix(moved) - theirs).max() <= 1e-8 * scale

@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 import pytest
+from shapes import equator_landmarks, uv_sphere
+
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.errors import MeshingError, RVParcellationError, SurfaceError
@@ -19,7 +21,6 @@ from rv_parcellation.core.repair import repair_surface
 from rv_parcellation.core.surface_checks import check_surface
 from rv_parcellation.core.tetrahedralise import VolumeMesh
 from rv_parcellation.core.volume import enclosed_volume_ml
-from shapes import equator_landmarks, uv_sphere
 
 R = 30.0
 

@@ -6,15 +6,16 @@ import time
 
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial.transform import Rotation
+from shapes import uv_sphere
+
 from rv_parcellation.core.errors import SurfaceError
 from rv_parcellation.core.intersections import SelfIntersections, find_self_intersections
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.phantom import make_phantom, subdivide_midpoint, subdivide_phantom
 from rv_parcellation.core.repair import repair_surface
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial.transform import Rotation
-from shapes import uv_sphere
 
 RADIUS_MM = 30.0
 N_LON, N_LAT = 48, 24

@@ -7,6 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
+
 from rv_parcellation.core.io import (
     MeshFileError,
     read_mesh,

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+
 from rv_parcellation.core.geodesics import geodesic_distance_mm
 from rv_parcellation.core.landmark_detection import detect_landmarks
 from rv_parcellation.core.landmarks import (

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+
 from rv_parcellation.core import cli
 from rv_parcellation.core.errors import OutputError
 from rv_parcellation.core.io import write_vtk_polydata

@@ -1,10 +1,11 @@
 """The method on analytic cases: symmetry, scaling law, rigid invariance (METHOD.md §2-4)."""
 import numpy as np
 import pytest
+from shapes import equator_landmarks, uv_sphere
+
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.tetrahedralise import tetrahedralise
-from shapes import equator_landmarks, uv_sphere
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rv_parcellation.core.geodesics import geodesic_distance_mm
-from rv_parcellation.core.phantom import Phantom, make_phantom, subdivide_midpoint, subdivide_phantom
-from rv_parcellation.core.volume import enclosed_volume_ml
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from rv_parcellation.core.geodesics import geodesic_distance_mm
+from rv_parcellation.core.phantom import Phantom, make_phantom, subdivide_midpoint, subdivide_phantom
+from rv_parcellation.core.volume import enclosed_volume_ml
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """The shared TomTec frames against the reference regional volumes (../shared/data/README.md)."""
 import numpy as np
 import pytest
+
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh, read_tomtec_zip
@@ -59,6 +60,7 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
 
 def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
     from conftest import SHARED_DATA
+
     from rv_parcellation.core.landmarks import preset_valve_faces
     from rv_parcellation.core.subject import load_subject
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
+
 from rv_parcellation.core.repair import (
     SurfaceError,
     carry_frame_mm,
@@ -13,7 +15,6 @@ from rv_parcellation.core.repair import (
     repair_surface,
 )
 from rv_parcellation.core.volume import enclosed_volume_ml
-from scipy.spatial import ConvexHull
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 RADIUS_MM = 30.0

@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = "blender_manifest.toml"
 WHEEL_DIR = ROOT / "wheels"
 PYTHON_VERSION = "3.11"  # Blender 4.2-5.0 run CPython 3.11; the wheels are cp311.
-REQUIRED = ("scipy", "scikit_fem", "pygeodesic", "pytetwild")
+REQUIRED = ("scipy", "pygeodesic", "pytetwild")
 NEVER_BUNDLED = ("numpy",)  # Blender ships numpy; a second copy breaks its own modules.
 # Not copied into the staging folder (large or generated); the manifest's [build] patterns filter the rest.
 STAGE_IGNORE = (".git", "wheels", "dist", "build", "__pycache__", "*.egg-info", ".pytest_cache", "*.zip")
@@ -44,7 +44,7 @@ class BuildError(RuntimeError):
 @dataclass(frozen=True)
 class Wheel:
     path: str  # as written in the manifest, "./wheels/<file>"
-    name: str  # distribution name as in the file name (scikit_fem)
+    name: str  # distribution name as in the file name (pytetwild)
     version: str
     python_tag: str
     abi_tag: str

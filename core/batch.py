@@ -1,0 +1,375 @@
+"""Cohorts: the whole-beat job for every subject of a manifest or folder, resumable and parallel.
+
+Each subject runs :func:`.cycle_job.run_cycle` into ``OUT/subjects/<subject>/`` (the files ``rvparc
+cycle`` writes), atomically: its folder is complete or absent. A hash of the subject's input files,
+landmarks and options is recorded in its ``result.json``; a later run skips the subjects whose hash is
+unchanged (``force`` redoes them), so a run killed halfway finishes the rest when started again. A
+subject that fails gets one error row with its one-line message; the others go on. The cohort tables
+(``cohort_volumes.csv``: one row per subject and frame; ``cohort_summary.csv``: per subject ED, ES,
+regional and total EDV, ESV and EF, or the error) and the plot (``cohort_ef.png``) are rebuilt from the
+subjects' folders at the end.
+
+Subjects run in local worker processes (``jobs``), each limited to one BLAS and one fTetWild thread, or
+on a Dask distributed cluster (``dask_address``); the task is the same function either way.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import json
+import os
+import re
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from .clipping import REGIONS
+from .errors import OptionError, RVParcellationError, quoted
+from .io import READERS
+from .tetrahedralise import DEFAULT_MESH, MeshSettings
+
+__all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
+           "run_task", "run_batch", "COHORT_OUTPUTS"]
+
+MANIFEST_COLUMNS = ("subject", "input", "landmarks", "ed", "es")
+COHORT_OUTPUTS = ["cohort_volumes.csv", "cohort_summary.csv", "cohort_ef.png", "batch.json"]
+SUBJECTS = "subjects"
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
+                     "NUMEXPR_NUM_THREADS")
+TOOL_VERSION = "0.2.0"
+
+
+@dataclass(frozen=True)
+class SubjectTask:
+    """One subject of a cohort.
+
+    Attributes
+    ----------
+    subject : str
+        Its name (also its output folder's name).
+    inputs : tuple of str
+        A TomTec zip, a folder of frames, a glob pattern or frame files.
+    landmarks : str
+        'auto', a preset name or a landmarks JSON file.
+    ed, es : int or None
+        Frame positions, when given.
+    """
+
+    subject: str
+    inputs: tuple[str, ...]
+    landmarks: str = "auto"
+    ed: int | None = None
+    es: int | None = None
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What became of one subject: status 'done', 'skipped' (unchanged since a finished run) or 'failed'."""
+
+    subject: str
+    status: str
+    message: str = ""
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The outcome of every subject and the cohort files written."""
+
+    outcomes: list[TaskOutcome]
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def failed(self) -> list[TaskOutcome]:
+        return [o for o in self.outcomes if o.status == "failed"]
+
+
+def _safe_name(name: str) -> str:
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")
+    return cleaned[:100] or "subject"
+
+
+def _optional_int(value: str, column: str, line: int, source: str) -> int | None:
+    value = (value or "").strip()
+    if not value:
+        return None
+    if not re.fullmatch(r"\d{1,9}", value):
+        raise OptionError(f"{source} line {line}: {column} is {quoted(value)}; give a frame number from 0, or leave "
+                          "it empty")
+    return int(value)
+
+
+def read_manifest(path) -> list[SubjectTask]:
+    """Subjects from a CSV manifest with columns subject, input, landmarks, ed, es (the last three optional).
+
+    ``input`` is a TomTec zip, a folder of frame files, a glob pattern, or several files separated by
+    ``;``; relative paths are relative to the manifest's folder. Empty ``landmarks`` means 'auto'.
+
+    Raises
+    ------
+    OptionError
+        A missing column, an empty or repeated subject, a bad frame number (with its line).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise OptionError(f"manifest {path} is not UTF-8 text: save it as a UTF-8 CSV") from None
+    rows = list(csv.DictReader(text.splitlines()))
+    header = [h.strip().lower() for h in (rows[0].keys() if rows else text.splitlines()[:1] or [""])]
+    if not rows or "subject" not in header or "input" not in header:
+        raise OptionError(f"manifest {path.name} needs a header with the columns subject and input (and optionally "
+                          "landmarks, ed, es) and one row per subject")
+    tasks, seen = [], set()
+    for line, raw in enumerate(rows, 2):
+        row = {(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()}
+        subject = row.get("subject", "")
+        if not subject or not row.get("input"):
+            raise OptionError(f"{path.name} line {line}: subject and input must not be empty")
+        if subject in seen:
+            raise OptionError(f"{path.name} line {line}: subject {quoted(subject)} appears twice")
+        seen.add(subject)
+        inputs = tuple(str((path.parent / p.strip()) if not Path(p.strip()).is_absolute() else Path(p.strip()))
+                       for p in row["input"].split(";") if p.strip())
+        landmarks = row.get("landmarks") or "auto"
+        if landmarks.lower().endswith(".json") and not Path(landmarks).is_absolute():
+            landmarks = str(path.parent / landmarks)
+        tasks.append(SubjectTask(subject, inputs, landmarks, _optional_int(row.get("ed", ""), "ed", line, path.name),
+                                 _optional_int(row.get("es", ""), "es", line, path.name)))
+    return tasks
+
+
+def tasks_from_folder(folder, landmarks: str = "auto") -> list[SubjectTask]:
+    """One subject per TomTec zip and per sub-folder (of frame files) of ``folder``, in natural order."""
+    from .sequence import natural_key
+
+    folder = Path(folder)
+    entries = sorted(folder.iterdir(), key=lambda p: natural_key(p.name))
+    tasks = [SubjectTask(p.name.split(".")[0], (str(p),), landmarks) for p in entries
+             if (p.is_file() and p.name.lower().endswith(".zip")) or
+             (p.is_dir() and not p.name.startswith(".") and any(q.suffix.lower() in READERS for q in p.iterdir()))]
+    if not tasks:
+        raise OptionError(f"folder {folder} holds no subjects: a subject is a TomTec *.UCD.data.zip or a sub-folder "
+                          "of frame files")
+    return tasks
+
+
+def _input_files(task: SubjectTask) -> list[Path]:
+    from .sequence import _frame_files
+
+    if len(task.inputs) == 1 and task.inputs[0].lower().endswith(".zip"):
+        return [Path(task.inputs[0])]
+    return _frame_files(list(task.inputs))[0]
+
+
+def task_hash(task: SubjectTask, settings: MeshSettings) -> str:
+    """SHA-256 of everything a subject's results depend on: its input files' names and bytes, its landmarks
+    (a file's bytes), frames, the mesh settings and the tool's version."""
+    digest = hashlib.sha256(json.dumps([TOOL_VERSION, asdict(task), asdict(replace(settings, threads=0))],
+                                       sort_keys=True).encode())
+    files = _input_files(task) + ([Path(task.landmarks)] if task.landmarks.lower().endswith(".json") else [])
+    for path in files:
+        digest.update(path.name.encode() + b"\0")
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+def _previous_hash(folder: Path) -> str | None:
+    try:
+        return json.loads((folder / "result.json").read_text(encoding="utf-8")).get("input_hash")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def run_task(task: SubjectTask, out_root, settings: MeshSettings = DEFAULT_MESH, force: bool = False) -> TaskOutcome:
+    """Run one subject into ``out_root/subjects/<subject>/`` (never raises for a subject's problem).
+
+    Returns
+    -------
+    TaskOutcome
+        'skipped' when the folder holds results of the same inputs and options (unless ``force``),
+        'done', or 'failed' with a one-line message (a bug says so).
+    """
+    from .cycle_job import CYCLE_OUTPUTS, run_cycle
+    from .output_folder import OutputFolder
+
+    start = time.perf_counter()
+    folder = Path(out_root) / SUBJECTS / _safe_name(task.subject)
+    try:
+        digest = task_hash(task, settings)
+        if not force and _previous_hash(folder) == digest:
+            return TaskOutcome(task.subject, "skipped", "unchanged since the last run", 0.0)
+        with OutputFolder(folder, CYCLE_OUTPUTS, overwrite=True) as output:
+            inputs = list(task.inputs) if len(task.inputs) > 1 else task.inputs[0]
+            run_cycle(inputs, output.staging, task.landmarks, task.ed, task.es, settings,
+                      extra={"subject": task.subject, "input_hash": digest, "inputs": list(task.inputs)})
+            output.commit()
+        return TaskOutcome(task.subject, "done", "", time.perf_counter() - start)
+    except RVParcellationError as error:
+        return TaskOutcome(task.subject, "failed", " ".join(str(error).split()), time.perf_counter() - start)
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename else ""
+        return TaskOutcome(task.subject, "failed", f"{where}{error.strerror or error}", time.perf_counter() - start)
+    except Exception as error:  # a bug in rv-parcellation: this subject fails, the cohort goes on  # noqa: BLE001
+        trace = "".join(traceback.format_exception(error))
+        return TaskOutcome(task.subject, "failed", f"internal error (a bug in rv-parcellation; please report it): "
+                           f"{type(error).__name__}: {' '.join(str(error).split())} | {trace[-600:]!r}",
+                           time.perf_counter() - start)
+
+
+@contextlib.contextmanager
+def _one_thread_each():
+    """Worker processes inherit one BLAS thread each (set in the environment before they start)."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], None]) -> None:
+    if jobs <= 1:
+        for task in tasks:
+            done(run_task(task, out, settings, force))
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with _one_thread_each(), ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(run_task, task, str(out), settings, force) for task in tasks]
+        for future in as_completed(futures):
+            done(future.result())
+
+
+def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOutcome], None]) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise OptionError('--dask needs Dask distributed: pip install "rv-parcellation[dask]"') from None
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as error:
+        raise OptionError(f"cannot reach the Dask scheduler at {address} ({error}): start it (dask scheduler) and its "
+                          "workers (dask worker ADDRESS), or check the address") from None
+    with client:
+        futures = client.map(run_task, tasks, out_root=str(Path(out).resolve()), settings=settings, force=force,
+                             pure=False)
+        for future in as_completed(futures):
+            done(future.result())
+
+
+def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: str | None = None, force: bool = False,
+              settings: MeshSettings = DEFAULT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None
+              ) -> BatchResult:
+    """Run every subject (see the module docstring) and write the cohort tables and plot.
+
+    Parameters
+    ----------
+    tasks : iterable of SubjectTask
+        The subjects (:func:`read_manifest`, :func:`tasks_from_folder`).
+    out : Path
+        The cohort's output folder (made if needed).
+    jobs : int
+        Local worker processes (1: in this process).
+    dask_address : str, optional
+        A Dask scheduler (``tcp://host:port``) to run the subjects on instead.
+    force : bool
+        Redo subjects whose results are up to date.
+    settings : MeshSettings
+        How each ED frame is meshed; in parallel runs fTetWild gets one thread per subject.
+    progress : callable, optional
+        ``progress(outcome, finished, total)`` as each subject ends.
+
+    Returns
+    -------
+    BatchResult
+    """
+    tasks = list(tasks)
+    names = [_safe_name(t.subject) for t in tasks]
+    if len(set(names)) != len(names):
+        raise OptionError("two subjects have the same name (after making them safe as folder names): rename one")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if jobs > 1 or dask_address:
+        settings = replace(settings, threads=1)
+    outcomes: dict[str, TaskOutcome] = {}
+
+    def done(outcome: TaskOutcome) -> None:
+        outcomes[outcome.subject] = outcome
+        if progress:
+            progress(outcome, len(outcomes), len(tasks))
+
+    if dask_address:
+        _run_dask(tasks, out, settings, force, dask_address, done)
+    else:
+        _run_local(tasks, out, settings, force, jobs, done)
+    ordered = [outcomes[t.subject] for t in tasks]
+    return BatchResult(ordered, write_cohort_tables(out, tasks, ordered))
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    temporary = path.with_name(f".{path.stem}.partial{path.suffix}")  # keeps the suffix (matplotlib reads it)
+    write(temporary)
+    os.replace(temporary, path)
+
+
+def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[TaskOutcome]) -> list[Path]:
+    """cohort_volumes.csv, cohort_summary.csv, cohort_ef.png and batch.json from the subjects' folders."""
+    from .plots import plot_cohort_ef
+
+    volume_rows, summary_rows, ef_rows = [], [], []
+    for task, outcome in zip(tasks, outcomes):
+        document = None
+        if outcome.status != "failed":
+            try:
+                document = json.loads((out / SUBJECTS / _safe_name(task.subject) / "result.json").read_text())
+            except (OSError, ValueError):
+                outcome = TaskOutcome(task.subject, "failed", "its result.json is missing or unreadable")
+        if document is None:
+            summary_rows.append({"subject": task.subject, "status": "failed", "error": outcome.message})
+            continue
+        for row in document["frames"]:
+            volume_rows.append({"subject": task.subject, **row})
+        ed, es = document["frames"][document["ed_frame"]], document["frames"][document["es_frame"]]
+        ef = document["ejection_fraction_percent"]
+        row = {"subject": task.subject, "status": outcome.status, "error": "", "ed_frame": document["ed_frame"],
+               "es_frame": document["es_frame"]}
+        for region in (*REGIONS, "total"):
+            row[f"{region}_edv_ml"], row[f"{region}_esv_ml"] = ed[f"{region}_ml"], es[f"{region}_ml"]
+            row[f"{region}_ef_percent"] = ef[region]
+        row["warnings"] = " | ".join(document.get("warnings", []))
+        summary_rows.append(row)
+        ef_rows.append((task.subject, [ef[r] for r in (*REGIONS, "total")]))
+    volume_columns = ["subject", "frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh"]
+    summary_columns = ["subject", "status", "error", "ed_frame", "es_frame",
+                       *(f"{r}_{k}" for r in (*REGIONS, "total") for k in ("edv_ml", "esv_ml", "ef_percent")),
+                       "warnings"]
+
+    def table(rows, columns):
+        def write(path: Path) -> None:
+            with open(path, "w", newline="", encoding="utf-8") as handle:
+                writer = csv.DictWriter(handle, fieldnames=columns, extrasaction="ignore")
+                writer.writeheader()
+                writer.writerows(rows)
+        return write
+
+    _atomic_write(out / "cohort_volumes.csv", table(volume_rows, volume_columns))
+    _atomic_write(out / "cohort_summary.csv", table(summary_rows, summary_columns))
+    files = [out / "cohort_volumes.csv", out / "cohort_summary.csv"]
+    if ef_rows:
+        subjects, ef_values = zip(*ef_rows)
+        _atomic_write(out / "cohort_ef.png", lambda p: plot_cohort_ef(p, list(subjects), ef_values))
+        files.append(out / "cohort_ef.png")
+    record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION}
+    _atomic_write(out / "batch.json", lambda p: p.write_text(json.dumps(record, indent=1) + "\n"))
+    return files + [out / "batch.json"]

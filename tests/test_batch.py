@@ -1,0 +1,141 @@
+"""Cohorts: one row per subject and frame, errors per subject, resumable, parallel, on Dask."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from shapes import write_tomtec_zip
+
+from rv_parcellation.core.batch import SubjectTask, read_manifest, run_batch, tasks_from_folder
+from rv_parcellation.core.cli import main
+from rv_parcellation.core.errors import OptionError
+from rv_parcellation.core.landmarks import save_landmarks_json
+from rv_parcellation.core.phantom import make_phantom, phantom_sequence
+
+SCALES = {"s1": 0.9, "s2": 1.0, "s3": 1.1}
+
+
+@pytest.fixture(scope="module")
+def cohort(tmp_path_factory):
+    """Three phantom beats of different sizes as TomTec zips, one broken zip, and a manifest."""
+    folder = tmp_path_factory.mktemp("cohort")
+    phantom = make_phantom(resolution=20)
+    frames, times = phantom_sequence(phantom, 6)
+    for name, scale in SCALES.items():
+        write_tomtec_zip(folder / f"{name}.UCD.data.zip", frames * scale, phantom.faces, times, ed_ms=0,
+                         es_ms=times[2], stem=name)
+    (folder / "broken.UCD.data.zip").write_bytes((folder / "s1.UCD.data.zip").read_bytes()[:300])
+    save_landmarks_json(folder / "lm.json", phantom.landmarks)
+    rows = [f"{s},{s}.UCD.data.zip,lm.json,," for s in (*SCALES, "broken")]
+    (folder / "manifest.csv").write_text("subject,input,landmarks,ed,es\n" + "\n".join(rows) + "\n")
+    return folder
+
+
+def summary(out) -> dict:
+    return {row["subject"]: row for row in csv.DictReader(open(out / "cohort_summary.csv"))}
+
+
+def test_a_broken_subject_gets_an_error_row_and_the_others_finish(cohort, tmp_path, capsys):
+    out = tmp_path / "out"
+    status = main(["batch", str(cohort / "manifest.csv"), "--out", str(out)])
+    _, err = capsys.readouterr()
+    assert status == 3  # some subjects failed
+    rows = summary(out)
+    assert [rows[s]["status"] for s in (*SCALES, "broken")] == ["done", "done", "done", "failed"]
+    assert "broken.UCD.data.zip" in rows["broken"]["error"] and "\n" not in rows["broken"]["error"]
+    assert "broken: failed:" in err
+    # the regional volumes scale with the cube of the size; EF does not change
+    edv = {s: float(rows[s]["total_edv_ml"]) for s in SCALES}
+    assert edv["s3"] / edv["s1"] == pytest.approx((1.1 / 0.9) ** 3, rel=3e-3)
+    for region in ("inlet", "outflow", "apical", "total"):
+        ef = [float(rows[s][f"{region}_ef_percent"]) for s in SCALES]
+        assert max(ef) - min(ef) < 0.3, region
+    volumes = list(csv.DictReader(open(out / "cohort_volumes.csv")))
+    assert len(volumes) == 3 * 6 and {v["subject"] for v in volumes} == set(SCALES)
+    for s in SCALES:  # the subject folders are what `rvparc cycle` writes
+        assert sorted(p.name for p in (out / "subjects" / s).iterdir()) == sorted(
+            json.loads((out / "subjects" / s / "result.json").read_text())["files"])
+    assert (out / "cohort_ef.png").read_bytes()[:4] == b"\x89PNG"
+    assert not (out / "subjects" / "broken").exists()
+
+
+def test_a_second_run_skips_what_is_done_and_force_redoes_it(cohort, tmp_path):
+    tasks = read_manifest(cohort / "manifest.csv")[:2]
+    first = run_batch(tasks, tmp_path)
+    assert [o.status for o in first.outcomes] == ["done", "done"]
+    stamp = (tmp_path / "subjects" / "s1" / "result.json").stat().st_mtime_ns
+    again = run_batch(tasks, tmp_path)
+    assert [o.status for o in again.outcomes] == ["skipped", "skipped"]
+    assert (tmp_path / "subjects" / "s1" / "result.json").stat().st_mtime_ns == stamp
+    changed = [SubjectTask("s1", tasks[0].inputs, tasks[0].landmarks, ed=0, es=3), tasks[1]]  # other options
+    assert [o.status for o in run_batch(changed, tmp_path).outcomes] == ["done", "skipped"]
+    assert [o.status for o in run_batch(tasks, tmp_path, force=True).outcomes] == ["done", "done"]
+
+
+def test_a_killed_run_finishes_the_rest_when_started_again(cohort, tmp_path):
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "rv_parcellation.core.cli", "batch", str(cohort / "manifest.csv"), "--out",
+               str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (out / "subjects" / "s1" / "result.json").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    finished = {p.name for p in (out / "subjects").iterdir() if not p.name.startswith(".")}
+    assert "s1" in finished and len(finished) < 3  # killed halfway
+    for name in finished:  # what is there is complete
+        assert (out / "subjects" / name / "result.json").is_file()
+    result = run_batch(read_manifest(cohort / "manifest.csv"), out)
+    status = {o.subject: o.status for o in result.outcomes}
+    assert all(status[name] == "skipped" for name in finished)
+    assert {status[s] for s in SCALES if s not in finished} == {"done"}
+
+
+def _total_edv(out) -> dict:
+    return {s: float(r["total_edv_ml"]) for s, r in summary(out).items() if r["status"] != "failed"}
+
+
+def test_two_processes_and_a_dask_cluster_give_the_results_of_one(cohort, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="Dask distributed is not installed")
+    tasks = [t for t in read_manifest(cohort / "manifest.csv") if t.subject != "broken"]
+    run_batch(tasks, tmp_path / "one")
+    run_batch(tasks, tmp_path / "two", jobs=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        run_batch(tasks, tmp_path / "dask", dask_address=cluster.scheduler_address)
+    one = _total_edv(tmp_path / "one")
+    # fTetWild's meshes differ between processes (not between runs in one process): agreement within its
+    # run-to-run spread, not bit for bit
+    for other in ("two", "dask"):
+        got = _total_edv(tmp_path / other)
+        assert got.keys() == one.keys()
+        for subject, value in one.items():
+            assert got[subject] == pytest.approx(value, rel=5e-4), (other, subject)
+        regional = {r["subject"]: [float(r[f"{k}_ef_percent"]) for k in ("inlet", "outflow", "apical")]
+                    for r in summary(tmp_path / other).values()}
+        reference = {r["subject"]: [float(r[f"{k}_ef_percent"]) for k in ("inlet", "outflow", "apical")]
+                     for r in summary(tmp_path / "one").values()}
+        for subject in one:
+            np.testing.assert_allclose(regional[subject], reference[subject], atol=0.05)
+
+
+def test_manifest_and_folder_cohorts(cohort, tmp_path):
+    tasks = read_manifest(cohort / "manifest.csv")
+    assert [t.subject for t in tasks] == [*SCALES, "broken"]
+    assert tasks[0].inputs == (str(cohort / "s1.UCD.data.zip"),) and tasks[0].landmarks == str(cohort / "lm.json")
+    assert [t.subject for t in tasks_from_folder(cohort)] == ["broken", "s1", "s2", "s3"]
+    for text, message in (("subject,landmarks\nx,auto\n", "needs a header with the columns subject and input"),
+                          ("subject,input\nx,a.zip\nx,b.zip\n", "subject 'x' appears twice"),
+                          ("subject,input,ed\nx,a.zip,first\n", "ed is 'first'")):
+        (tmp_path / "m.csv").write_text(text)
+        with pytest.raises(OptionError, match=message):
+            read_manifest(tmp_path / "m.csv")
+    with pytest.raises(OptionError, match="holds no subjects"):
+        tasks_from_folder(tmp_path / "empty" if (tmp_path / "empty").mkdir() is None else tmp_path)

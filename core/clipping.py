@@ -89,7 +89,8 @@ class _Cutter:
     def __init__(self, points_mm: np.ndarray, fields: np.ndarray):
         self.points = np.asarray(points_mm, dtype=np.float64)
         self.fields = np.asarray(fields, dtype=np.float64)
-        self._edge_cache: dict[tuple[int, int], dict[int, int]] = {}
+        # per pair of fields: sorted edge keys and the index of each edge's cut point
+        self._edge_cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def keep_negative(self, tets: np.ndarray, pair: tuple[int, int], inclusive: bool = False) -> np.ndarray:
         """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``.
@@ -147,13 +148,20 @@ class _Cutter:
         todo = np.flatnonzero((level[pos] != 0) & (level[neg] != 0))
         keys, first, inverse = np.unique(edge_keys(neg[todo], pos[todo], _KEY_BASE), return_index=True,
                                          return_inverse=True)
-        cache = self._edge_cache.setdefault(tuple(sorted(pair)), {})
-        known = np.array([cache.get(k, -1) for k in keys.tolist()], dtype=np.int64)
+        pair = tuple(sorted(pair))
+        cached_keys, cached_points = self._edge_cache.get(pair, (np.zeros(0, np.int64), np.zeros(0, np.int64)))
+        at = np.minimum(np.searchsorted(cached_keys, keys), max(len(cached_keys) - 1, 0))
+        known = np.full(len(keys), -1, dtype=np.int64)
+        if len(cached_keys):
+            hit = cached_keys[at] == keys
+            known[hit] = cached_points[at[hit]]
         new = np.flatnonzero(known < 0)
         n, p = neg[todo][first[new]], pos[todo][first[new]]
         s = (level[n] / (level[n] - level[p]))[:, None]
         known[new] = len(self.points) + np.arange(len(new))
-        cache.update(zip(keys[new].tolist(), known[new].tolist()))
+        merged_keys = np.concatenate([cached_keys, keys[new]])
+        order = np.argsort(merged_keys, kind="stable")
+        self._edge_cache[pair] = (merged_keys[order], np.concatenate([cached_points, known[new]])[order])
         self.points = np.vstack([self.points, (1 - s) * self.points[n] + s * self.points[p]])
         self.fields = np.vstack([self.fields, (1 - s) * self.fields[n] + s * self.fields[p]])
         result[todo] = known[inverse.reshape(-1)]

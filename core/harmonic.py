@@ -89,18 +89,30 @@ def closest_points(query_mm: np.ndarray, vertices_mm: np.ndarray, faces: np.ndar
     ClosestPoints
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
-    tri = v[np.asarray(faces)]  # (m, 3, 3)
+    faces = np.asarray(faces)
+    tri = v[faces]  # (m, 3, 3)
     centroid = tri.mean(axis=1)
     radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
     q = np.asarray(query_mm, dtype=np.float64)
     face = np.zeros(len(q), dtype=np.int64)
     bary = np.zeros((len(q), 3))
     dist = np.full(len(q), np.inf)
+    # Queries on a vertex (fTetWild keeps most input vertices when it does not optimise) are settled at
+    # once: the vertex is their closest point, in any face that holds it.
+    on_vertex_mm, vertex = cKDTree(v).query(q)
+    exact = on_vertex_mm <= 1e-12 * max(float(np.ptp(v, axis=0).max()), 1e-300)
+    holder = np.full(len(v), -1, dtype=np.int64)
+    holder[faces.ravel()] = np.repeat(np.arange(len(faces)), 3)
+    hit = np.flatnonzero(exact & (holder[vertex] >= 0))
+    face[hit] = holder[vertex[hit]]
+    bary[hit] = faces[face[hit]] == vertex[hit, None]
+    dist[hit] = on_vertex_mm[hit]
+    remaining = np.setdiff1d(np.arange(len(q)), hit)
     size_class = np.floor(np.log2(np.maximum(radius, 1e-300) / max(radius.min(), 1e-300))).astype(np.int64)
     for cls in np.unique(size_class):  # the smallest faces (most of them) first: good bounds early
         members = np.flatnonzero(size_class == cls)
         tree, reach = cKDTree(centroid[members]), radius[members].max()
-        todo, k = np.arange(len(q)), min(candidates, len(members))
+        todo, k = remaining, min(candidates, len(members))
         while len(todo):
             cdist, cand = tree.query(q[todo], k=k)
             cdist, cand = cdist.reshape(len(todo), -1), members[cand.reshape(len(todo), -1)]
@@ -197,7 +209,7 @@ class P1Stiffness:
         floor = 6.0 * FLAT_VOLUME * np.linalg.norm(e1, axis=1).mean() ** 3
         c = np.concatenate([-c.sum(axis=1, keepdims=True), c], axis=1)  # (t, 4, 3)
         # V grad(phi_i) . grad(phi_j) = c_i . c_j / (36 V), with V kept off zero (module docstring)
-        element = np.einsum("tia,tja->tij", c, c) / (6.0 * np.maximum(six_volume, floor))[:, None, None]
+        element = (c @ c.transpose(0, 2, 1)) / (6.0 * np.maximum(six_volume, floor))[:, None, None]
         data = np.bincount(self._slot, weights=element.ravel(), minlength=len(self._rows))
         data += 1e-10 * np.median(data[self._diagonal]) * self._graph
         return csr_matrix((data, self._cols, self._indptr), shape=(self.n, self.n))
@@ -220,6 +232,12 @@ def stiffness_matrix(mesh: VolumeMesh) -> csr_matrix:
     if "stiffness" not in mesh.topology:
         mesh.topology["stiffness"] = P1Stiffness(mesh.tets, len(mesh.points_mm))
     return mesh.topology["stiffness"].matrix(mesh.points_mm)
+
+
+def factorise_spd(matrix):
+    """Sparse LU of a symmetric positive definite matrix, in SuperLU's symmetric mode (diagonal pivots, a
+    minimum-degree ordering of A + A^T): about half the fill and time of the general mode."""
+    return splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
 def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_values: np.ndarray) -> np.ndarray:
@@ -248,5 +266,5 @@ def harmonic_extension(mesh: VolumeMesh, boundary_nodes: np.ndarray, boundary_va
     interior = np.setdiff1d(np.arange(len(mesh.points_mm)), boundary_nodes)
     if len(interior):
         rows = K[interior]
-        u[interior] = splu(rows[:, interior].tocsc()).solve(-(rows[:, boundary_nodes] @ values))
+        u[interior] = factorise_spd(rows[:, interior]).solve(-(rows[:, boundary_nodes] @ values))
     return u

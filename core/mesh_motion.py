@@ -16,9 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.linalg import splu
 
-from .harmonic import closest_points, stiffness_matrix
+from .harmonic import closest_points, factorise_spd, stiffness_matrix
 from .tetrahedralise import VolumeMesh
 from .volume import tetra_volumes_mm3
 
@@ -43,6 +42,8 @@ class MeshAnchors:
         The other points.
     solid : (t,) bool array
         Tetrahedra with a volume on ED (flat slivers are not checked for inversion).
+    solid_volume_mm3 : (s,) float64 array
+        Their ED volumes (mm³).
     """
 
     mesh: VolumeMesh
@@ -51,6 +52,7 @@ class MeshAnchors:
     barycentric: np.ndarray
     interior_nodes: np.ndarray
     solid: np.ndarray
+    solid_volume_mm3: np.ndarray
     _solve: object
     _coupling: object
 
@@ -99,10 +101,11 @@ def anchor_volume_mesh(mesh: VolumeMesh, ed_vertices_mm: np.ndarray, faces: np.n
     anchors = closest_points(mesh.points_mm[nodes], ed_vertices_mm, faces)
     interior = np.setdiff1d(np.arange(len(mesh.points_mm)), nodes)
     K = stiffness_matrix(mesh)
-    solve = splu(K[interior][:, interior].tocsc()).solve if len(interior) else None
+    solve = factorise_spd(K[interior][:, interior]).solve if len(interior) else None
     edge = np.linalg.norm(mesh.points_mm[mesh.tets[:, 1]] - mesh.points_mm[mesh.tets[:, 0]], axis=1).mean()
-    solid = tetra_volumes_mm3(mesh.points_mm, mesh.tets) > 1e-9 * edge**3
-    return MeshAnchors(mesh, nodes, anchors.face, anchors.barycentric, interior, solid, solve,
+    volume = tetra_volumes_mm3(mesh.points_mm, mesh.tets)
+    solid = volume > 1e-9 * edge**3
+    return MeshAnchors(mesh, nodes, anchors.face, anchors.barycentric, interior, solid, volume[solid], solve,
                        K[interior][:, nodes].tocsr())
 
 
@@ -131,5 +134,5 @@ def move_volume_mesh(anchors: MeshAnchors, frame_vertices_mm: np.ndarray, faces:
         points[anchors.interior_nodes] += anchors._solve(-(anchors._coupling @ displacement))
     mesh = anchors.mesh.with_points(points)
     solid = anchors.solid
-    ratio = tetra_volumes_mm3(points, mesh.tets[solid]) / tetra_volumes_mm3(ed, mesh.tets[solid])
+    ratio = tetra_volumes_mm3(points, mesh.tets[solid]) / anchors.solid_volume_mm3
     return MovedMesh(mesh, int(np.count_nonzero(ratio <= 0)), float(ratio.min(initial=np.inf)))

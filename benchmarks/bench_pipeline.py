@@ -23,7 +23,7 @@ from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.landmarks import landmarks_preset
 from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.tetrahedralise import tetrahedralise
+from rv_parcellation.core.tetrahedralise import CONVERGED_MESH, REFINED_REFERENCE_MESH, tetrahedralise
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
@@ -62,14 +62,13 @@ def tomtec_figures(repeats: int) -> None:
         print(f"{frame}: median regional volumes {np.round(np.median(v, axis=0), 3).tolist()} ml vs reference "
               f"{list(REFERENCE_ML[frame])}: {np.round(err, 2).tolist()} %; "
               f"run-to-run spread {np.round(spread, 4).tolist()} %")
-    # fTetWild refines towards its target edge length only when it optimises, so the finer reference
-    # meshes are optimised ones; the default mesh is not.
+    # The converged references (benchmarks/bench_accuracy.py has them on more surfaces).
     coarse_v = np.median([vols(r) for r in singles], axis=0)
-    for fraction, label in ((0.05, "the same"), (0.025, "half the")):
-        mesh = tetrahedralise(ed.vertices_mm, ed.faces, edge_length_fraction=fraction, optimize=True)
+    for settings, label in ((REFINED_REFERENCE_MESH, "refined reference"), (CONVERGED_MESH, "quarter-edge reference")):
+        mesh = tetrahedralise(ed.vertices_mm, ed.faces, settings)
         fine_v = vols(parcellate(ed.vertices_mm, ed.faces, landmarks, volume_mesh=mesh))
-        print(f"vs an optimised mesh with {label} edge length ({len(mesh.tets)} vs {len(singles[0].volume_mesh.tets)} "
-              f"tetrahedra): regional change {np.round(100 * (coarse_v / fine_v - 1), 3).tolist()} %")
+        print(f"vs the {label} ({len(mesh.tets)} vs {len(singles[0].volume_mesh.tets)} tetrahedra): regional "
+              f"change {np.round(100 * (coarse_v / fine_v - 1), 3).tolist()} %")
 
 
 def large_case() -> dict:

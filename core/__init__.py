@@ -21,6 +21,8 @@ _EXPORTS = {
     "repair_surface": "repair", "check_surface": "surface_checks",
     "prepare_surface": "prepare", "PreparedSurface": "prepare",
     "load_subject": "subject", "Subject": "subject",
+    "load_sequence": "sequence", "read_sequence": "sequence", "PreparedSequence": "sequence",
+    "run_cycle": "cycle_job", "run_batch": "batch", "MeshSettings": "tetrahedralise",
     "RVParcellationError": "errors",
 }
 __all__ = sorted(_EXPORTS)

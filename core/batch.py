@@ -265,7 +265,7 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
     except ImportError:
         raise OptionError('--dask needs Dask distributed: pip install "rv-parcellation[dask]"') from None
     try:
-        client = Client(address, timeout="20s")
+        client = Client(address, timeout="10s")
     except (OSError, TimeoutError) as error:
         raise OptionError(f"cannot reach the Dask scheduler at {address} ({error}): start it (dask scheduler) and its "
                           "workers (dask worker ADDRESS), or check the address") from None

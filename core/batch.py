@@ -246,14 +246,14 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # fork where it is safe and cheap (Linux: this process has run no numerics, so no threads to copy),
-    # spawn elsewhere (macOS and Windows)
-    method = "fork" if sys.platform.startswith("linux") else "spawn"
-    if method == "fork":  # the workers inherit what is imported here, once, instead of each importing it
-        from . import cycle_job, plots  # noqa: F401
-
-        plots._pyplot()
-    with _one_thread_each(), ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context(method)) as pool:
+    # Linux: a fork server, started clean (no threads: forking this process after fTetWild has run could
+    # deadlock), with the heavy modules imported once and inherited by each worker; elsewhere spawn.
+    if sys.platform.startswith("linux"):
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload([f"{__package__}.cycle_job", f"{__package__}.plots", "matplotlib.pyplot"])
+    else:
+        context = multiprocessing.get_context("spawn")
+    with _one_thread_each(), ProcessPoolExecutor(jobs, mp_context=context) as pool:
         futures = [pool.submit(run_task, task, str(out), settings, force) for task in tasks]
         for future in as_completed(futures):
             done(future.result())

@@ -9,6 +9,9 @@ end and ``subject`` adds the files; ``phantom`` makes a test ventricle. Every in
 """
 from importlib import import_module
 
+__version__ = "0.2.0"
+"""The package's version (also in pyproject.toml and blender_manifest.toml; a test keeps them equal)."""
+
 # Public names and the module each comes from; imported on first use, so that importing one step
 # (as the Blender add-on does) does not load them all (scipy and the mesh libraries).
 _EXPORTS = {

@@ -27,6 +27,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+from . import __version__ as TOOL_VERSION
 from .clipping import REGIONS
 from .errors import OptionError, RVParcellationError, quoted
 from .io import READERS
@@ -40,7 +41,6 @@ COHORT_OUTPUTS = ["cohort_volumes.csv", "cohort_summary.csv", "cohort_ef.png", "
 SUBJECTS = "subjects"
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
                      "NUMEXPR_NUM_THREADS")
-TOOL_VERSION = "0.2.0"
 
 
 @dataclass(frozen=True)

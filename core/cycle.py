@@ -17,7 +17,7 @@ import numpy as np
 
 from .clipping import REGIONS
 from .ejection import EjectionResult, negative_ef_warnings, regional_ejection_fraction
-from .errors import FrameError
+from .errors import FrameError, RVParcellationError
 from .landmarks import Landmarks
 from .mesh_motion import anchor_volume_mesh, move_volume_mesh
 from .parcellation import Parcellation, parcellate
@@ -44,8 +44,9 @@ class FrameVolumes:
     volume_mesh_volume_ml : float
         The volume of the tetrahedra the regions were cut from (ml).
     mesh : str
-        'ED' (the ED frame's own mesh), 'carried' (the ED mesh moved to this frame) or 'fresh' (meshed
-        for this frame, because the carried mesh would have inverted ``n_inverted`` tetrahedra).
+        'ED' (the ED frame's own mesh), 'carried' (the ED mesh moved to this frame), 'fresh' (meshed
+        for this frame, because the carried mesh would have inverted ``n_inverted`` tetrahedra) or
+        'failed' (the frame is not a valid surface with the ED faces: volumes NaN, the report says why).
     n_inverted : int
         See ``mesh``.
     timings_s : dict
@@ -80,7 +81,8 @@ class CycleResult:
     ed_parcellation, es_parcellation : Parcellation
         The full results of those two frames (distances, volume mesh, region meshes).
     report : list of str
-        How frames were meshed (fresh meshes where the carried one would invert).
+        How frames were meshed (fresh meshes where the carried one would invert), and frames left out
+        ('warning: ...': a frame other than ED and ES that is not a valid surface does not stop the beat).
     """
 
     frames: list[FrameVolumes]
@@ -101,13 +103,28 @@ class CycleResult:
 
     @property
     def warnings(self) -> list[str]:
-        """Results that call for a look: a larger ES than ED volume (negative EF)."""
-        return negative_ef_warnings(self.frames[self.ed].total_ml, self.frames[self.es].total_ml)
+        """Results that call for a look: frames left out, a larger ES than ED volume (negative EF)."""
+        left_out = [line for line in self.report if line.startswith("warning:")]
+        return left_out + negative_ef_warnings(self.frames[self.ed].total_ml, self.frames[self.es].total_ml)
 
 
 def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: int = 0) -> FrameVolumes:
     return FrameVolumes(frame, time_ms, dict(result.volumes_ml), result.enclosed_volume_ml,
                         result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s))
+
+
+def _carried_frame(vertices_mm, faces, anchors, boundary_values, ed_result, mesh_settings, name):
+    """(Parcellation, 'carried' or 'fresh', tetrahedra the carried mesh would invert) of one frame."""
+    start = time.perf_counter()
+    moved = move_volume_mesh(anchors, vertices_mm, faces)
+    moving_s = time.perf_counter() - start
+    if moved.n_inverted:
+        result = parcellate(vertices_mm, faces, distances=ed_result.distances, mesh_settings=mesh_settings, name=name)
+    else:
+        result = parcellate(vertices_mm, faces, distances=ed_result.distances, volume_mesh=moved.mesh,
+                            boundary_values=boundary_values, name=name)
+    result.timings_s["carry_mesh"] = moving_s
+    return result, "fresh" if moved.n_inverted else "carried", moved.n_inverted
 
 
 def parcellate_cycle(
@@ -143,7 +160,8 @@ def parcellate_cycle(
     FrameError
         ``ed`` or ``es`` is not a frame, or they are the same frame.
     SurfaceError, MeshingError
-        A frame that is not a valid surface with the ED faces, or cannot be meshed.
+        The ED or ES frame is not a valid surface, or cannot be meshed (other frames are left out, with
+        a warning in the report).
     """
     frames_mm = np.asarray(frames_mm, dtype=np.float64)
     n_frames = len(frames_mm)
@@ -175,22 +193,21 @@ def parcellate_cycle(
         if k == ed:
             continue
         name = frame_name(k)
-        start = time.perf_counter()
-        check_frame_correspondence(len(frames_mm[ed]), frames_mm[k], name)
-        moved = move_volume_mesh(anchors, frames_mm[k], faces)
-        moving_s = time.perf_counter() - start
-        if moved.n_inverted:
-            report.append(f"{name}: the carried ED volume mesh would invert {moved.n_inverted} tetrahedra; "
-                          "meshed afresh")
-            result = parcellate(frames_mm[k], faces, distances=ed_result.distances, mesh_settings=mesh_settings,
-                                name=name)
-        else:
-            result = parcellate(frames_mm[k], faces, distances=ed_result.distances, volume_mesh=moved.mesh,
-                                boundary_values=boundary_values, name=name)
-        result.timings_s["carry_mesh"] = moving_s
+        try:
+            result, mesh, n_inverted = _carried_frame(frames_mm[k], faces, anchors, boundary_values, ed_result,
+                                                      mesh_settings, name)
+        except RVParcellationError as error:
+            if k == es:
+                raise
+            report.append(f"warning: {name} is left out: {' '.join(str(error).split())}")
+            finish(FrameVolumes(k, times[k], {r: float("nan") for r in REGIONS}, float("nan"), float("nan"),
+                                "failed"), None)
+            continue
+        if n_inverted:
+            report.append(f"{name}: the carried ED volume mesh would invert {n_inverted} tetrahedra; meshed afresh")
         if k == es:
             es_result = result
-        finish(_summary(k, times[k], result, "fresh" if moved.n_inverted else "carried", moved.n_inverted), result)
+        finish(_summary(k, times[k], result, mesh, n_inverted), result)
     return CycleResult([done[k] for k in range(n_frames)], ed, es, ed_result, es_result, report)
 
 

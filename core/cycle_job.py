@@ -15,11 +15,10 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .clipping import REGION_LABELS, REGIONS
 from .cycle import CycleResult, FrameVolumes, parcellate_cycle
 from .errors import FrameError
+from .results import json_plain
 from .sequence import PreparedSequence, load_sequence
 from .tetrahedralise import DEFAULT_MESH, MeshSettings
 
@@ -36,8 +35,11 @@ def cycle_rows(cycle: CycleResult) -> list[dict]:
     ``enclosed_ml`` (ml), and ``mesh`` ('ED', 'carried' or 'fresh')."""
     rows = []
     for f in cycle.frames:
-        row = {"frame": f.frame, "time_ms": f.time_ms, **{f"{r}_ml": f.volumes_ml[r] for r in REGIONS}}
-        row.update(total_ml=f.total_ml, enclosed_ml=f.enclosed_volume_ml, mesh=f.mesh)
+        measured = f.mesh != "failed"  # a frame left out has no volumes (empty in the CSV, null in JSON)
+        row = {"frame": f.frame, "time_ms": f.time_ms,
+               **{f"{r}_ml": f.volumes_ml[r] if measured else None for r in REGIONS}}
+        row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None,
+                   mesh=f.mesh)
         rows.append(row)
     return rows
 
@@ -72,14 +74,6 @@ def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: 
             "converged": worst <= CONVERGENCE_LIMIT_PERCENT, "seconds": time.perf_counter() - start}
 
 
-def _plain(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
-
-
 @dataclass(frozen=True)
 class CycleJob:
     """A finished whole-beat job: the prepared sequence, the results, and result.json's content."""
@@ -95,7 +89,7 @@ def cycle_document(sequence: PreparedSequence, cycle: CycleResult, summary: dict
                     frame_names=list(sequence.names), ejection_fraction_percent=cycle.ejection_fraction_percent,
                     warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
                     timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS)
-    return json.loads(json.dumps(document, default=_plain))  # plain JSON types, as read back from the file
+    return json.loads(json.dumps(document, default=json_plain))  # plain JSON types, as read back from the file
 
 
 def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
@@ -180,7 +174,7 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
 
     cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
                              sequence.times_ms, mesh_settings, progress=frame_done)
-    for line in cycle.report + cycle.warnings:
+    for line in dict.fromkeys(cycle.report + cycle.warnings):
         say(f"{sequence.name}: {line}")
     summary = {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
                "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},

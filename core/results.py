@@ -143,11 +143,12 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
             region = r.region(name)
             write_vtk_tetra(out_dir / f"{frame}_{name}.vtk", region.points_mm, region.tets,
                             cell_data={"region": np.full(len(region.tets), label)})
-    (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=_plain) + "\n")
+    (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=json_plain) + "\n")
     return [out_dir / n for n in names]
 
 
-def _plain(value):
+def json_plain(value):
+    """``json.dumps(default=...)``: numpy scalars and arrays as plain Python numbers and lists."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):

@@ -11,7 +11,7 @@ import pytest
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.cycle import parcellate_cycle
-from rv_parcellation.core.errors import FrameError
+from rv_parcellation.core.errors import FrameError, SurfaceError
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
 from rv_parcellation.core.parcellation import parcellate
@@ -136,3 +136,15 @@ def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
     for name in ("volumes.png", "ed_regions.png", "es_regions.png"):
         assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(summary["files"])
+
+
+def test_a_broken_frame_is_left_out_with_a_warning_but_a_broken_es_frame_stops(phantom):
+    frames, times = phantom_sequence(phantom, 5)
+    broken = frames.copy()
+    broken[3, 0] = [0.0, 0.0, -200.0]  # a vertex pulled through the far wall: frame 3 intersects itself
+    cycle = parcellate_cycle(broken, phantom.faces, phantom.landmarks, 0, 2, times)
+    assert cycle.frames[3].mesh == "failed" and np.isnan(cycle.frames[3].total_ml)
+    assert cycle.warnings[0].startswith("warning: frame 3 is left out: frame 3 intersects itself")
+    assert np.isfinite(cycle.volumes_ml()[[0, 1, 2, 4]]).all()
+    with pytest.raises(SurfaceError, match="the ES frame \\(frame 3\\) intersects itself"):
+        parcellate_cycle(broken, phantom.faces, phantom.landmarks, 0, 3, times)

@@ -97,3 +97,11 @@ def test_core_modules_import_each_other_without_cycles():
         visit(module, [])
     assert graph["core.landmarks"] == {"core.errors"}  # the landmarks type imports nothing else of ours
     assert graph["core.errors"] == set()
+
+
+def test_one_version_everywhere():
+    import tomllib
+
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["version"]
+    assert rv_parcellation.core.__version__ == pyproject == manifest

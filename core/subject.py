@@ -12,12 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FrameError, OptionError
-from .frames import choose_ed_es
-from .io import read_mesh, read_tomtec_zip
+from .io import read_mesh
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, prepare_surface
-from .repair import check_frame_correspondence
-from .volume import enclosed_volume_ml
+from .sequence import load_sequence
+from .surface_checks import check_frame_correspondence
 
 
 @dataclass(frozen=True)
@@ -50,18 +49,8 @@ def _is_tomtec_zip(path: Path) -> bool:
     return path.name.lower().endswith(".zip")
 
 
-def _read_frames(mesh: Path, es_mesh: Path | None, ed: int | None, es: int | None, report: list[str]):
-    """(ED vertices, ES vertices or None, faces, ED time, ES time) from one file or an ED/ES pair."""
-    if _is_tomtec_zip(mesh):
-        if es_mesh is not None:
-            raise OptionError(f"{mesh.name} holds the whole sequence: give it alone, without a second mesh")
-        seq = read_tomtec_zip(mesh)
-        choice = choose_ed_es(len(seq.frames_mm), lambda: [enclosed_volume_ml(f, seq.faces) for f in seq.frames_mm],
-                              times_ms=seq.times_ms, header_ed_ms=seq.ed_time_ms, header_es_ms=seq.es_time_ms,
-                              ed=ed, es=es, source=f"the header of {mesh.name}")
-        report.extend(choice.report)
-        return (seq.frames_mm[choice.ed], seq.frames_mm[choice.es], seq.faces,
-                float(seq.times_ms[choice.ed]), float(seq.times_ms[choice.es]))
+def _read_pair(mesh: Path, es_mesh: Path | None, ed: int | None, es: int | None):
+    """(ED vertices, ES vertices or None, faces) of one mesh file or an ED/ES pair of them."""
     if ed is not None or es is not None:
         raise OptionError("--ed and --es choose frames of a sequence (a TomTec zip); with one or two mesh files "
                           "the first is ED and the second ES")
@@ -74,7 +63,7 @@ def _read_frames(mesh: Path, es_mesh: Path | None, ed: int | None, es: int | Non
         if not np.array_equal(es_data.faces, ed_data.faces):
             raise FrameError(f"{es_mesh.name} has other faces than {mesh.name}: ED and ES must be the same mesh "
                              "tracked over the beat (vertex correspondence)")
-    return ed_data.vertices_mm, es_vertices, ed_data.faces, None, None
+    return ed_data.vertices_mm, es_vertices, ed_data.faces
 
 
 def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int | None = None,
@@ -109,11 +98,15 @@ def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int |
     for path in (mesh, es_mesh):
         if path is not None and not path.is_file():
             raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(path))
-    report: list[str] = []
-    ed_vertices, es_vertices, faces, ed_time, es_time = _read_frames(mesh, es_mesh, ed, es, report)
+    if _is_tomtec_zip(mesh):  # a whole sequence: its ED and ES frames
+        if es_mesh is not None:
+            raise OptionError(f"{mesh.name} holds the whole sequence: give it alone, without a second mesh")
+        seq = load_sequence(mesh, landmarks, ed=ed, es=es)
+        times = seq.times_ms
+        return Subject(seq.name, seq.frames_mm[seq.ed], seq.frames_mm[seq.es], seq.faces, seq.valve_faces,
+                       seq.landmarks, float(times[seq.ed]), float(times[seq.es]), seq.report)
+    ed_vertices, es_vertices, faces = _read_pair(mesh, es_mesh, ed, es)
     prepared = prepare_surface(ed_vertices, faces, landmarks)
-    report.extend(prepared.report)
     es_out = prepared.carry_frame(es_vertices, "ES frame") if es_vertices is not None else None
-    name = mesh.name.split(".")[0]
-    return Subject(name, prepared.vertices_mm, es_out, prepared.faces, prepared.valve_faces, prepared.landmarks,
-                   ed_time, es_time, report)
+    return Subject(mesh.name.split(".")[0], prepared.vertices_mm, es_out, prepared.faces, prepared.valve_faces,
+                   prepared.landmarks, None, None, list(prepared.report))

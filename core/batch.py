@@ -21,6 +21,7 @@ import json
 import os
 import re
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -247,16 +248,21 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # Linux: a fork server, started clean (no threads: forking this process after fTetWild has run could
-    # deadlock), with the heavy modules imported once and inherited by each worker; elsewhere spawn.
-    if sys.platform.startswith("linux"):
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload([f"{__package__}.cycle_job", f"{__package__}.plots", "matplotlib.pyplot"])
-    else:
-        context = multiprocessing.get_context("spawn")
+    # deadlock); the workers import what they need in parallel. Elsewhere: spawn.
+    context = multiprocessing.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
     with _one_thread_each(), ProcessPoolExecutor(jobs, mp_context=context) as pool:
         futures = [pool.submit(run_task, task, str(out), settings, force) for task in tasks]
+        # while the workers run, this process (idle) imports what the cohort plot at the end needs
+        threading.Thread(target=_import_plotting, daemon=True).start()
         for future in as_completed(futures):
             done(future.result())
+
+
+def _import_plotting() -> None:
+    from . import plots
+
+    with contextlib.suppress(RVParcellationError):
+        plots._pyplot()
 
 
 def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOutcome], None]) -> None:

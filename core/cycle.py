@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -48,7 +48,8 @@ class FrameVolumes:
         for this frame, because the carried mesh would have inverted ``n_inverted`` tetrahedra) or
         'failed' (the frame is not a valid surface with the ED faces: volumes NaN, the report says why).
     n_inverted : int
-        See ``mesh``.
+        Tetrahedra the carried mesh turned over on this frame (with 'carried': slivers of negligible
+        volume, below :data:`NEGLIGIBLE_FOLDS` of the cavity).
     timings_s : dict
         Seconds per stage.
     """
@@ -113,18 +114,35 @@ def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: i
                         result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s))
 
 
-def _carried_frame(vertices_mm, faces, anchors, boundary_values, ed_result, mesh_settings, name):
-    """(Parcellation, 'carried' or 'fresh', tetrahedra the carried mesh would invert) of one frame."""
+def _ed_frame(vertices_mm, faces, landmarks, settings, name):
+    """(Parcellation, mesh anchors, boundary values (b, 3) mm) of the ED frame."""
+    result = parcellate(vertices_mm, faces, landmarks, mesh_settings=settings, name=name)
     start = time.perf_counter()
-    moved = move_volume_mesh(anchors, vertices_mm, faces)
-    moving_s = time.perf_counter() - start
-    if moved.n_inverted:
-        result = parcellate(vertices_mm, faces, distances=ed_result.distances, mesh_settings=mesh_settings, name=name)
-    else:
-        result = parcellate(vertices_mm, faces, distances=ed_result.distances, volume_mesh=moved.mesh,
-                            boundary_values=boundary_values, name=name)
-    result.timings_s["carry_mesh"] = moving_s
-    return result, "fresh" if moved.n_inverted else "carried", moved.n_inverted
+    anchors = anchor_volume_mesh(result.volume_mesh, vertices_mm, faces)
+    boundary_values = anchors.on_surface(result.distances.as_columns(), faces)
+    result.timings_s["anchor_mesh"] = time.perf_counter() - start
+    return result, anchors, boundary_values
+
+
+def _folds(moved) -> bool:
+    """Whether a moved mesh turns over more than a negligible volume of tetrahedra."""
+    return moved.n_inverted > 0 and moved.inverted_volume_fraction > NEGLIGIBLE_FOLDS
+
+
+def _carried_frame(vertices_mm, faces, moved, boundary_values, ed_result, settings, name) -> Parcellation:
+    """One frame on the moved ED mesh, or on a fresh mesh when the moved one folds."""
+    if _folds(moved):
+        return parcellate(vertices_mm, faces, distances=ed_result.distances, mesh_settings=settings, name=name)
+    return parcellate(vertices_mm, faces, distances=ed_result.distances, volume_mesh=moved.mesh,
+                      boundary_values=boundary_values, name=name)
+
+
+NEGLIGIBLE_FOLDS = 1e-5
+"""Tetrahedra a carried mesh turns over are ignored when their volume is below this fraction of the
+cavity's (slivers: they can change a region by twice that at most); beyond it the mesh is not used."""
+SLIVER_FOLDS = 0.01
+"""A carried unoptimised mesh that would invert fewer than this fraction of its tetrahedra folds at its
+slivers: the ED frame is meshed again with fTetWild's optimisation (whose meshes fold less)."""
 
 
 def parcellate_cycle(
@@ -182,32 +200,46 @@ def parcellate_cycle(
         role = {ed: "the ED frame", es: "the ES frame"}.get(k)
         return role if role and n_frames == 2 else f"{role} (frame {k})" if role else f"frame {k}"
 
-    ed_result = parcellate(frames_mm[ed], faces, landmarks, mesh_settings=mesh_settings, name=frame_name(ed))
-    start = time.perf_counter()
-    anchors = anchor_volume_mesh(ed_result.volume_mesh, frames_mm[ed], faces)
-    boundary_values = anchors.on_surface(ed_result.distances.as_columns(), faces)
-    ed_result.timings_s["anchor_mesh"] = time.perf_counter() - start
-    finish(_summary(ed, times[ed], ed_result, "ED"), ed_result)
-    report, es_result = [], None
-    for k in range(n_frames):
-        if k == ed:
-            continue
-        name = frame_name(k)
-        try:
-            result, mesh, n_inverted = _carried_frame(frames_mm[k], faces, anchors, boundary_values, ed_result,
-                                                      mesh_settings, name)
-        except RVParcellationError as error:
+    settings, remeshed = mesh_settings, None
+    while True:  # twice at most: an unoptimised ED mesh that folds at its slivers is replaced by an optimised one
+        done.clear()
+        report: list[str] = [] if settings is mesh_settings else [remeshed]
+        ed_result, anchors, boundary_values = _ed_frame(frames_mm[ed], faces, landmarks, settings, frame_name(ed))
+        finish(_summary(ed, times[ed], ed_result, "ED"), ed_result)
+        es_result, remeshed = None, None
+        for k in range(n_frames):
+            if k == ed:
+                continue
+            name = frame_name(k)
+            start = time.perf_counter()
+            moved = move_volume_mesh(anchors, frames_mm[k], faces)
+            moving_s = time.perf_counter() - start
+            if (_folds(moved) and not ed_result.volume_mesh.topology.get("optimized", True)
+                    and moved.n_inverted < SLIVER_FOLDS * len(moved.mesh.tets)):
+                remeshed = (f"{name}: the carried ED volume mesh (not optimised by fTetWild) would invert "
+                            f"{moved.n_inverted} of its {len(moved.mesh.tets)} tetrahedra, at slivers; the ED frame "
+                            "was meshed again with fTetWild's optimisation and every frame carried on that mesh")
+                break
+            try:
+                result = _carried_frame(frames_mm[k], faces, moved, boundary_values, ed_result, settings, name)
+            except RVParcellationError as error:
+                if k == es:
+                    raise
+                report.append(f"warning: {name} is left out: {' '.join(str(error).split())}")
+                finish(FrameVolumes(k, times[k], {r: float("nan") for r in REGIONS}, float("nan"), float("nan"),
+                                    "failed"), None)
+                continue
+            result.timings_s["carry_mesh"] = moving_s
+            if _folds(moved):
+                report.append(f"{name}: the carried ED volume mesh would invert {moved.n_inverted} tetrahedra; "
+                              "meshed afresh")
             if k == es:
-                raise
-            report.append(f"warning: {name} is left out: {' '.join(str(error).split())}")
-            finish(FrameVolumes(k, times[k], {r: float("nan") for r in REGIONS}, float("nan"), float("nan"),
-                                "failed"), None)
-            continue
-        if n_inverted:
-            report.append(f"{name}: the carried ED volume mesh would invert {n_inverted} tetrahedra; meshed afresh")
-        if k == es:
-            es_result = result
-        finish(_summary(k, times[k], result, mesh, n_inverted), result)
+                es_result = result
+            mesh = "fresh" if _folds(moved) else "carried"
+            finish(_summary(k, times[k], result, mesh, moved.n_inverted), result)
+        if remeshed is None:
+            break
+        settings = replace(settings, optimize=True)
     return CycleResult([done[k] for k in range(n_frames)], ed, es, ed_result, es_result, report)
 
 

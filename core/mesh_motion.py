@@ -74,11 +74,14 @@ class MovedMesh:
         Tetrahedra that turned inside out (or flat): the mesh is not usable for this frame when > 0.
     min_volume_ratio : float
         Smallest (moved volume / ED volume) over the tetrahedra with a volume on ED.
+    inverted_volume_fraction : float
+        The inverted tetrahedra's volume over the mesh's: what they can change a region by, at most twice.
     """
 
     mesh: VolumeMesh
     n_inverted: int
     min_volume_ratio: float
+    inverted_volume_fraction: float = 0.0
 
 
 def anchor_volume_mesh(mesh: VolumeMesh, ed_vertices_mm: np.ndarray, faces: np.ndarray) -> MeshAnchors:
@@ -134,5 +137,8 @@ def move_volume_mesh(anchors: MeshAnchors, frame_vertices_mm: np.ndarray, faces:
         points[anchors.interior_nodes] += anchors._solve(-(anchors._coupling @ displacement))
     mesh = anchors.mesh.with_points(points)
     solid = anchors.solid
-    ratio = tetra_volumes_mm3(points, mesh.tets[solid]) / anchors.solid_volume_mm3
-    return MovedMesh(mesh, int(np.count_nonzero(ratio <= 0)), float(ratio.min(initial=np.inf)))
+    moved = tetra_volumes_mm3(points, mesh.tets[solid])
+    ratio = moved / anchors.solid_volume_mm3
+    inverted = ratio <= 0
+    fraction = float(-moved[inverted].sum() / max(moved.sum(), 1e-300))
+    return MovedMesh(mesh, int(np.count_nonzero(inverted)), float(ratio.min(initial=np.inf)), fraction)

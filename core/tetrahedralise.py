@@ -26,8 +26,9 @@ class VolumeMesh:
         0-based point indices of each tetrahedron, positively oriented (see
         :func:`.volume.tetra_volumes_mm3`).
     topology : dict
-        What depends on the tetrahedra only (the boundary points, the stiffness assembler), worked out
-        once and shared by the copies :meth:`with_points` makes (a mesh carried to other frames).
+        What depends on the tetrahedra only (the boundary points, the stiffness assembler, whether
+        fTetWild optimised the mesh), worked out once and shared by the copies :meth:`with_points`
+        makes (a mesh carried to other frames).
     """
 
     points_mm: np.ndarray
@@ -246,6 +247,7 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
         target_mm = settings.max_edge_fraction * float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
         while mean_edge_mm(mesh) > target_mm and 8 * len(mesh.tets) <= MAX_TETRAHEDRA:
             mesh = refine_tetrahedra(mesh)
+    mesh.topology["optimized"] = bool(optimize)  # whether fTetWild optimised it (a moved copy keeps this)
     return mesh
 
 

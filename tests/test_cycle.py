@@ -75,10 +75,16 @@ def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom):
     centre = np.argmin(v[:, 1])  # the middle of the free wall
     direction = normal[centre] / np.linalg.norm(normal[centre])
     dent = v - 14.0 * np.exp(-np.sum((v - v[centre]) ** 2, axis=1) / 25.0)[:, None] * direction  # a sharp fold in
-    cycle = parcellate_cycle(np.stack([v, dent, phantom.es_vertices_mm]), f, phantom.landmarks, 0, 2)
+    frames = np.stack([v, dent, phantom.es_vertices_mm])
+    # The default (unoptimised) ED mesh folds at a few slivers: the ED frame is meshed again, optimised;
+    # that mesh folds too at so sharp a dent, so frame 1 alone is meshed afresh.
+    cycle = parcellate_cycle(frames, f, phantom.landmarks, 0, 2)
+    assert cycle.report[0].startswith("frame 1: the carried ED volume mesh (not optimised by fTetWild) would "
+                                      "invert") and "meshed again with fTetWild's optimisation" in cycle.report[0]
+    assert cycle.ed_parcellation.volume_mesh.topology["optimized"]
     assert cycle.frames[1].mesh == "fresh" and cycle.frames[1].n_inverted > 0
     assert cycle.frames[2].mesh == "carried"
-    assert len(cycle.report) == 1 and cycle.report[0].startswith("frame 1: the carried ED volume mesh would invert")
+    assert cycle.report[1].startswith("frame 1: the carried ED volume mesh would invert")
     assert cycle.frames[1].total_ml == pytest.approx(cycle.frames[1].enclosed_volume_ml, rel=2e-3)
 
 

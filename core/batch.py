@@ -218,9 +218,12 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = DEFAULT_MESH,
         where = f"{error.filename}: " if error.filename else ""
         return TaskOutcome(task.subject, "failed", f"{where}{error.strerror or error}", time.perf_counter() - start)
     except Exception as error:  # a bug in rv-parcellation: this subject fails, the cohort goes on  # noqa: BLE001
-        trace = "".join(traceback.format_exception(error))
+        log = Path(out_root) / "errors" / f"{_safe_name(task.subject)}.log"
+        with contextlib.suppress(OSError):
+            log.parent.mkdir(parents=True, exist_ok=True)
+            log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
         return TaskOutcome(task.subject, "failed", f"internal error (a bug in rv-parcellation; please report it): "
-                           f"{type(error).__name__}: {' '.join(str(error).split())} | {trace[-600:]!r}",
+                           f"{type(error).__name__}: {' '.join(str(error).split())}; traceback in {log}",
                            time.perf_counter() - start)
 
 

@@ -205,9 +205,15 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     """
     seq = read_sequence(inputs)
     n_frames = len(seq.frames_mm)
+
+    def prepared_on(k: int):
+        """The repair and landmarks of frame k, and every frame carried through that repair."""
+        surface = prepare_surface(seq.frames_mm[k], seq.faces, landmarks)
+        return surface, np.stack([surface.carry_frame(f, f"frame {j} ({seq.names[j]})")
+                                  for j, f in enumerate(seq.frames_mm)])
+
     first_guess = ed if ed is not None and 0 <= ed < n_frames else 0
-    prepared = prepare_surface(seq.frames_mm[first_guess], seq.faces, landmarks)
-    frames = np.stack([prepared.carry_frame(f, f"frame {k} ({seq.names[k]})") for k, f in enumerate(seq.frames_mm)])
+    prepared, frames = prepared_on(first_guess)
     if n_frames == 1:
         if es is not None or (ed or 0) != 0:
             raise FrameError("the input has one frame: there is no ES frame to choose")
@@ -218,9 +224,7 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
                               ed=ed, es=es, source=f"the header of {seq.source}")
         choice_ed, choice_es, choice_report = choice.ed, choice.es, choice.report
         if choice.ed != first_guess:  # the ED surface is the one repaired (and its landmarks found)
-            prepared = prepare_surface(seq.frames_mm[choice.ed], seq.faces, landmarks)
-            frames = np.stack([prepared.carry_frame(f, f"frame {k} ({seq.names[k]})")
-                               for k, f in enumerate(seq.frames_mm)])
+            prepared, frames = prepared_on(choice.ed)
     order = [] if n_frames < 3 or seq.times_ms is not None else [
         f"{n_frames} frames in the natural order of their names: {', '.join(seq.names[:3])}, ..., {seq.names[-1]}"]
     name = seq.source.split(".")[0] or "sequence"

@@ -139,3 +139,18 @@ def test_manifest_and_folder_cohorts(cohort, tmp_path):
             read_manifest(tmp_path / "m.csv")
     with pytest.raises(OptionError, match="holds no subjects"):
         tasks_from_folder(tmp_path / "empty" if (tmp_path / "empty").mkdir() is None else tmp_path)
+
+
+def test_a_bug_in_one_subject_is_reported_as_one_with_its_traceback(cohort, tmp_path, monkeypatch):
+    import rv_parcellation.core.cycle_job as cycle_job
+
+    def broken(*args, **kwargs):
+        raise TypeError("a programming error")
+
+    monkeypatch.setattr(cycle_job, "run_cycle", broken)
+    result = run_batch(read_manifest(cohort / "manifest.csv")[:1], tmp_path)
+    (outcome,) = result.outcomes
+    assert outcome.status == "failed" and outcome.message.startswith("internal error (a bug in rv-parcellation")
+    assert "TypeError: a programming error" in outcome.message
+    assert "Traceback" in (tmp_path / "errors" / "s1.log").read_text()
+    assert summary(tmp_path)["s1"]["error"] == outcome.message

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -47,18 +48,77 @@ def render_regions(vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.
     (height_px, w, 3) uint8 array
         RGB image on a white background.
     """
-    v = np.asarray(vertices_mm, dtype=np.float64)
-    centred = v - v.mean(axis=0)
-    axes = np.linalg.svd(centred, full_matrices=False)[2]  # rows: longest, middle, thinnest axis
-    apex = np.argmin(np.asarray(distances_mm)[:, 2])
-    if centred[apex] @ axes[0] > 0:  # apex at the bottom
-        axes = -axes
-    views = [_render_view(centred @ np.array([axes[1] * s, axes[0], axes[2] * s]).T, faces, distances_mm,
-                          valve_faces, height_px) for s in (1.0, -1.0)]
+    distances_mm = np.asarray(distances_mm, dtype=np.float64)
+    palette = np.array([REGION_RGB[r] for r in REGIONS], dtype=np.float64)
+    views = []
+    for raster in _rasters(vertices_mm, faces, int(np.argmin(distances_mm[:, 2])), height_px):
+        field = np.einsum("ij,ijc->ic", raster.weights, distances_mm[faces[raster.face]])  # (pixels, 3)
+        colour = palette[np.argmin(field, axis=1)]
+        ordered = np.sort(field, axis=1)
+        colour[ordered[:, 1] - ordered[:, 0] < BORDER_MM] = 30.0
+        if valve_faces is not None:
+            colour[np.asarray(valve_faces, dtype=bool)[raster.face]] = VALVE_RGB
+        views.append(raster.paint(colour))
     return np.concatenate(views, axis=1)
 
 
-def _render_view(p: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray, valve_faces, height_px: int):
+def render_face_colours(vertices_mm: np.ndarray, faces: np.ndarray, face_rgb: np.ndarray, apex_vertex: int,
+                        height_px: int = 420) -> np.ndarray:
+    """Picture of a surface whose faces have given colours, from both sides as :func:`render_regions` draws it.
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        Surface vertices (mm).
+    faces : (m, 3) int array
+        Triangles, 0-based, oriented outward.
+    face_rgb : (m, 3) float array
+        Colour of each face, 0-255 (flat shading is applied on top).
+    apex_vertex : int
+        The vertex drawn at the bottom.
+    height_px : int
+        Image height (pixels).
+
+    Returns
+    -------
+    (height_px, w, 3) uint8 array
+        RGB image on a white background.
+    """
+    face_rgb = np.asarray(face_rgb, dtype=np.float64)
+    return np.concatenate([raster.paint(face_rgb[raster.face])
+                           for raster in _rasters(vertices_mm, faces, apex_vertex, height_px)], axis=1)
+
+
+@dataclass(frozen=True)
+class _Raster:
+    """One rasterised view: the image size, each drawn pixel's face, barycentric weights and shade."""
+
+    shape: tuple[int, int]
+    pixels: np.ndarray  # (k,) flat pixel indices
+    face: np.ndarray  # (k,) the face seen there
+    weights: np.ndarray  # (k, 3) barycentric weights of the point seen
+    shade: np.ndarray  # (k,) flat-shading factor
+
+    def paint(self, colour: np.ndarray) -> np.ndarray:
+        """The view's RGB image with ``colour`` (k, 3), 0-255, at the drawn pixels, shaded."""
+        image = np.full((*self.shape, 3), BACKGROUND_RGB, dtype=np.uint8)
+        image.reshape(-1, 3)[self.pixels] = np.clip(colour * self.shade[:, None], 0, 255).astype(np.uint8)
+        return image
+
+
+def _rasters(vertices_mm: np.ndarray, faces: np.ndarray, apex_vertex: int, height_px: int) -> list[_Raster]:
+    """The front and back views along the surface's thinnest axis, long axis vertical, apex at the bottom."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    centred = v - v.mean(axis=0)
+    axes = np.linalg.svd(centred, full_matrices=False)[2]  # rows: longest, middle, thinnest axis
+    if centred[apex_vertex] @ axes[0] > 0:  # apex at the bottom
+        axes = -axes
+    return [_rasterise(centred @ np.array([axes[1] * s, axes[0], axes[2] * s]).T, faces, height_px)
+            for s in (1.0, -1.0)]
+
+
+def _rasterise(p: np.ndarray, faces: np.ndarray, height_px: int) -> _Raster:
     """Orthographic view down -z of points p (x right, y up, z towards the viewer), vectorised.
 
     Every (face, pixel of its bounding box) pair is a candidate; candidates inside their face keep the
@@ -70,7 +130,6 @@ def _render_view(p: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray, val
     width_px = int(np.ceil((hi[0] - lo[0]) * scale)) + 1
     xy = (p[:, :2] - lo) * scale
     xy[:, 1] = height_px - 1 - xy[:, 1]
-    image = np.full((height_px, width_px, 3), BACKGROUND_RGB, dtype=np.uint8)
     tri = p[faces]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     shade = 0.35 + 0.65 * np.abs(normal[:, 2]) / np.maximum(np.linalg.norm(normal, axis=1), 1e-300)
@@ -99,16 +158,7 @@ def _render_view(p: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray, val
         best_depth[pixel[first]], best[pixel[first]], best_w[pixel[first]] = z[first], k[first], w[first]
     drawn = np.flatnonzero(best >= 0)
     face = front[best[drawn]]
-    w = best_w[drawn]
-    field = np.einsum("ij,ijc->ic", w, np.asarray(distances_mm, dtype=np.float64)[faces[face]])  # (pixels, 3)
-    palette = np.array([REGION_RGB[r] for r in REGIONS], dtype=np.float64)
-    colour = palette[np.argmin(field, axis=1)]
-    ordered = np.sort(field, axis=1)
-    colour[ordered[:, 1] - ordered[:, 0] < BORDER_MM] = 30.0
-    if valve_faces is not None:
-        colour[np.asarray(valve_faces, dtype=bool)[face]] = VALVE_RGB
-    image.reshape(-1, 3)[drawn] = np.clip(colour * shade[face][:, None], 0, 255).astype(np.uint8)
-    return image
+    return _Raster((height_px, width_px), drawn, face, best_w[drawn], shade[face])
 
 
 _CANDIDATES_PER_CHUNK = 2_000_000

@@ -147,6 +147,22 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
     return [out_dir / n for n in names]
 
 
+def json_finite(value):
+    """``value`` with every NaN or infinite float (also inside dicts, lists and arrays) replaced by None,
+    so that the JSON written is valid (``json.dumps`` would write NaN)."""
+    if isinstance(value, dict):
+        return {k: json_finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_finite(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.generic):  # numpy integers and booleans
+        return value.item()
+    return value
+
+
 def json_plain(value):
     """``json.dumps(default=...)``: numpy scalars and arrays as plain Python numbers and lists."""
     if isinstance(value, np.generic):

@@ -46,3 +46,40 @@ def write_tomtec_zip(path, frames_mm, faces, times_ms, ed_ms=None, es_ms=None, s
             rows += [f"{j + 1} 0 tri {a + 1} {b + 1} {c + 1}" for j, (a, b, c) in enumerate(np.asarray(faces).tolist())]
             z.writestr(f"{stem}_{k:02d}.ucd", "\n".join(rows) + "\n")
     return path
+
+
+def capsule(radius_mm: float = 20.0, half_length_mm: float = 30.0, n_lon: int = 48, n_cap: int = 12,
+            n_side: int = 30):
+    """Closed outward capsule along z: a cylinder of ``radius_mm`` between z = ±``half_length_mm``, closed by
+    two hemispheres. Returns (vertices_mm, faces, side_wall (m,) bool: faces of the cylinder part)."""
+    cap = np.linspace(0.0, np.pi / 2, n_cap + 1)[1:]  # polar angle from the pole to the cylinder's edge
+    z_south = -half_length_mm - radius_mm * np.cos(cap)
+    z_side = np.linspace(-half_length_mm, half_length_mm, n_side + 1)[1:-1]
+    z_north = half_length_mm + radius_mm * np.cos(cap[::-1])
+    r = np.concatenate([radius_mm * np.sin(cap), np.full(len(z_side), radius_mm), radius_mm * np.sin(cap[::-1])])
+    z = np.concatenate([z_south, z_side, z_north])
+    phi = np.arange(n_lon) * 2 * np.pi / n_lon
+    rings = np.stack([np.column_stack([ri * np.cos(phi), ri * np.sin(phi), np.full(n_lon, zi)])
+                      for ri, zi in zip(r, z)])
+    n_rings = len(z)
+    end = half_length_mm + radius_mm
+    vertices = np.vstack([[0, 0, -end], rings.reshape(-1, 3), [0, 0, end]])
+    idx = lambda i, j: 1 + i * n_lon + (j % n_lon)  # noqa: E731
+    faces = [(0, idx(0, j + 1), idx(0, j)) for j in range(n_lon)]
+    for i in range(n_rings - 1):
+        for j in range(n_lon):
+            a, b, c, d = idx(i, j), idx(i, j + 1), idx(i + 1, j + 1), idx(i + 1, j)
+            faces += [(a, b, c), (a, c, d)]
+    north = len(vertices) - 1
+    faces += [(north, idx(n_rings - 1, j), idx(n_rings - 1, j + 1)) for j in range(n_lon)]
+    faces = np.array(faces, dtype=np.int64)
+    centroid_z = vertices[faces].mean(axis=1)[:, 2]
+    return vertices, faces, np.abs(centroid_z) < half_length_mm
+
+
+def cap_landmarks(vertices_mm: np.ndarray, valve_above_z_mm: float) -> Landmarks:
+    """Apex at the lowest vertex; the vertices above ``valve_above_z_mm`` split by the sign of x into the
+    tricuspid (x < 0) and the pulmonary (x >= 0) valve."""
+    top = np.flatnonzero(vertices_mm[:, 2] > valve_above_z_mm)
+    return Landmarks(apex=np.array([int(np.argmin(vertices_mm[:, 2]))]), tricuspid=top[vertices_mm[top, 0] < 0],
+                     pulmonary=top[vertices_mm[top, 0] >= 0])

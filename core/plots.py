@@ -1,6 +1,6 @@
-"""Plots a person would rather look at than read: regional volume curves over the beat, regional EF of a
-cohort. matplotlib (the field's plotting library), drawn off-screen (Agg) into PNG files; imported only
-when a plot is made, so the numerics never need it.
+"""Plots a person would rather look at than read: regional volume and strain curves over the beat, strain
+maps on the surface, regional EF of a cohort. matplotlib (the field's plotting library), drawn off-screen
+(Agg) into PNG files; imported only when a plot is made, so the numerics never need it.
 """
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import numpy as np
 
 from .clipping import REGION_LABELS, REGIONS
 from .errors import OptionError
-from .figure import REGION_RGB
+from .figure import REGION_RGB, VALVE_RGB, render_face_colours
 
-__all__ = ["plot_volume_curves", "plot_cohort_ef"]
+__all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_strain_maps"]
 
 TOTAL_RGB = (60, 60, 60)
 
@@ -26,6 +26,14 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save(plt, figure, path) -> Path:
+    figure.tight_layout()
+    path = Path(path)
+    figure.savefig(path)
+    plt.close(figure)
+    return path
 
 
 def _colour(rgb) -> tuple[float, float, float]:
@@ -71,11 +79,7 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
     axes.set_title(title or "Regional volumes over the beat", fontsize=10)
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
-    figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, path)
 
 
 def plot_cohort_ef(path, subjects: list[str], ef_percent: np.ndarray) -> Path:
@@ -110,8 +114,111 @@ def plot_cohort_ef(path, subjects: list[str], ef_percent: np.ndarray) -> Path:
     axes.set_title("Regional ejection fraction per subject", fontsize=10)
     axes.grid(axis="y", alpha=0.3)
     axes.legend(fontsize=8, ncol=4, frameon=False)
-    figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, path)
+
+
+STRAIN_PANELS = ("longitudinal", "circumferential", "area")
+"""The components :func:`plot_strain_curves` draws, one panel each."""
+
+
+def plot_strain_curves(path, curves: dict[str, np.ndarray], ed: int, es: int, times_ms=None, title: str = "") -> Path:
+    """Regional mean strain over the beat (one panel per component, in %), ED and ES marked, peaks circled.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    curves : dict of str to (F, 4) float array
+        Per component in :data:`STRAIN_PANELS`: mean strain (dimensionless) per frame, columns inlet,
+        outflow, apical, whole myocardium.
+    ed, es : int
+        The ED (reference) and ES frames.
+    times_ms : (F,) float array, optional
+        Frame times (ms) for the x axis; frame numbers otherwise.
+    title : str
+        A title (the subject's name).
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    n = len(next(iter(curves.values())))
+    x = np.arange(n) if times_ms is None else np.asarray(times_ms, dtype=np.float64)
+    figure, axes = plt.subplots(1, len(STRAIN_PANELS), figsize=(11.0, 3.8), dpi=120, sharex=True)
+    colours = [_colour(REGION_RGB[r]) for r in REGIONS] + [_colour(TOTAL_RGB)]
+    labels = [REGION_LABELS[r] for r in REGIONS] + ["Whole"]
+    for ax, component in zip(axes, STRAIN_PANELS):
+        values = 100.0 * np.asarray(curves[component], dtype=np.float64)
+        for k in range(values.shape[1]):
+            ax.plot(x, values[:, k], "-o", color=colours[k], lw=2 if k == 3 else 1.4, ms=2.5, label=labels[k])
+            others = np.where(np.arange(n) != ed, np.abs(values[:, k]), np.nan)
+            if not np.isnan(others).all():
+                peak = int(np.nanargmax(others))
+                ax.plot(x[peak], values[peak, k], "o", ms=8, mfc="none", mec=colours[k], mew=1.4)
+        for frame, label in ((ed, "ED"), (es, "ES")):
+            ax.axvline(x[frame], color="0.55", ls="--", lw=1)
+            ax.annotate(label, (x[frame], 0), xytext=(3, 4), textcoords="offset points", fontsize=8, color="0.25")
+        ax.axhline(0, color="0.3", lw=0.8)
+        ax.set_title(f"{component} strain", fontsize=10)
+        ax.set_xlabel("time (ms)" if times_ms is not None else "frame")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("strain vs ED (%)")
+    axes[1].legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
+    figure.suptitle(title or "Regional strain over the beat (circles: peaks)", fontsize=10)
+    return _save(plt, figure, path)
+
+
+def plot_strain_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dict[str, np.ndarray], apex_vertex: int,
+                     title: str = "") -> Path:
+    """The surface coloured by per-face strain, one row per map (both sides), each with its colour bar (%).
+
+    The colour scale is symmetric about 0 (blue shortening, red stretching) and spans the 98th percentile
+    of |strain| of the map, so a few extreme faces do not wash it out; faces without a value (valves,
+    no direction: NaN) are grey.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    vertices_mm : (n, 3) float array
+        The surface drawn (the reference frame), mm.
+    faces : (m, 3) int array
+        Its triangles, oriented outward.
+    maps : dict of str to (m,) float array
+        Title -> strain per face (dimensionless).
+    apex_vertex : int
+        The vertex drawn at the bottom.
+    title : str
+        A title above the maps.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    cmap = colormaps["RdBu_r"]
+    rows = []
+    for label, values in maps.items():
+        percent = 100.0 * np.asarray(values, dtype=np.float64)
+        finite = np.isfinite(percent)
+        limit = float(np.percentile(np.abs(percent[finite]), 98)) if finite.any() else 1.0
+        norm = Normalize(-max(limit, 1e-6), max(limit, 1e-6))
+        rgb = np.tile(np.asarray(VALVE_RGB, dtype=np.float64), (len(percent), 1))
+        rgb[finite] = 255.0 * cmap(norm(percent[finite]))[:, :3]
+        rows.append((label, render_face_colours(vertices_mm, faces, rgb, apex_vertex), norm))
+    height, width = rows[0][1].shape[:2]
+    figure, axes = plt.subplots(len(rows), 1, figsize=(1.2 + 3.6 * width / height, 3.6 * len(rows)), dpi=120,
+                                squeeze=False)
+    for ax, (label, image, norm) in zip(axes[:, 0], rows):
+        ax.imshow(image)
+        ax.set_axis_off()
+        ax.set_title(label, fontsize=10)
+        figure.colorbar(ScalarMappable(norm, cmap), ax=ax, fraction=0.04, pad=0.02, label="strain (%)")
+    if title:
+        figure.suptitle(title, fontsize=10)
+    return _save(plt, figure, path)

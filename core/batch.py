@@ -342,6 +342,7 @@ def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[TaskOutcome]) -> list[Path]:
     """cohort_volumes.csv, cohort_summary.csv, cohort_ef.png and batch.json from the subjects' folders."""
+    from .cycle_job import CYCLE_COLUMNS, PEAK_COLUMNS
     from .plots import plot_cohort_ef
 
     volume_rows, summary_rows, ef_rows = [], [], []
@@ -364,13 +365,17 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
         for region in (*REGIONS, "total"):
             row[f"{region}_edv_ml"], row[f"{region}_esv_ml"] = ed[f"{region}_ml"], es[f"{region}_ml"]
             row[f"{region}_ef_percent"] = ef[region]
+        peaks = (document.get("strain") or {}).get("peaks", {})
+        for component, region in PEAK_COLUMNS:
+            peak = (peaks.get(component) or {}).get(region)
+            row[f"peak_{component}_strain_{region}"] = peak["value"] if peak else None
         row["warnings"] = " | ".join(document.get("warnings", []))
         summary_rows.append(row)
         ef_rows.append((task.subject, [ef[r] for r in (*REGIONS, "total")]))
-    volume_columns = ["subject", "frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh"]
+    volume_columns = ["subject", *CYCLE_COLUMNS]
     summary_columns = ["subject", "status", "error", "ed_frame", "es_frame",
                        *(f"{r}_{k}" for r in (*REGIONS, "total") for k in ("edv_ml", "esv_ml", "ef_percent")),
-                       "warnings"]
+                       *(f"peak_{c}_strain_{r}" for c, r in PEAK_COLUMNS), "warnings"]
 
     def table(rows, columns):
         def write(path: Path) -> None:

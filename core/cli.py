@@ -1,4 +1,4 @@
-"""Command line: ``rvparc parcellate``, ``rvparc cycle``, ``rvparc batch`` and ``rvparc demo``.
+"""Command line: ``rvparc parcellate``, ``rvparc cycle``, ``rvparc strain``, ``rvparc batch`` and ``rvparc demo``.
 
 Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 3 a batch in which
 some subjects failed (the others finished); 1 a bug in rv-parcellation (one line on stderr, the
@@ -58,6 +58,23 @@ def _parser() -> argparse.ArgumentParser:
                    help="also parcellate the ED frame on a mesh of half the edge length and report the change")
     _add_mesh_options(c)
     _add_output_options(c, required=True)
+    s = commands.add_parser(
+        "strain", help="strain of one frame against another: regional means, per-face maps, the anatomical frame",
+        description="Strain of DEFORMED against REFERENCE (two surfaces in vertex correspondence), or of two frames "
+                    "of a sequence (default: ES against ED). Writes strain.json (regional mean longitudinal, "
+                    "circumferential, shear and area strain, small U - I and Green-Lagrange, dimensionless; the "
+                    "global axis), strain.vtk (u, l, c, n and every strain component on the reference surface) and "
+                    "strain.png (the surface coloured by circumferential and longitudinal strain).")
+    s.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="REFERENCE DEFORMED (two surface files), or a TomTec *.UCD.data.zip, a folder of frames, a "
+                        "glob pattern or frame files as for cycle")
+    s.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec",
+                   help="as for parcellate (found on the reference frame)")
+    s.add_argument("--reference", type=int, metavar="N",
+                   help="reference frame (0-based; default: the first of two files, else ED)")
+    s.add_argument("--deformed", type=int, metavar="N",
+                   help="deformed frame (0-based; default: the second of two files, else ES)")
+    _add_output_options(s)
     b = commands.add_parser(
         "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
         description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
@@ -194,6 +211,19 @@ def _cycle_command(args) -> str:
     return format_cycle_table(job.cycle) + f"\nwrote {len(written)} files to {folder.target} (volumes.png: the curves)"
 
 
+def _strain_command(args) -> str:
+    from .strain_job import STRAIN_OUTPUTS, format_strain_table, run_strain
+
+    with _output_folder(args, STRAIN_OUTPUTS) as folder:
+        job = run_strain(args.inputs if len(args.inputs) > 1 else args.inputs[0],
+                         folder.staging if folder else None, args.landmarks, args.reference, args.deformed, _progress)
+        if folder is None:
+            return format_strain_table(job)
+        written = folder.commit()
+    return format_strain_table(job) + (f"\nwrote {len(written)} files to {folder.target} "
+                                       "(strain.png: circumferential and longitudinal strain maps)")
+
+
 def _batch_command(args) -> str:
     from .batch import read_manifest, run_batch, tasks_from_folder
     from .errors import OptionError
@@ -273,8 +303,8 @@ def _write_error_log(out: Path | None) -> Path | None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
-    commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "batch": _batch_command,
-                "demo": _demo_command}
+    commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
+                "batch": _batch_command, "demo": _demo_command}
     try:
         print(commands[args.command](args))
     except RVParcellationError as error:  # the user's input: one line, no traceback

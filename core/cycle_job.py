@@ -4,7 +4,9 @@
 subject, so a cohort's per-subject folders are exactly what ``cycle`` writes: ``volumes.csv`` (one row
 per frame), ``volumes.png`` (the curves, ED and ES marked), ``ed_regions.png`` and ``es_regions.png``
 (the regions on the surface) and ``result.json`` (frames, ED and ES, regional and total EF, warnings,
-report, timings, and the list of files).
+report, timings, and the list of files), and the strain of every frame against ED: its regional mean
+longitudinal, circumferential and area strain as columns of ``volumes.csv``, their curves in
+``strain.png``, and the peaks with the frame of each in result.json (``"strain"``).
 """
 from __future__ import annotations
 
@@ -15,33 +17,60 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
+from .anatomical_frame import anatomical_frame
+from .beat_strain import CURVE_REGIONS, BeatStrain, strain_over_beat
 from .clipping import REGION_LABELS, REGIONS
 from .cycle import CycleResult, FrameVolumes, parcellate_cycle
 from .errors import FrameError
+from .plots import STRAIN_PANELS
 from .results import json_plain
 from .sequence import PreparedSequence, load_sequence
+from .strain import COMPONENTS
 from .tetrahedralise import DEFAULT_MESH, MeshSettings
+from .triangle_split import region_area_fractions
 
-__all__ = ["CYCLE_COLUMNS", "CYCLE_OUTPUTS", "CycleJob", "run_cycle", "cycle_rows", "cycle_document",
-           "format_cycle_table", "write_cycle_outputs", "check_convergence"]
+__all__ = ["CYCLE_COLUMNS", "CYCLE_OUTPUTS", "STRAIN_COLUMNS", "PEAK_COLUMNS", "CycleJob", "run_cycle", "cycle_rows",
+           "cycle_document", "format_cycle_table", "write_cycle_outputs", "check_convergence", "cycle_strain"]
 
-CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh")
-CYCLE_OUTPUTS = ["volumes.csv", "volumes.png", "ed_regions.png", "es_regions.png", "result.json"]
+PEAK_COLUMNS = tuple((c, r) for c in STRAIN_PANELS for r in CURVE_REGIONS)
+"""(component, region) of each strain curve written: the columns of volumes.csv and the cohort's peaks."""
+STRAIN_COLUMNS = tuple(f"strain_{c}_{r}" for c, r in PEAK_COLUMNS)
+"""Regional mean small strain (U − I, dimensionless) of each frame against ED, in ``volumes.csv``."""
+CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh", *STRAIN_COLUMNS)
+CYCLE_OUTPUTS = ["volumes.csv", "volumes.png", "strain.png", "ed_regions.png", "es_regions.png", "result.json"]
 CONVERGENCE_LIMIT_PERCENT = 0.3
 
 
-def cycle_rows(cycle: CycleResult) -> list[dict]:
+def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dict]:
     """One row per frame: ``frame``, ``time_ms``, regional volumes and their sum ``total_ml``, the surface's
-    ``enclosed_ml`` (ml), and ``mesh`` ('ED', 'carried' or 'fresh')."""
+    ``enclosed_ml`` (ml), ``mesh`` ('ED', 'carried', 'fresh' or 'failed') and, given ``strain``, the
+    :data:`STRAIN_COLUMNS`."""
     rows = []
-    for f in cycle.frames:
+    for k, f in enumerate(cycle.frames):
         measured = f.mesh != "failed"  # a frame left out has no volumes (empty in the CSV, null in JSON)
         row = {"frame": f.frame, "time_ms": f.time_ms,
                **{f"{r}_ml": f.volumes_ml[r] if measured else None for r in REGIONS}}
         row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None,
                    mesh=f.mesh)
+        if strain is not None:
+            row.update({f"strain_{c}_{r}": _number(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
         rows.append(row)
     return rows
+
+
+def _number(value) -> float | None:
+    return float(value) if np.isfinite(value) else None
+
+
+def cycle_strain(sequence: PreparedSequence, cycle: CycleResult) -> BeatStrain:
+    """The strain of every frame against ED, on ED's anatomical frame and region split (its parcellation's
+    distances)."""
+    ed_mm = sequence.frames_mm[cycle.ed]
+    frame = anatomical_frame(ed_mm, sequence.faces, sequence.landmarks, sequence.valve_faces)
+    fractions = region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces)
+    return strain_over_beat(sequence.frames_mm, sequence.faces, frame, fractions, cycle.ed)
 
 
 def format_cycle_table(cycle: CycleResult) -> str:
@@ -80,13 +109,18 @@ class CycleJob:
 
     sequence: PreparedSequence
     cycle: CycleResult
+    strain: BeatStrain
     document: dict
 
 
-def cycle_document(sequence: PreparedSequence, cycle: CycleResult, summary: dict) -> dict:
-    """result.json's content: ``summary`` and the frames, ED and ES, EF, warnings, timings and files."""
-    document = dict(summary, frames=cycle_rows(cycle), ed_frame=cycle.ed, es_frame=cycle.es,
-                    frame_names=list(sequence.names), ejection_fraction_percent=cycle.ejection_fraction_percent,
+def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatStrain, summary: dict) -> dict:
+    """result.json's content: ``summary`` and the frames, ED and ES, EF, strain peaks, warnings, timings and
+    files."""
+    strain_summary = {"reference_frame": strain.reference, "measure": "small strain U - I (dimensionless)",
+                      "global_axis": strain.frame.global_longitudinal, "peaks": strain.peaks()}
+    document = dict(summary, frames=cycle_rows(cycle, strain), ed_frame=cycle.ed, es_frame=cycle.es,
+                    strain=strain_summary, frame_names=list(sequence.names),
+                    ejection_fraction_percent=cycle.ejection_fraction_percent,
                     warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
                     timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS)
     return json.loads(json.dumps(document, default=json_plain))  # plain JSON types, as read back from the file
@@ -107,7 +141,7 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
     list of Path
     """
     from .figure import render_regions, write_png
-    from .plots import plot_volume_curves
+    from .plots import plot_strain_curves, plot_volume_curves
 
     folder, sequence, cycle = Path(folder), job.sequence, job.cycle
     with open(folder / "volumes.csv", "w", newline="") as f:
@@ -116,6 +150,9 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
         writer.writerows(job.document["frames"])
     plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
                        title=f"{sequence.name}: regional volumes over the beat")
+    plot_strain_curves(folder / "strain.png", {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
+                       cycle.ed, cycle.es, sequence.times_ms,
+                       title=f"{sequence.name}: regional strain against ED (circles: peaks)")
     for label, result, frame in (("ed", cycle.ed_parcellation, cycle.ed), ("es", cycle.es_parcellation, cycle.es)):
         image = render_regions(sequence.frames_mm[frame], sequence.faces, result.distances.as_columns(),
                                sequence.valve_faces)
@@ -188,7 +225,8 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
             summary["warnings"] = [f"warning: the ED regional volumes change by more than {CONVERGENCE_LIMIT_PERCENT}% "
                                    "on a mesh of half the edge length: the default mesh is too coarse for this surface"]
             say(f"{sequence.name}: {summary['warnings'][0]}")
-    job = CycleJob(sequence, cycle, cycle_document(sequence, cycle, summary))
+    strain = cycle_strain(sequence, cycle)
+    job = CycleJob(sequence, cycle, strain, cycle_document(sequence, cycle, strain, summary))
     if folder is not None:
         write_cycle_outputs(Path(folder), job)
     return job

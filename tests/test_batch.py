@@ -57,6 +57,10 @@ def test_a_broken_subject_gets_an_error_row_and_the_others_finish(cohort, tmp_pa
     for region in ("inlet", "outflow", "apical", "total"):
         ef = [float(rows[s][f"{region}_ef_percent"]) for s in SCALES]
         assert max(ef) - min(ef) < 0.3, region
+    # strain does not depend on size: the same peaks for the three scaled copies
+    for column in ("peak_area_strain_whole", "peak_longitudinal_strain_outflow", "peak_circumferential_strain_inlet"):
+        peaks = [float(rows[s][column]) for s in SCALES]
+        assert peaks[0] < 0 and max(peaks) - min(peaks) < 1e-9, column
     volumes = list(csv.DictReader(open(out / "cohort_volumes.csv")))
     assert len(volumes) == 3 * 6 and {v["subject"] for v in volumes} == set(SCALES)
     for s in SCALES:  # the subject folders are what `rvparc cycle` writes

@@ -139,7 +139,12 @@ def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
     for r in REGIONS:
         ed_ml, es_ml = float(rows[0][f"{r}_ml"]), float(rows[3][f"{r}_ml"])
         assert summary["ejection_fraction_percent"][r] == pytest.approx(100 * (ed_ml - es_ml) / ed_ml, rel=1e-9)
-    for name in ("volumes.png", "ed_regions.png", "es_regions.png"):
+    # strain against ED: zero at ED, the wall shrinks towards ES, and the peaks name their frame
+    assert all(float(rows[0][f"strain_{c}_whole"]) == 0.0 for c in ("longitudinal", "circumferential", "area"))
+    assert float(rows[3]["strain_area_whole"]) < -0.05
+    peak = summary["strain"]["peaks"]["area"]["whole"]
+    assert peak["frame"] == 3 and peak["value"] == pytest.approx(float(rows[3]["strain_area_whole"]), rel=1e-9)
+    for name in ("volumes.png", "strain.png", "ed_regions.png", "es_regions.png"):
         assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(summary["files"])
 

@@ -2,14 +2,15 @@
 
 One module per step of the method (Bernardino, Hodzic et al., Medical Image Analysis 2021):
 ``geodesics`` (eq. 1) → ``tetrahedralise`` → ``harmonic`` (eq. 2) → ``clipping`` (eq. 3) →
-``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF). Input: ``io`` (files),
+``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF); ``anatomical_frame`` (eq. 4–6) →
+``strain`` → ``beat_strain`` (strain over the beat). Input: ``io`` (files),
 ``surface_checks`` and ``repair``, ``landmarks``; ``prepare`` joins repair and landmarks for every front
 end and ``subject`` adds the files; ``phantom`` makes a test ventricle. Every input error is an
 :class:`~.errors.RVParcellationError`.
 """
 from importlib import import_module
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 """The package's version (also in pyproject.toml and blender_manifest.toml; a test keeps them equal)."""
 
 # Public names and the module each comes from; imported on first use, so that importing one step
@@ -27,6 +28,10 @@ _EXPORTS = {
     "load_sequence": "sequence", "read_sequence": "sequence", "PreparedSequence": "sequence",
     "run_cycle": "cycle_job", "run_batch": "batch", "MeshSettings": "tetrahedralise",
     "RVParcellationError": "errors",
+    "AnatomicalFrame": "anatomical_frame",  # not the function: its module has the same name
+    "StrainField": "strain", "RegionalStrain": "strain", "strain_between": "strain", "regional_strain": "strain",
+    "region_area_fractions": "triangle_split", "BeatStrain": "beat_strain", "strain_over_beat": "beat_strain",
+    "run_strain": "strain_job",
 }
 __all__ = sorted(_EXPORTS)
 

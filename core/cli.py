@@ -1,4 +1,4 @@
-"""Command line: ``rvparc parcellate``, ``rvparc cycle``, ``rvparc strain``, ``rvparc batch`` and ``rvparc demo``.
+"""Command line: ``rvparc parcellate``, ``cycle``, ``strain``, ``remodel``, ``validate``, ``batch`` and ``demo``.
 
 Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 3 a batch in which
 some subjects failed (the others finished); 1 a bug in rv-parcellation (one line on stderr, the
@@ -75,6 +75,37 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--deformed", type=int, metavar="N",
                    help="deformed frame (0-based; default: the second of two files, else ES)")
     _add_output_options(s)
+    r = commands.add_parser(
+        "remodel", help="a synthetic remodelled ventricle: prescribed strain until the volume grows by a target",
+        description="Remodel a closed RV surface by one of the paper's nine cases (or a case file): a local "
+                    "longitudinal or circumferential stretch near the apex, the tricuspid or the pulmonary valve, "
+                    "grown until the enclosed volume rises by the target, or a global affine stretch. Writes the "
+                    "remodelled surface (same vertices and faces, the input's format), remodelled.vtk (the imposed "
+                    "strain as cell data) and remodel.json (lambda, volumes, iterations, reconstruction energy).")
+    r.add_argument("mesh", type=Path, help="the reference surface (VTK, OBJ, PLY, STL, UCD)")
+    r.add_argument("--preset", required=True, metavar="NAME|FILE.json",
+                   help="a case: apex_circumferential, apex_longitudinal, inlet_..., rvot_..., global_longitudinal, "
+                        "global_circumferential, global_scaling, or a case file")
+    target = r.add_mutually_exclusive_group()
+    target.add_argument("--target-ml", type=float, metavar="X", help="volume change (ml; default the case's)")
+    target.add_argument("--target-percent", type=float, metavar="X", help="volume change (% of the volume)")
+    r.add_argument("--method", choices=("log", "linear"), default="log",
+                   help="reconstruction: log-domain frames (rotations, default) or linear (can shrink)")
+    r.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
+    _add_output_options(r, required=True)
+    v = commands.add_parser(
+        "validate", help="the paper's validation: nine remodelling cases, strain reconstruction and accuracy tables",
+        description="Remodel each mesh by each case, parcellate the result on its own and write the paper's two "
+                    "tables (strain reconstruction error, parcellation accuracy) as validation.json, validation.csv "
+                    "and validation.md, with the paper's published figures beside ours; with several meshes, the "
+                    "means.")
+    v.add_argument("meshes", type=Path, nargs="+", metavar="MESH")
+    v.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
+    v.add_argument("--cases", default="all", metavar="all|NAME,...", help="the cases (default: the paper's nine)")
+    v.add_argument("--method", choices=("log", "linear"), default="log", help="as for remodel")
+    v.add_argument("--local-target-ml", type=float, metavar="X",
+                   help="target of the local cases (ml; default the paper's 5 ml, out of reach of small ventricles)")
+    _add_output_options(v, required=True)
     b = commands.add_parser(
         "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
         description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
@@ -224,6 +255,30 @@ def _strain_command(args) -> str:
                                        "(strain.png: circumferential and longitudinal strain maps)")
 
 
+def _remodel_command(args) -> str:
+    from .remodel_job import REMODEL_OUTPUTS, _surface_name, run_remodel
+
+    with _output_folder(args, REMODEL_OUTPUTS + [_surface_name(args.mesh)]) as folder:
+        job = run_remodel(args.mesh, args.preset, folder.staging, args.landmarks, args.target_ml, args.target_percent,
+                          args.method, _progress)
+        written = folder.commit()
+    d = job.document
+    return (f"{d['subject']}: {d['case']}: volume {d['volume_before_ml']:.2f} -> {d['volume_after_ml']:.2f} ml "
+            f"(lambda {d['lambda']:.4f}, {d['iterations']} reconstructions, {d['seconds']:.1f} s)\n"
+            f"wrote {len(written)} files to {folder.target}")
+
+
+def _validate_command(args) -> str:
+    from .remodel_job import VALIDATION_OUTPUTS, run_validation
+
+    with _output_folder(args, VALIDATION_OUTPUTS) as folder:
+        run_validation(args.meshes, folder.staging, args.landmarks, args.cases, args.method, args.local_target_ml,
+                       _progress)
+        text = (folder.staging / "validation.md").read_text()
+        written = folder.commit()
+    return text + f"\nwrote {len(written)} files to {folder.target}"
+
+
 def _batch_command(args) -> str:
     from .batch import read_manifest, run_batch, tasks_from_folder
     from .errors import OptionError
@@ -304,7 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
     commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
-                "batch": _batch_command, "demo": _demo_command}
+                "remodel": _remodel_command, "validate": _validate_command, "batch": _batch_command,
+                "demo": _demo_command}
     try:
         print(commands[args.command](args))
     except RVParcellationError as error:  # the user's input: one line, no traceback

@@ -11,8 +11,8 @@ frames). The geodesic distances, shared with the parcellation, are computed once
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
+
+from timing import median_s
 
 from rv_parcellation.core.anatomical_frame import anatomical_frame
 from rv_parcellation.core.beat_strain import strain_over_beat
@@ -20,17 +20,6 @@ from rv_parcellation.core.geodesics import landmark_distances
 from rv_parcellation.core.phantom import make_phantom, phantom_sequence, subdivide_phantom
 from rv_parcellation.core.strain import mean_strain, strain_between
 from rv_parcellation.core.triangle_split import region_area_fractions
-
-
-def median_s(work, repeats: int) -> float:
-    """Median wall time (s) of ``work()`` over ``repeats`` calls, after one warm-up call."""
-    work()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def figures(phantom, repeats: int) -> None:

@@ -3,7 +3,8 @@
 One module per step of the method (Bernardino, Hodzic et al., Medical Image Analysis 2021):
 ``geodesics`` (eq. 1) → ``tetrahedralise`` → ``harmonic`` (eq. 2) → ``clipping`` (eq. 3) →
 ``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF); ``anatomical_frame`` (eq. 4–6) →
-``strain`` → ``beat_strain`` (strain over the beat). Input: ``io`` (files),
+``strain`` → ``beat_strain`` (strain over the beat); ``local_description`` → ``reconstruction`` →
+``remodelling`` → ``validation`` (synthetic remodelling, §2.4). Input: ``io`` (files),
 ``surface_checks`` and ``repair``, ``landmarks``; ``prepare`` joins repair and landmarks for every front
 end and ``subject`` adds the files; ``phantom`` makes a test ventricle. Every input error is an
 :class:`~.errors.RVParcellationError`.
@@ -32,6 +33,11 @@ _EXPORTS = {
     "StrainField": "strain", "RegionalStrain": "strain", "strain_between": "strain", "regional_strain": "strain",
     "region_area_fractions": "triangle_split", "BeatStrain": "beat_strain", "strain_over_beat": "beat_strain",
     "run_strain": "strain_job",
+    "describe": "local_description", "LocalDescription": "local_description",
+    "reconstruct_linear": "reconstruction", "reconstruct_log": "reconstruction",
+    "remodel": "remodelling", "RemodelResult": "remodelling",
+    "load_case": "remodelling_presets", "RemodellingCase": "remodelling_presets",
+    "validate_cases": "validation",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -27,14 +27,18 @@ from scipy.optimize import minimize
 from scipy.sparse import coo_matrix
 from scipy.sparse.linalg import splu
 
-from .errors import OptionError
+from .errors import OptionError, SurfaceError
 from .local_description import LocalDescription, face_frames
 
 __all__ = ["Reconstruction", "reconstruct_linear", "reconstruct_log", "energy", "rotation_exp", "rotation_log",
            "nearest_rotation", "METHODS"]
 
 METHODS = ("log", "linear")
-_TRACE = False
+VERTEX_LIMIT = 12000
+"""The log-domain reconstruction refuses larger surfaces: its Gauss–Newton factorisation fills in faster
+than the mesh grows (6k vertices: 1.2 s per factorisation, 0.9 GB in all). Local/global (ARAP-style)
+steps, which need only a Laplacian's factor, were tried and dropped: 12,000 steps to come within 0.03 mm
+of the Gauss–Newton answer on a 457-vertex mesh that Gauss–Newton solves in 61 steps (0.6 s)."""
 _EDGES = ((0, 1), (1, 2), (2, 0))
 
 
@@ -309,8 +313,10 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
     free = np.setdiff1d(np.arange(3 * n + 3 * m), held)
     diagonal = (np.arange(len(free)),) * 2
     value = energy(description, x, r)
+    face_w, _ = description.weights()
+    exact = 1e-20 * float(np.einsum("m,mea,mea->", face_w, d, d))  # a misfit of 1e-10 of the edge lengths
     damping, growth, steps, lu, age = 1e-3, 2.0, 0, None, 0
-    while steps < max_steps:
+    while steps < max_steps and value > exact:
         steps += 1
         residual, jacobian = _gauss_newton_system(x, r, description, tails, heads, d)
         jf = jacobian[:, free]
@@ -326,12 +332,12 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
         s_free = step[free]
         js = jf @ s_free
         predicted = -(gradient @ s_free) - 0.5 * (js @ js)  # the linear model's decrease (half-energy units)
+        if 2 * predicted <= tolerance * value and age == 1:  # a fresh model foresees no real decrease: converged
+            break
         x_new = x + step[:3 * n].reshape(n, 3)
         r_new = r @ rotation_exp(step[3 * n:].reshape(m, 3))
         new_value = energy(description, x_new, r_new)
         ratio = (value - new_value) / (2 * predicted) if predicted > 0 else -1.0
-        if _TRACE:
-            print(steps, value, new_value, damping, ratio, age, np.abs(step).max())
         if ratio > 0:
             decrease = value - new_value
             x, r, value = x_new, r_new, new_value
@@ -359,8 +365,9 @@ def reconstruct_log(description: LocalDescription, reference_mm: np.ndarray, anc
 
     Gauss–Newton steps (Levenberg–Marquardt damped, each a sparse linear solve like the linear variant's)
     on the rotation update R exp([δ]×) do the bulk; L-BFGS with the analytic gradient (Gallego & Yezzi)
-    then polishes. L-BFGS alone needs thousands of iterations on this stiff problem (5,000 did not
-    converge on a 1.5k-vertex phantom, 33 s); the Gauss–Newton steps converge in a handful.
+    can then polish. L-BFGS alone needs thousands of iterations on
+    this stiff problem (5,000 did not converge on a 1.5k-vertex phantom, 33 s); Gauss–Newton takes tens
+    of steps (4 s there).
 
     Parameters
     ----------
@@ -382,6 +389,11 @@ def reconstruct_log(description: LocalDescription, reference_mm: np.ndarray, anc
     -------
     Reconstruction
         ``iterations`` counts Gauss–Newton steps plus L-BFGS iterations.
+
+    Raises
+    ------
+    SurfaceError
+        More than :data:`VERTEX_LIMIT` vertices.
     """
     clock = time.perf_counter()
     reference_mm = np.asarray(reference_mm, dtype=np.float64)
@@ -397,6 +409,10 @@ def reconstruct_log(description: LocalDescription, reference_mm: np.ndarray, anc
     vertex, frame = _anchor(description, reference_mm, anchor_face)
     x0, r0 = x0.copy(), r0.copy()
     x0[vertex], r0[anchor_face] = reference_mm[vertex], frame
+    if len(x0) > VERTEX_LIMIT:
+        raise SurfaceError(f"the surface has {len(x0)} vertices: the log-domain reconstruction is limited to "
+                           f"{VERTEX_LIMIT} (its sparse factorisation grows faster than the mesh: about 1 GB at 6k "
+                           "vertices); decimate or remesh the surface first, or use --method linear")
     x, r, value, steps = _gauss_newton(description, x0, r0, vertex, anchor_face, tolerance=tolerance)
     iterations = steps
     if polish_iterations > 0:

@@ -35,6 +35,9 @@ __all__ = ["RemodelResult", "remodel", "imposed_strain", "strain_weight", "globa
 VOLUME_TOLERANCE_ML = 0.01
 """The regula falsi stops when the enclosed volume is this close to its target (ml)."""
 MAX_ITERATIONS = 40
+RECONSTRUCTION_TOLERANCE = 1e-7
+"""Relative energy decrease at which each reconstruction of the search stops (the volume is then settled
+to ~1e-4 ml, against 0.01 ml asked; 1e-8 costs 1.7x the time on the 938-vertex TomTec mesh)."""
 VALVE_WEIGHT = 100.0
 """Weight of the valve faces' terms in the reconstruction energy (the others 1): the valves are held rigid
 against the misfit that an incompatible strain spreads (with weight 1 they stretched by 1–2%)."""
@@ -204,7 +207,8 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
         if method == "linear":
             result = reconstruct_linear(description, v, anchor)
         else:
-            result = reconstruct_log(description, v, anchor, start=state["warm"] or "linear")
+            result = reconstruct_log(description, v, anchor, start=state["warm"] or "reference",
+                                     tolerance=RECONSTRUCTION_TOLERANCE)
         state["warm"], state["last"] = result, result
         return enclosed_volume_ml(result.vertices_mm, f)
 

@@ -259,3 +259,13 @@ def test_rvparc_remodel_and_validate_write_their_files(phantom, tmp_path, capsys
     assert len((out / "validation.csv").read_text().splitlines()) == 3
     assert main(["remodel", str(mesh), "--preset", "no_such_case", "--out", str(tmp_path / "x")]) == 2
     assert "no remodelling preset" in capsys.readouterr().err
+
+
+
+def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
+    from rv_parcellation.core import reconstruction
+
+    monkeypatch.setattr(reconstruction, "VERTEX_LIMIT", 100)
+    v, f = phantom.ed_vertices_mm, phantom.faces
+    with pytest.raises(SurfaceError, match="limited to 100"):
+        reconstruct_log(describe(v, f), v)

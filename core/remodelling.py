@@ -210,6 +210,10 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
             result = reconstruct_log(description, v, anchor, start=state["warm"] or "reference",
                                      tolerance=RECONSTRUCTION_TOLERANCE)
         state["warm"], state["last"] = result, result
+        folded = _folded_faces(result.vertices_mm, f, result.frames)
+        if folded:
+            raise SurfaceError(f"at λ = {scale:.3g} the remodelled surface turns {folded} triangles over before "
+                               "reaching the target: choose a smaller target or a wider ω")
         return enclosed_volume_ml(result.vertices_mm, f)
 
     scale, history = _regula_falsi(volume, before + target, weight.max(), case.omega_mm, say)
@@ -218,6 +222,13 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     return RemodelResult(result.vertices_mm, case, scale, np.where(frame.myocardial, scale * weight, np.nan),
                          direction, before, history[-1][1], target, len(history), result,
                          time.perf_counter() - clock, history)
+
+
+def _folded_faces(vertices_mm: np.ndarray, faces: np.ndarray, frames: np.ndarray) -> int:
+    """How many rebuilt triangles face against their own frame's normal (turned over)."""
+    x = vertices_mm[faces]
+    normal = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    return int((np.einsum("mi,mi->m", normal, frames[:, :, 2]) < 0).sum())
 
 
 def _regula_falsi(volume: Callable[[float], float], goal_ml: float, largest_weight: float, omega_mm: float,

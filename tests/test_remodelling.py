@@ -269,3 +269,15 @@ def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
     v, f = phantom.ed_vertices_mm, phantom.faces
     with pytest.raises(SurfaceError, match="limited to 100"):
         reconstruct_log(describe(v, f), v)
+
+
+def test_a_turned_over_triangle_is_counted(phantom):
+    from rv_parcellation.core.remodelling import _folded_faces
+
+    v, f = phantom.ed_vertices_mm, phantom.faces
+    frames = face_frames(v, f)
+    assert _folded_faces(v, f, frames) == 0
+    flipped = v.copy()
+    a, b, c = f[40]
+    flipped[c] = flipped[a] + flipped[b] - flipped[c]  # corner c mirrored across edge ab: face 40 turns over
+    assert _folded_faces(flipped, f, frames) >= 1

@@ -1,4 +1,4 @@
-"""Command line: ``rvparc parcellate``, ``cycle``, ``strain``, ``remodel``, ``validate``, ``batch`` and ``demo``.
+"""Command line: ``rvparc`` parcellate, cycle, strain, remodel, validate, compare, batch and demo.
 
 Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 3 a batch in which
 some subjects failed (the others finished); 1 a bug in rv-parcellation (one line on stderr, the
@@ -106,6 +106,16 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--local-target-ml", type=float, metavar="X",
                    help="target of the local cases (ml; default the paper's 5 ml, out of reach of small ventricles)")
     _add_output_options(v, required=True)
+    k = commands.add_parser(
+        "compare", help="shape differences of two surfaces of one RV: volume, Dice, distances, regions",
+        description="Compare surface B against surface A (two acquisitions, readings or meshings of one RV): "
+                    "enclosed volumes, Dice of the volumes, node-to-node (same topology) and node-to-surface "
+                    "distances, regional volumes of both, and how far the regions' meeting point moved. Writes "
+                    "compare.json, compare.vtk (A with its distance to B) and compare.png.")
+    k.add_argument("mesh_a", type=Path, metavar="A")
+    k.add_argument("mesh_b", type=Path, metavar="B")
+    k.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate (for both)")
+    _add_output_options(k)
     b = commands.add_parser(
         "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
         description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
@@ -279,6 +289,17 @@ def _validate_command(args) -> str:
     return text + f"\nwrote {len(written)} files to {folder.target}"
 
 
+def _compare_command(args) -> str:
+    from .compare_job import COMPARE_OUTPUTS, format_compare, run_compare
+
+    with _output_folder(args, COMPARE_OUTPUTS) as folder:
+        job = run_compare(args.mesh_a, args.mesh_b, folder.staging if folder else None, args.landmarks, _progress)
+        if folder is None:
+            return format_compare(job)
+        written = folder.commit()
+    return format_compare(job) + f"\nwrote {len(written)} files to {folder.target} (compare.png: distance to B)"
+
+
 def _batch_command(args) -> str:
     from .batch import read_manifest, run_batch, tasks_from_folder
     from .errors import OptionError
@@ -359,7 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
     commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
-                "remodel": _remodel_command, "validate": _validate_command, "batch": _batch_command,
+                "remodel": _remodel_command, "validate": _validate_command, "compare": _compare_command,
+                "batch": _batch_command,
                 "demo": _demo_command}
     try:
         print(commands[args.command](args))

@@ -196,20 +196,54 @@ def plot_strain_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dic
     -------
     Path
     """
+    percent = {label: 100.0 * np.asarray(values, dtype=np.float64) for label, values in maps.items()}
+    return plot_face_maps(path, vertices_mm, faces, percent, apex_vertex, title, "strain (%)", symmetric=True)
+
+
+def plot_face_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dict[str, np.ndarray], apex_vertex: int,
+                   title: str = "", unit: str = "", symmetric: bool = False) -> Path:
+    """The surface coloured by per-face values, one row per map (both sides), each with its colour bar.
+
+    The scale spans the 98th percentile of |value| (symmetric about 0 in blue-white-red when
+    ``symmetric``, else 0 to it in viridis); NaN faces are grey.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    vertices_mm : (n, 3) float array
+        The surface drawn (mm).
+    faces : (m, 3) int array
+        Its triangles, oriented outward.
+    maps : dict of str to (m,) float array
+        Title -> value per face, in ``unit``.
+    apex_vertex : int
+        The vertex drawn at the bottom.
+    title : str
+        A title above the maps.
+    unit : str
+        The colour bars' label.
+    symmetric : bool
+        A diverging scale about 0.
+
+    Returns
+    -------
+    Path
+    """
     plt = _pyplot()
     from matplotlib import colormaps
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
 
-    cmap = colormaps["RdBu_r"]
+    cmap = colormaps["RdBu_r" if symmetric else "viridis"]
     rows = []
     for label, values in maps.items():
-        percent = 100.0 * np.asarray(values, dtype=np.float64)
-        finite = np.isfinite(percent)
-        limit = float(np.percentile(np.abs(percent[finite]), 98)) if finite.any() else 1.0
-        norm = Normalize(-max(limit, 1e-6), max(limit, 1e-6))
-        rgb = np.tile(np.asarray(VALVE_RGB, dtype=np.float64), (len(percent), 1))
-        rgb[finite] = 255.0 * cmap(norm(percent[finite]))[:, :3]
+        values = np.asarray(values, dtype=np.float64)
+        finite = np.isfinite(values)
+        limit = max(float(np.percentile(np.abs(values[finite]), 98)) if finite.any() else 1.0, 1e-6)
+        norm = Normalize(-limit, limit) if symmetric else Normalize(0.0, limit)
+        rgb = np.tile(np.asarray(VALVE_RGB, dtype=np.float64), (len(values), 1))
+        rgb[finite] = 255.0 * cmap(norm(values[finite]))[:, :3]
         rows.append((label, render_face_colours(vertices_mm, faces, rgb, apex_vertex), norm))
     height, width = rows[0][1].shape[:2]
     figure, axes = plt.subplots(len(rows), 1, figsize=(1.2 + 3.6 * width / height, 3.6 * len(rows)), dpi=120,
@@ -218,7 +252,7 @@ def plot_strain_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dic
         ax.imshow(image)
         ax.set_axis_off()
         ax.set_title(label, fontsize=10)
-        figure.colorbar(ScalarMappable(norm, cmap), ax=ax, fraction=0.04, pad=0.02, label="strain (%)")
+        figure.colorbar(ScalarMappable(norm, cmap), ax=ax, fraction=0.04, pad=0.02, label=unit)
     if title:
         figure.suptitle(title, fontsize=10)
     return _save(plt, figure, path)

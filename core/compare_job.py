@@ -1,0 +1,113 @@
+"""What ``rvparc compare A B`` runs: two surfaces of one RV read, prepared, parcellated and compared.
+
+Writes ``compare.json`` (volumes, Dice, node-to-node and node-to-surface distances, regional volumes of
+both and their differences, the regions' meeting points and how far they moved), ``compare.vtk`` (surface
+A with each vertex's distance to B as point data) and ``compare.png`` (A coloured by that distance).
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .clipping import REGIONS
+from .parcellation import parcellate
+from .results import json_finite
+from .shape_difference import ShapeDifference, meeting_points, shape_difference
+from .subject import load_subject
+
+__all__ = ["COMPARE_OUTPUTS", "CompareJob", "run_compare", "format_compare"]
+
+COMPARE_OUTPUTS = ["compare.json", "compare.vtk", "compare.png"]
+
+
+@dataclass(frozen=True)
+class CompareJob:
+    """A finished comparison: the two subjects, the shape difference and compare.json's content."""
+
+    a: object
+    b: object
+    difference: ShapeDifference
+    document: dict
+
+
+def _meeting_displacement(points_a: np.ndarray, points_b: np.ndarray) -> list[float]:
+    """For each meeting point of A, the distance to the nearest meeting point of B (mm)."""
+    if not len(points_a) or not len(points_b):
+        return []
+    return [float(np.linalg.norm(points_b - p, axis=1).min()) for p in points_a]
+
+
+def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
+                progress: Callable[[str], None] | None = None) -> CompareJob:
+    """Compare surface B against surface A (module docstring); landmarks found on each by ``landmarks``.
+
+    Raises
+    ------
+    RVParcellationError
+        Any problem with either input, in one line.
+    """
+    say = progress or (lambda line: None)
+    for mesh in (mesh_a, mesh_b):  # both paths before any work
+        if not Path(mesh).is_file():
+            raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(mesh))
+    subjects = []
+    for mesh in (mesh_a, mesh_b):
+        subject = load_subject(mesh, landmarks=landmarks)
+        for line in subject.report:
+            say(f"{subject.name}: {line}")
+        subjects.append(subject)
+    a, b = subjects
+    say(f"comparing {b.name} against {a.name}")
+    difference = shape_difference(a.ed_vertices_mm, a.faces, b.ed_vertices_mm, b.faces)
+    parcels = [parcellate(s.ed_vertices_mm, s.faces, s.landmarks) for s in subjects]
+    points = [meeting_points(s.ed_vertices_mm, s.faces, p.distances.as_columns()) for s, p in zip(subjects, parcels)]
+    regional = {r: {"a_ml": parcels[0].volumes_ml[r], "b_ml": parcels[1].volumes_ml[r],
+                    "difference_ml": parcels[1].volumes_ml[r] - parcels[0].volumes_ml[r],
+                    "difference_percent": 100.0 * (parcels[1].volumes_ml[r] / parcels[0].volumes_ml[r] - 1.0)}
+                for r in REGIONS}
+    document = {"a": a.name, "b": b.name, **difference.document(), "regional_volumes": regional,
+                "meeting_points_mm": {"a": points[0], "b": points[1],
+                                      "displacement_mm": _meeting_displacement(points[0], points[1])},
+                "report": {"a": a.report, "b": b.report}, "files": COMPARE_OUTPUTS}
+    job = CompareJob(a, b, difference, json_finite(document))
+    if folder is not None:
+        _write(Path(folder), job)
+    return job
+
+
+def _write(folder: Path, job: CompareJob) -> None:
+    from .io import write_vtk_polydata
+    from .plots import plot_face_maps
+
+    a = job.a
+    (folder / "compare.json").write_text(json.dumps(job.document, indent=1, allow_nan=False) + "\n")
+    write_vtk_polydata(folder / "compare.vtk", a.ed_vertices_mm, a.faces,
+                       point_data={"distance_to_b_mm": job.difference.a_to_b_mm})
+    per_face = job.difference.a_to_b_mm[a.faces].mean(axis=1)
+    maps = {f"{a.name}: distance to {job.b.name}": per_face}
+    plot_face_maps(folder / "compare.png", a.ed_vertices_mm, a.faces, maps, int(a.landmarks.apex[0]),
+                   unit="distance (mm)")
+
+
+def format_compare(job: CompareJob) -> str:
+    """Plain text: the figures of compare.json."""
+    d = job.document
+    n2s = d["node_to_surface_mm"]
+    lines = [f"{d['b']} against {d['a']}",
+             f"volume: {d['volume_a_ml']:.2f} -> {d['volume_b_ml']:.2f} ml ({d['volume_difference_ml']:+.2f} ml, "
+             f"{d['volume_difference_percent']:+.2f}%); Dice {d['dice']:.4f}",
+             f"node to surface (mm): A->B mean {n2s['a_to_b_mean']:.3f} max {n2s['a_to_b_max']:.3f}; "
+             f"B->A mean {n2s['b_to_a_mean']:.3f} max {n2s['b_to_a_max']:.3f}"]
+    if d["node_to_node_mean_mm"] is not None:
+        lines.append(f"node to node (mm): mean {d['node_to_node_mean_mm']:.3f}")
+    for r in REGIONS:
+        v = d["regional_volumes"][r]
+        lines.append(f"{r}: {v['a_ml']:.2f} -> {v['b_ml']:.2f} ml ({v['difference_percent']:+.2f}%)")
+    moved = d["meeting_points_mm"]["displacement_mm"]
+    if moved:
+        lines.append("regions' meeting point moved by " + ", ".join(f"{m:.2f}" for m in moved) + " mm")
+    return "\n".join(lines)

@@ -1,0 +1,85 @@
+"""Shape differences (METHOD.md §11): Dice, node-to-surface and node-to-node distances, meeting points, compare."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from shapes import equator_landmarks, uv_sphere
+
+from rv_parcellation.core.cli import main
+from rv_parcellation.core.geodesics import landmark_distances
+from rv_parcellation.core.io import read_mesh, write_vtk_polydata
+from rv_parcellation.core.landmarks import save_landmarks_json
+from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.shape_difference import dice, meeting_points, node_to_surface_mm, shape_difference
+from rv_parcellation.core.surface_meshing import jitter_tangentially
+
+
+def test_dice_of_a_surface_with_itself_is_one():
+    phantom = make_phantom(resolution=24)
+    v, f = phantom.ed_vertices_mm, phantom.faces
+    assert dice(v, f, v, f) == pytest.approx(1.0, abs=1e-9)
+    v, f = uv_sphere(20.0, 48, 24)
+    v = jitter_tangentially(v, f, 0.2, seed=1)
+    assert dice(v, f, v + [0.0, 0.0, 0.0], f) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_dice_of_concentric_and_of_offset_spheres_is_analytic():
+    r, big = 25.0, 30.0
+    small = uv_sphere(r, 192, 96)
+    large = uv_sphere(big, 150, 76)  # another tessellation: the ratio is not exact by construction
+    assert dice(*small, *large) == pytest.approx(2 * r**3 / (r**3 + big**3), rel=1e-3)
+    d = 12.0  # two equal spheres 12 mm apart: the lens volume π (4r + d)(2r − d)² / 12
+    a = uv_sphere(r, 192, 96)
+    b = (a[0] + [d, 0.0, 0.0], a[1])
+    lens = np.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
+    assert dice(*a, *b) == pytest.approx(lens / (4 / 3 * np.pi * r**3), rel=1e-3)
+
+
+def test_node_to_surface_distance_of_a_copy_moved_along_its_normals():
+    v, f = uv_sphere(30.0, 192, 96)
+    moved = v * (31.0 / 30.0)  # every vertex 1 mm out along the sphere's normal
+    np.testing.assert_allclose(node_to_surface_mm(moved, v, f), 1.0, atol=1e-3)
+    difference = shape_difference(v, f, moved, f)
+    assert difference.node_to_node_mean_mm == pytest.approx(1.0, abs=1e-12)
+    assert difference.volume_difference_percent == pytest.approx(100 * ((31 / 30) ** 3 - 1), rel=1e-9)
+    assert shape_difference(v, f, *uv_sphere(31.0, 48, 24)).node_to_node_mean_mm is None  # other topology
+
+
+def test_the_regions_meet_at_the_poles_of_a_sphere_with_three_equatorial_landmarks():
+    v, f = uv_sphere(30.0, 48, 24)
+    distances = landmark_distances(v, f, equator_landmarks(48, 24)).as_columns()
+    points = meeting_points(v, f, distances)
+    assert len(points) == 2
+    poles = np.sort(points[:, 2])
+    np.testing.assert_allclose(poles, [-30.0, 30.0], atol=0.5)
+    for p in points:  # on the surface, where the three distances are equal
+        assert np.linalg.norm(p[:2]) < 1.0
+
+
+def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys):
+    phantom = make_phantom(resolution=24)
+    a, b = tmp_path / "ed.vtk", tmp_path / "es.vtk"
+    write_vtk_polydata(a, phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(b, phantom.es_vertices_mm, phantom.faces)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    out = tmp_path / "out"
+    status = main(["compare", str(a), str(b), "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
+    printed, err = capsys.readouterr()
+    assert status == 0, err
+    assert "Dice" in printed
+    document = json.loads((out / "compare.json").read_text())
+    assert sorted(p.name for p in out.iterdir()) == sorted(document["files"])
+    assert 0.3 < document["dice"] < 0.9 and document["volume_difference_ml"] < 0
+    regional = document["regional_volumes"]
+    assert sum(regional[r]["difference_ml"] for r in regional) == pytest.approx(
+        document["volume_difference_ml"], rel=0.01)
+    assert len(document["meeting_points_mm"]["displacement_mm"]) == len(document["meeting_points_mm"]["a"])
+    mesh = read_mesh(out / "compare.vtk")
+    expected = node_to_surface_mm(phantom.ed_vertices_mm, phantom.es_vertices_mm, phantom.faces)
+    np.testing.assert_allclose(mesh.point_data["distance_to_b_mm"], expected, atol=1e-9)
+    assert document["node_to_surface_mm"]["a_to_b_max"] == pytest.approx(expected.max(), rel=1e-9)
+    assert (out / "compare.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["compare", str(a), str(tmp_path / "missing.vtk")]) == 2
+    assert "missing.vtk" in capsys.readouterr().err

@@ -42,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
                         "preset)")
     p.add_argument("--ed", type=int, metavar="N", help="ED frame of a TomTec zip (0-based; default: its header)")
     p.add_argument("--es", type=int, metavar="N", help="ES frame of a TomTec zip (0-based; default: its header)")
+    p.add_argument("--distances", choices=("geodesic", "heat"), default="geodesic",
+                   help="surface distances: exact geodesics (the method, default) or the heat method (the paper's "
+                        "smooth alternative)")
     _add_output_options(p)
     c = commands.add_parser(
         "cycle", help="parcellate every frame of a beat: regional volume curves and EF",
@@ -176,7 +179,7 @@ def _output_folder(args, names: list[str]):
 
 
 def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder, times_ms: dict | None = None,
-         valve_faces=None) -> str:
+         valve_faces=None, distance_method: str = "geodesic") -> str:
     """Parcellate ED (and ES), write the outputs into ``folder`` (an OutputFolder or None), return the table."""
     from .clipping import REGIONS
     from .cycle import parcellate_ed_es
@@ -191,10 +194,11 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
         _progress(f"{name}: {frame} done in {sum(result.timings_s.values()):.1f} s ({stages})")
 
     if "es" in frames_mm:
-        beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks, progress=done)
+        beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks, progress=done,
+                                distance_method=distance_method)
         results = {"ed": beat.ed, "es": beat.es}
     else:
-        beat, results = None, {"ed": parcellate(frames_mm["ed"], faces, landmarks)}
+        beat, results = None, {"ed": parcellate(frames_mm["ed"], faces, landmarks, distance_method=distance_method)}
         done("ed", results["ed"])
     for line in beat.warnings if beat else []:
         _progress(f"{name}: {line}")
@@ -202,7 +206,8 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
     if folder is None:
         return table
     warnings = [line for line in report if line.startswith("warning:")] + (beat.warnings if beat else [])
-    summary = {"subject": name, "regions": list(REGIONS), "report": report, "warnings": warnings,
+    summary = {"subject": name, "regions": list(REGIONS), "distances": distance_method, "report": report,
+               "warnings": warnings,
                "landmarks": {k: getattr(landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
                "ejection_fraction_percent": beat.ejection_fraction_percent if beat else None,
                "timings_s": {f: r.timings_s for f, r in results.items()}}
@@ -224,8 +229,10 @@ def _parcellate_command(args) -> str:
         if subject.es_vertices_mm is not None:
             frames["es"] = subject.es_vertices_mm
         times = {"ed": subject.ed_time_ms, "es": subject.es_time_ms}
+        if args.distances != "geodesic":
+            _progress(f"{subject.name}: surface distances by the {args.distances} method")
         return _run(frames, subject.faces, subject.landmarks, subject.name, subject.report, folder, times,
-                    subject.valve_faces)
+                    subject.valve_faces, args.distances)
 
 
 def _demo_command(args) -> str:

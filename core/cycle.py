@@ -114,9 +114,10 @@ def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: i
                         result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s))
 
 
-def _ed_frame(vertices_mm, faces, landmarks, settings, name):
+def _ed_frame(vertices_mm, faces, landmarks, settings, name, distance_method="geodesic"):
     """(Parcellation, mesh anchors, boundary values (b, 3) mm) of the ED frame."""
-    result = parcellate(vertices_mm, faces, landmarks, mesh_settings=settings, name=name)
+    result = parcellate(vertices_mm, faces, landmarks, mesh_settings=settings, name=name,
+                        distance_method=distance_method)
     start = time.perf_counter()
     anchors = anchor_volume_mesh(result.volume_mesh, vertices_mm, faces)
     boundary_values = anchors.on_surface(result.distances.as_columns(), faces)
@@ -148,7 +149,7 @@ slivers: the ED frame is meshed again with fTetWild's optimisation (whose meshes
 def parcellate_cycle(
     frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ed: int, es: int,
     times_ms: np.ndarray | None = None, mesh_settings: MeshSettings = DEFAULT_MESH,
-    progress: Callable[[FrameVolumes, Parcellation], None] | None = None,
+    progress: Callable[[FrameVolumes, Parcellation], None] | None = None, distance_method: str = "geodesic",
 ) -> CycleResult:
     """Parcellate every frame of a sequence on the ED volume mesh carried to each frame.
 
@@ -168,6 +169,8 @@ def parcellate_cycle(
         How fTetWild meshes the ED frame (and any frame meshed afresh).
     progress : callable, optional
         ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then in order).
+    distance_method : 'geodesic' or 'heat'
+        How the ED frame's surface distances are computed (:func:`.geodesics.surface_distances`).
 
     Returns
     -------
@@ -204,7 +207,8 @@ def parcellate_cycle(
     while True:  # twice at most: an unoptimised ED mesh that folds at its slivers is replaced by an optimised one
         done.clear()
         report: list[str] = [] if settings is mesh_settings else [remeshed]
-        ed_result, anchors, boundary_values = _ed_frame(frames_mm[ed], faces, landmarks, settings, frame_name(ed))
+        ed_result, anchors, boundary_values = _ed_frame(frames_mm[ed], faces, landmarks, settings, frame_name(ed),
+                                                        distance_method)
         finish(_summary(ed, times[ed], ed_result, "ED"), ed_result)
         es_result, remeshed = None, None
         for k in range(n_frames):
@@ -246,6 +250,7 @@ def parcellate_cycle(
 def parcellate_ed_es(
     ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
     progress: Callable[[str, Parcellation], None] | None = None, mesh_settings: MeshSettings = DEFAULT_MESH,
+    distance_method: str = "geodesic",
 ) -> EjectionResult:
     """Parcellate ED with the landmarks, then ES with the ED distances and volume mesh carried over.
 
@@ -259,6 +264,8 @@ def parcellate_ed_es(
         ``progress('ed' | 'es', result)`` is called as each frame is done.
     mesh_settings : MeshSettings
         How fTetWild meshes the ED frame (and the ES frame if the carried mesh would invert).
+    distance_method : 'geodesic' or 'heat'
+        See :func:`parcellate_cycle`.
 
     Returns
     -------
@@ -267,5 +274,6 @@ def parcellate_ed_es(
     es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
     frames = np.stack([np.asarray(ed_vertices_mm, dtype=np.float64), es_vertices_mm])
     relay = None if progress is None else (lambda summary, result: progress(("ed", "es")[summary.frame], result))
-    cycle = parcellate_cycle(frames, faces, landmarks, 0, 1, mesh_settings=mesh_settings, progress=relay)
+    cycle = parcellate_cycle(frames, faces, landmarks, 0, 1, mesh_settings=mesh_settings, progress=relay,
+                             distance_method=distance_method)
     return EjectionResult(cycle.ed_parcellation, cycle.es_parcellation, tuple(cycle.report))

@@ -100,3 +100,27 @@ def landmark_distances(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: La
         pulmonary_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.pulmonary),
         apex_mm=geodesic_distance_mm(vertices_mm, faces, landmarks.apex),
     )
+
+
+DISTANCE_METHODS = ("geodesic", "heat")
+
+
+def surface_distances(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+                      method: str = "geodesic") -> SurfaceDistances:
+    """d_t, d_p, d_a by ``method``: 'geodesic' (:func:`landmark_distances`) or 'heat'
+    (:func:`.heat_distances.heat_landmark_distances`).
+
+    Raises
+    ------
+    OptionError
+        An unknown method.
+    """
+    if method == "geodesic":
+        return landmark_distances(vertices_mm, faces, landmarks)
+    if method == "heat":
+        from .heat_distances import heat_landmark_distances
+
+        return heat_landmark_distances(vertices_mm, faces, landmarks)
+    from .errors import OptionError
+
+    raise OptionError(f"distance method {method!r}: use {' or '.join(DISTANCE_METHODS)}")

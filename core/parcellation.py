@@ -9,7 +9,7 @@ import numpy as np
 
 from .clipping import REGIONS, PartitionedMesh, partition_volume
 from .errors import FrameError, MeshingError, OptionError
-from .geodesics import SurfaceDistances, landmark_distances
+from .geodesics import SurfaceDistances, surface_distances
 from .harmonic import harmonic_extension, surface_values_at
 from .landmarks import Landmarks, validate_landmarks
 from .surface_checks import check_surface
@@ -92,6 +92,7 @@ def parcellate(
     boundary_values: np.ndarray | None = None,
     mesh_settings: MeshSettings = DEFAULT_MESH,
     name: str | None = None,
+    distance_method: str = "geodesic",
 ) -> Parcellation:
     """Parcellate one closed, outward-oriented surface into inlet, outflow and apical volumes.
 
@@ -109,6 +110,9 @@ def parcellate(
         (METHOD.md §5).
     volume_mesh : VolumeMesh, optional
         Tetrahedra of this surface, to skip the tetrahedralisation.
+    distance_method : 'geodesic' or 'heat'
+        How d_t, d_p, d_a are computed from ``landmarks``: exact geodesics (the method) or the heat
+        method (:mod:`.heat_distances`, the paper's alternative).
     boundary_values : (b, 3) float array, optional
         With ``volume_mesh``: d_t, d_p, d_a (mm) at its boundary points (``volume_mesh.boundary_nodes()``),
         instead of interpolating the distances at their closest surface points (a mesh carried from ED
@@ -147,7 +151,7 @@ def parcellate(
         check_surface(vertices_mm, faces, name, carried=carried)
     if distances is None:
         with clock.stage("geodesics"):
-            distances = landmark_distances(vertices_mm, faces, landmarks)
+            distances = surface_distances(vertices_mm, faces, landmarks, distance_method)
     if volume_mesh is None:
         with clock.stage("tetrahedralise"):
             volume_mesh = tetrahedralise(vertices_mm, faces, mesh_settings)

@@ -150,7 +150,8 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
     return document
 
 
-_FIGURES = ("accuracy_percent", "strain_error_mean", "strain_error_relative_percent", "max_imposed_strain")
+_FIGURES = ("accuracy_percent", "registration_accuracy_percent", "strain_error_mean", "strain_error_relative_percent",
+            "max_imposed_strain")
 
 
 def _mean_figures(outcomes: list[CaseOutcome]) -> dict:
@@ -166,7 +167,8 @@ def _mean_figures(outcomes: list[CaseOutcome]) -> dict:
 
 
 def _write_csv(path: Path, per_mesh: dict) -> None:
-    columns = ["mesh", "case", "accuracy_percent", *(f"delta_{r}_ml" for r in (*REGIONS, "total")),
+    columns = ["mesh", "case", "accuracy_percent", "registration_accuracy_percent",
+               *(f"delta_{r}_ml" for r in (*REGIONS, "total")),
                "strain_error_mean", "strain_error_relative_percent", "max_imposed_strain", "lambda", "error"]
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=columns)
@@ -202,13 +204,16 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
                      f"{_cell(case.paper.get('strain_error_relative_percent'))} | "
                      f"{_cell(figures['max_imposed_strain'], 3)} |")
     lines += ["", "## Parcellation accuracy", "",
-              "| case | accuracy (%) | paper, geodesic (%) | ΔV inlet / outflow / apical / total (ml) | note |",
-              "|---|---|---|---|---|"]
+              "| case | geodesic (%) | paper, geodesic (%) | registration (%) | paper, registration (%) | "
+              "ΔV inlet / outflow / apical / total (ml) | note |",
+              "|---|---|---|---|---|---|---|"]
     for case in cases:
         figures = document["cases"][case.name]
         delta = figures["delta_ml"]
         shown = " / ".join(_cell(delta[r]) for r in (*REGIONS, "total")) if delta else "–"
         note = "; ".join(figures["errors"])[:160] if figures["errors"] else ""
         lines.append(f"| {case.name} | {_cell(figures['accuracy_percent'], 1)} | "
-                     f"{_cell(case.paper.get('accuracy_percent'), 1)} | {shown} | {note} |")
+                     f"{_cell(case.paper.get('accuracy_percent'), 1)} | "
+                     f"{_cell(figures['registration_accuracy_percent'], 1)} | "
+                     f"{_cell(case.paper.get('registration_accuracy_percent'), 1)} | {shown} | {note} |")
     return "\n".join(lines) + "\n"

@@ -10,7 +10,10 @@ Two figures per case:
   region k's volume with the remodelled surface parcellated on its own (landmarks by vertex index, as the
   topology is the same; geodesic distances recomputed; a fresh volume mesh), ΔV_total their sum; the
   expected change is all in the remodelled region for local cases, in proportion to the reference's
-  regional volumes for global ones.
+  regional volumes for global ones;
+- the same accuracy for the **registration** approach (the paper's second column): the reference's
+  surface distances carried to the remodelled surface by vertex correspondence (same topology) instead
+  of recomputed, on the same volume mesh.
 """
 from __future__ import annotations
 
@@ -50,11 +53,15 @@ class CaseOutcome:
     max_imposed_strain: float | None
     seconds: float
     error: str | None = None
+    registration_delta_ml: dict | None = None
+    registration_accuracy_percent: float | None = None
 
     def document(self) -> dict:
         """The case's entry in validation.json."""
         r = self.result
         return {"accuracy_percent": self.accuracy_percent, "delta_ml": self.delta_ml, "expected_ml": self.expected_ml,
+                "registration_accuracy_percent": self.registration_accuracy_percent,
+                "registration_delta_ml": self.registration_delta_ml,
                 "strain_error_mean": self.strain_error_mean,
                 "strain_error_relative_percent": self.strain_error_relative_percent,
                 "max_imposed_strain": self.max_imposed_strain, "lambda": r.scale if r else None,
@@ -138,13 +145,19 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
         delta = {r: remodelled.volumes_ml[r] - reference_ml[r] for r in REGIONS}
         accuracy, expected = parcellation_accuracy(delta, reference_ml, case)
         delta["total"] = sum(delta[r] for r in REGIONS)
+        carried = parcellate(result.vertices_mm, faces, distances=reference.distances,
+                             volume_mesh=remodelled.volume_mesh, mesh_settings=mesh_settings)
+        carried_delta = {r: carried.volumes_ml[r] - reference_ml[r] for r in REGIONS}
+        carried_accuracy, _ = parcellation_accuracy(carried_delta, reference_ml, case)
+        carried_delta["total"] = sum(carried_delta[r] for r in REGIONS)
         mean_error = relative = largest = None  # a global case is affine: no reconstruction to score
         if case.kind == "local":
             mean_error, relative, largest = strain_reconstruction_error(vertices_mm, result, faces, landmarks,
                                                                         valve_faces)
         outcome = CaseOutcome(case, result, delta, expected, accuracy, mean_error, relative, largest,
-                              time.perf_counter() - clock)
+                              time.perf_counter() - clock, None, carried_delta, carried_accuracy)
         outcomes.append(outcome)
         strain_note = f", strain error {relative:.2f}% of {largest:.3f}" if relative is not None else ""
-        say(f"{case.name}: {delta['total']:+.2f} ml, accuracy {accuracy:.1f}%{strain_note} ({outcome.seconds:.1f} s)")
+        say(f"{case.name}: {delta['total']:+.2f} ml, accuracy {accuracy:.1f}% (registration {carried_accuracy:.1f}%)"
+            f"{strain_note} ({outcome.seconds:.1f} s)")
     return reference_ml, outcomes

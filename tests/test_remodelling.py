@@ -223,6 +223,9 @@ def test_global_scaling_is_assigned_in_proportion_on_the_phantom_and_the_tomtec_
         reference, outcomes = validate_cases(v, f, lm, [load_case("global_scaling")], valve)
         outcome = outcomes[0]
         assert outcome.accuracy_percent >= 99.5, name
+        # registration (the reference's distances carried by correspondence): the same partition when scaled
+        assert outcome.registration_accuracy_percent >= 99.5, name
+        assert outcome.registration_delta_ml["total"] == pytest.approx(outcome.delta_ml["total"], rel=1e-3)
         for region, before in reference.items():  # every region grows by the same factor
             assert (before + outcome.delta_ml[region]) / before == pytest.approx(1.10, rel=0.006), (name, region)
 

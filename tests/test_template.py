@@ -1,0 +1,52 @@
+"""The template ("registration") partition: Procrustes mean shape, distances carried by correspondence."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_anatomical_frame import rotation
+
+from rv_parcellation.core.clipping import REGIONS
+from rv_parcellation.core.errors import SurfaceError
+from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.template import build_template, generalised_procrustes, template_partition
+
+
+@pytest.fixture(scope="module")
+def phantom():
+    return make_phantom(resolution=24)
+
+
+def similar(v, angles, scale, shift):
+    return scale * v @ rotation(angles).T + shift
+
+
+def test_a_template_of_copies_of_one_surface_is_that_surface(phantom):
+    v = phantom.ed_vertices_mm
+    copies = np.stack([v, similar(v, (0.3, 1.0, -2.0), 1.3, [5, 0, 1]), similar(v, (2.0, -0.4, 0.1), 0.8, [0, 9, 0])])
+    mean, iterations = generalised_procrustes(copies)
+    assert np.abs(mean - v).max() < 1e-9 * np.abs(v).max()
+    assert iterations <= 3
+
+
+def test_the_procrustes_mean_of_two_shapes_lies_between_them(phantom):
+    ed, es = phantom.ed_vertices_mm, phantom.es_vertices_mm
+    mean, _ = generalised_procrustes(np.stack([ed, similar(es, (0.5, 0.2, 0.0), 1.1, [3, 3, 3])]))
+    gap = np.linalg.norm(ed - es, axis=1).mean()
+    assert np.linalg.norm(mean - ed, axis=1).mean() < 0.75 * gap
+
+
+def test_the_template_partition_scales_exactly_with_the_subject(phantom):
+    template = build_template(np.stack([phantom.ed_vertices_mm, phantom.es_vertices_mm]), phantom.faces,
+                              phantom.landmarks)
+    subject = phantom.ed_vertices_mm
+    reference = template_partition(subject, phantom.faces, template.distances)
+    moved = similar(subject, (0.7, -0.2, 1.4), 1.2, [10.0, -4.0, 2.0])
+    # the same tetrahedra moved with the subject, so that fTetWild's run-to-run noise does not enter
+    mesh = reference.volume_mesh.with_points(similar(reference.volume_mesh.points_mm, (0.7, -0.2, 1.4), 1.2,
+                                                     [10.0, -4.0, 2.0]))
+    result = template_partition(moved, phantom.faces, template.distances, volume_mesh=mesh)
+    for r in REGIONS:
+        assert result.volumes_ml[r] == pytest.approx(1.2**3 * reference.volumes_ml[r], rel=1e-9), r
+    other = make_phantom(resolution=20)
+    with pytest.raises(SurfaceError, match="same topology"):
+        template_partition(other.ed_vertices_mm, other.faces, template.distances)

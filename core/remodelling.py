@@ -260,8 +260,8 @@ def _regula_falsi(volume: Callable[[float], float], goal_ml: float, largest_weig
         slope = (g_high - g_low) / (high - low)
         if slope * sign <= 0:  # the volume turned back: the stretch folds the wall instead of growing it
             best = max(history, key=lambda h: sign * h[1])
-            raise SurfaceError(f"the target volume cannot be reached: the volume peaks near {best[1]:.2f} ml "
-                               f"(λ = {best[0]:.3g}) and falls beyond, the goal is {goal_ml:.2f} ml; a local "
+            raise SurfaceError(f"the target volume cannot be reached: the volume turns back near {best[1]:.2f} ml "
+                               f"(λ = {best[0]:.3g}), short of the goal of {goal_ml:.2f} ml; a local "
                                f"stretch with ω = {omega_mm:g} mm cannot change this ventricle so much: choose a "
                                "smaller target (--target-ml) or a wider ω")
         secant = high - g_high / slope

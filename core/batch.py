@@ -104,6 +104,27 @@ def _optional_int(value: str, column: str, line: int, source: str) -> int | None
     return int(value)
 
 
+def manifest_rows(path: Path, required: tuple[str, ...], optional: str) -> list[tuple[int, dict]]:
+    """(line number, {column: stripped text}) of each row of a CSV manifest (lower-case column names).
+
+    Raises
+    ------
+    OptionError
+        Not UTF-8, no rows, or a required column missing (the message lists ``required`` and ``optional``).
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise OptionError(f"manifest {path} is not UTF-8 text: save it as a UTF-8 CSV") from None
+    rows = list(csv.DictReader(text.splitlines()))
+    header = [h.strip().lower() for h in (rows[0].keys() if rows else text.splitlines()[:1] or [""])]
+    if not rows or any(column not in header for column in required):
+        raise OptionError(f"manifest {Path(path).name} needs a header with the columns {' and '.join(required)} (and "
+                          f"optionally {optional}) and one row per line")
+    return [(line, {(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()})
+            for line, raw in enumerate(rows, 2)]
+
+
 def read_manifest(path) -> list[SubjectTask]:
     """Subjects from a CSV manifest with columns subject, input, landmarks, ed, es (the last three optional).
 
@@ -116,18 +137,8 @@ def read_manifest(path) -> list[SubjectTask]:
         A missing column, an empty or repeated subject, a bad frame number (with its line).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise OptionError(f"manifest {path} is not UTF-8 text: save it as a UTF-8 CSV") from None
-    rows = list(csv.DictReader(text.splitlines()))
-    header = [h.strip().lower() for h in (rows[0].keys() if rows else text.splitlines()[:1] or [""])]
-    if not rows or "subject" not in header or "input" not in header:
-        raise OptionError(f"manifest {path.name} needs a header with the columns subject and input (and optionally "
-                          "landmarks, ed, es) and one row per subject")
     tasks, seen = [], set()
-    for line, raw in enumerate(rows, 2):
-        row = {(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()}
+    for line, row in manifest_rows(path, ("subject", "input"), "landmarks, ed, es"):
         subject = row.get("subject", "")
         if not subject or not row.get("input"):
             raise OptionError(f"{path.name} line {line}: subject and input must not be empty")

@@ -1,4 +1,4 @@
-"""Command line: ``rvparc`` parcellate, cycle, strain, remodel, validate, compare, batch and demo.
+"""Command line: ``rvparc`` parcellate, cycle, strain, remodel, validate, compare, reproducibility, batch, demo.
 
 Exit status: 0 success; 2 bad input or options (one line on stderr, no traceback); 3 a batch in which
 some subjects failed (the others finished); 1 a bug in rv-parcellation (one line on stderr, the
@@ -118,7 +118,19 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument("mesh_a", type=Path, metavar="A")
     k.add_argument("mesh_b", type=Path, metavar="B")
     k.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate (for both)")
+    k.add_argument("--align", action="store_true",
+                   help="move B rigidly onto A by the apex and valve centres first (two acquisitions)")
     _add_output_options(k)
+    q = commands.add_parser(
+        "reproducibility", help="pairs of readings of the same subjects: the paper's reproducibility tables",
+        description="Compare the two readings of each subject of a manifest (CSV: subject, a, b, and optionally "
+                    "es_a, es_b for the EF, landmarks) and write reproducibility.csv (one row per pair) and "
+                    "reproducibility.md (mean errors of total volume, Dice, node-to-node and node-to-surface "
+                    "distances, and of each region's ED volume and EF, with the mean values).")
+    q.add_argument("manifest", type=Path, metavar="MANIFEST.csv")
+    q.add_argument("--align", action="store_true",
+                   help="move reading B rigidly onto A by the apex and valve centres first (test/retest acquisitions)")
+    _add_output_options(q)
     b = commands.add_parser(
         "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
         description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
@@ -300,11 +312,23 @@ def _compare_command(args) -> str:
     from .compare_job import COMPARE_OUTPUTS, format_compare, run_compare
 
     with _output_folder(args, COMPARE_OUTPUTS) as folder:
-        job = run_compare(args.mesh_a, args.mesh_b, folder.staging if folder else None, args.landmarks, _progress)
+        job = run_compare(args.mesh_a, args.mesh_b, folder.staging if folder else None, args.landmarks, _progress,
+                          args.align)
         if folder is None:
             return format_compare(job)
         written = folder.commit()
     return format_compare(job) + f"\nwrote {len(written)} files to {folder.target} (compare.png: distance to B)"
+
+
+def _reproducibility_command(args) -> str:
+    from .reproducibility import REPRODUCIBILITY_OUTPUTS, run_reproducibility
+
+    with _output_folder(args, REPRODUCIBILITY_OUTPUTS) as folder:
+        result = run_reproducibility(args.manifest, folder.staging if folder else None, _progress, args.align)
+        if folder is None:
+            return result["markdown"]
+        written = folder.commit()
+    return result["markdown"] + f"\nwrote {len(written)} files to {folder.target}"
 
 
 def _batch_command(args) -> str:
@@ -388,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
                 "remodel": _remodel_command, "validate": _validate_command, "compare": _compare_command,
-                "batch": _batch_command,
+                "reproducibility": _reproducibility_command, "batch": _batch_command,
                 "demo": _demo_command}
     try:
         print(commands[args.command](args))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +16,7 @@ import numpy as np
 from .clipping import REGIONS
 from .parcellation import parcellate
 from .results import json_finite
-from .shape_difference import ShapeDifference, meeting_points, shape_difference
+from .shape_difference import ShapeDifference, align_by_landmarks, landmark_points, meeting_points, shape_difference
 from .subject import load_subject
 
 __all__ = ["COMPARE_OUTPUTS", "CompareJob", "run_compare", "format_compare"]
@@ -42,8 +42,11 @@ def _meeting_displacement(points_a: np.ndarray, points_b: np.ndarray) -> list[fl
 
 
 def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
-                progress: Callable[[str], None] | None = None) -> CompareJob:
+                progress: Callable[[str], None] | None = None, align: bool = False) -> CompareJob:
     """Compare surface B against surface A (module docstring); landmarks found on each by ``landmarks``.
+
+    With ``align``, B is first moved rigidly onto A by its apex and valve centres (two acquisitions that
+    do not share a coordinate frame); the shape figures are then of the aligned B.
 
     Raises
     ------
@@ -61,7 +64,11 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
             say(f"{subject.name}: {line}")
         subjects.append(subject)
     a, b = subjects
-    say(f"comparing {b.name} against {a.name}")
+    if align:
+        b = replace(b, ed_vertices_mm=align_by_landmarks(b.ed_vertices_mm, b.landmarks,
+                                                         landmark_points(a.ed_vertices_mm, a.landmarks)))
+        subjects = [a, b]
+    say(f"comparing {b.name} against {a.name}{' (aligned by the landmarks)' if align else ''}")
     difference = shape_difference(a.ed_vertices_mm, a.faces, b.ed_vertices_mm, b.faces)
     parcels = [parcellate(s.ed_vertices_mm, s.faces, s.landmarks) for s in subjects]
     points = [meeting_points(s.ed_vertices_mm, s.faces, p.distances.as_columns()) for s, p in zip(subjects, parcels)]
@@ -69,7 +76,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
                     "difference_ml": parcels[1].volumes_ml[r] - parcels[0].volumes_ml[r],
                     "difference_percent": 100.0 * (parcels[1].volumes_ml[r] / parcels[0].volumes_ml[r] - 1.0)}
                 for r in REGIONS}
-    document = {"a": a.name, "b": b.name, **difference.document(), "regional_volumes": regional,
+    document = {"a": a.name, "b": b.name, "aligned": align, **difference.document(), "regional_volumes": regional,
                 "meeting_points_mm": {"a": points[0], "b": points[1],
                                       "displacement_mm": _meeting_displacement(points[0], points[1])},
                 "report": {"a": a.report, "b": b.report}, "files": COMPARE_OUTPUTS}

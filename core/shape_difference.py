@@ -21,7 +21,8 @@ from .errors import SurfaceError
 from .harmonic import closest_points
 from .volume import enclosed_volume_ml
 
-__all__ = ["ShapeDifference", "dice", "node_to_surface_mm", "meeting_points", "shape_difference"]
+__all__ = ["ShapeDifference", "dice", "node_to_surface_mm", "meeting_points", "shape_difference", "landmark_points",
+           "align_by_landmarks"]
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,24 @@ def meeting_points(vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.
         if np.linalg.norm(points[keep] - points[k], axis=1).min() > 1e-6:
             keep.append(k)
     return points[keep]
+
+
+def landmark_points(vertices_mm: np.ndarray, landmarks) -> np.ndarray:
+    """(3, 3) the apex, tricuspid and pulmonary centroids of a surface's landmark sets (mm)."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    return np.stack([v[landmarks.apex].mean(axis=0), v[landmarks.tricuspid].mean(axis=0),
+                     v[landmarks.pulmonary].mean(axis=0)])
+
+
+def align_by_landmarks(vertices_mm: np.ndarray, landmarks, target_points_mm: np.ndarray) -> np.ndarray:
+    """The surface moved rigidly (rotation and translation, no scale) so that its apex and valve centres best
+    fit ``target_points_mm`` (3, 3) in the least-squares sense (Kabsch), as the paper aligns test/retest."""
+    source = landmark_points(vertices_mm, landmarks)
+    mu_s, mu_t = source.mean(axis=0), target_points_mm.mean(axis=0)
+    u, _, vt = np.linalg.svd((source - mu_s).T @ (target_points_mm - mu_t))
+    d = np.sign(np.linalg.det(u @ vt))
+    rotation = (u * [1.0, 1.0, d]) @ vt
+    return (np.asarray(vertices_mm, dtype=np.float64) - mu_s) @ rotation + mu_t
 
 
 def shape_difference(vertices_a_mm, faces_a, vertices_b_mm, faces_b,

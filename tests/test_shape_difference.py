@@ -83,3 +83,19 @@ def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys
     assert (out / "compare.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["compare", str(a), str(tmp_path / "missing.vtk")]) == 2
     assert "missing.vtk" in capsys.readouterr().err
+
+
+def test_compare_align_undoes_a_rigid_motion_by_the_landmarks(tmp_path):
+    from test_anatomical_frame import rotation
+
+    from rv_parcellation.core.compare_job import run_compare
+
+    phantom = make_phantom(resolution=20)
+    a, b = tmp_path / "a.vtk", tmp_path / "b.vtk"
+    write_vtk_polydata(a, phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(b, phantom.ed_vertices_mm @ rotation((0.3, 0.9, -0.5)).T + [4.0, -2.0, 7.0], phantom.faces)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    plain = run_compare(a, b, landmarks=str(tmp_path / "lm.json")).document
+    aligned = run_compare(a, b, landmarks=str(tmp_path / "lm.json"), align=True).document
+    assert plain["dice"] < 0.9 and aligned["aligned"]
+    assert aligned["dice"] == pytest.approx(1.0, abs=1e-9) and aligned["node_to_node_mean_mm"] < 1e-9

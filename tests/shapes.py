@@ -83,3 +83,15 @@ def cap_landmarks(vertices_mm: np.ndarray, valve_above_z_mm: float) -> Landmarks
     top = np.flatnonzero(vertices_mm[:, 2] > valve_above_z_mm)
     return Landmarks(apex=np.array([int(np.argmin(vertices_mm[:, 2]))]), tricuspid=top[vertices_mm[top, 0] < 0],
                      pulmonary=top[vertices_mm[top, 0] >= 0])
+
+
+def write_phantom_pair(folder, phantom) -> tuple:
+    """The phantom's ED and ES frames as ed.vtk and es.vtk, its landmarks as lm.json: (ed, es, lm) paths."""
+    from rv_parcellation.core.io import write_vtk_polydata
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    ed, es, lm = folder / "ed.vtk", folder / "es.vtk", folder / "lm.json"
+    write_vtk_polydata(ed, phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(es, phantom.es_vertices_mm, phantom.faces)
+    save_landmarks_json(lm, phantom.landmarks)
+    return ed, es, lm

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import equator_landmarks, uv_sphere
+from shapes import equator_landmarks, uv_sphere, write_phantom_pair
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.geodesics import landmark_distances
@@ -60,12 +60,9 @@ def test_the_regions_meet_at_the_poles_of_a_sphere_with_three_equatorial_landmar
 
 def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys):
     phantom = make_phantom(resolution=24)
-    a, b = tmp_path / "ed.vtk", tmp_path / "es.vtk"
-    write_vtk_polydata(a, phantom.ed_vertices_mm, phantom.faces)
-    write_vtk_polydata(b, phantom.es_vertices_mm, phantom.faces)
-    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    a, b, lm = write_phantom_pair(tmp_path, phantom)
     out = tmp_path / "out"
-    status = main(["compare", str(a), str(b), "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
+    status = main(["compare", str(a), str(b), "--landmarks", str(lm), "--out", str(out)])
     printed, err = capsys.readouterr()
     assert status == 0, err
     assert "Dice" in printed

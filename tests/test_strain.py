@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import cap_landmarks, capsule
+from shapes import cap_landmarks, capsule, write_phantom_pair
 from test_anatomical_frame import rotation, sphere_with_polar_landmarks
 
 from rv_parcellation.core.anatomical_frame import anatomical_frame
@@ -14,7 +14,7 @@ from rv_parcellation.core.beat_strain import strain_over_beat
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import FrameError
 from rv_parcellation.core.io import read_mesh, write_vtk_polydata
-from rv_parcellation.core.landmarks import Landmarks, save_landmarks_json
+from rv_parcellation.core.landmarks import Landmarks
 from rv_parcellation.core.phantom import irregular_variants, make_phantom, phantom_sequence, subdivide_phantom
 from rv_parcellation.core.prepare import prepare_surface
 from rv_parcellation.core.results import json_finite
@@ -204,12 +204,9 @@ def test_json_finite_turns_nan_and_numpy_into_plain_json():
 
 
 def test_rvparc_strain_writes_the_table_the_maps_and_the_per_face_mesh(phantom, tmp_path, capsys):
-    ed, es = tmp_path / "ed.vtk", tmp_path / "es.vtk"
-    write_vtk_polydata(ed, phantom.ed_vertices_mm, phantom.faces)
-    write_vtk_polydata(es, phantom.es_vertices_mm, phantom.faces)
-    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    ed, es, lm = write_phantom_pair(tmp_path, phantom)
     out = tmp_path / "out"
-    status = main(["strain", str(ed), str(es), "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
+    status = main(["strain", str(ed), str(es), "--landmarks", str(lm), "--out", str(out)])
     printed, err = capsys.readouterr()
     assert status == 0, err
     assert "global longitudinal axis" in printed and "circumferential" in printed
@@ -236,7 +233,7 @@ def test_rvparc_strain_writes_the_table_the_maps_and_the_per_face_mesh(phantom, 
     np.testing.assert_allclose(mesh.cell_data["longitudinal"][ok], direct.frame.longitudinal[ok], atol=1e-9)
     assert (out / "strain.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # a second run does not overwrite without --overwrite
-    assert main(["strain", str(ed), str(es), "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)]) == 2
+    assert main(["strain", str(ed), str(es), "--landmarks", str(lm), "--out", str(out)]) == 2
 
 
 def test_rvparc_strain_refuses_frames_that_do_not_correspond(phantom, tmp_path, capsys):

@@ -45,7 +45,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--distances", choices=("geodesic", "heat"), default="geodesic",
                    help="surface distances: exact geodesics (the method, default) or the heat method (the paper's "
                         "smooth alternative)")
+    p.add_argument("--template", type=Path, metavar="TEMPLATE.vtk",
+                   help="the template partition instead: a template's distances (rvparc template) carried by vertex "
+                        "correspondence (the surface must have the template's topology; --landmarks still loads it: "
+                        "the template's landmark file fits every surface of that topology)")
     _add_output_options(p)
+    t = commands.add_parser(
+        "template", help="a template of surfaces in correspondence: Procrustes mean shape with its distances",
+        description="Build the template of the registration approach: the generalised Procrustes mean (rotation, "
+                    "translation, scale) of surfaces in vertex correspondence (files, a folder or a TomTec zip, as "
+                    "for cycle), with the surface distances to its landmarks. Writes template.vtk (d_t_mm, d_p_mm, "
+                    "d_a_mm as point data) for 'parcellate --template'.")
+    t.add_argument("inputs", nargs="+", metavar="INPUT")
+    t.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
+    _add_output_options(t, required=True)
     c = commands.add_parser(
         "cycle", help="parcellate every frame of a beat: regional volume curves and EF",
         description="Parcellate every frame of a tracked sequence on the ED volume mesh carried to each frame: "
@@ -191,7 +204,7 @@ def _output_folder(args, names: list[str]):
 
 
 def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder, times_ms: dict | None = None,
-         valve_faces=None, distance_method: str = "geodesic") -> str:
+         valve_faces=None, distance_method: str = "geodesic", template=None) -> str:
     """Parcellate ED (and ES), write the outputs into ``folder`` (an OutputFolder or None), return the table."""
     from .clipping import REGIONS
     from .cycle import parcellate_ed_es
@@ -205,7 +218,16 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
         stages = ", ".join(f"{stage} {s:.2f}" for stage, s in result.timings_s.items())
         _progress(f"{name}: {frame} done in {sum(result.timings_s.values()):.1f} s ({stages})")
 
-    if "es" in frames_mm:
+    if template is not None:  # the template's distances on every frame, each meshed on its own
+        from .ejection import EjectionResult
+        from .template import template_partition
+
+        results = {frame: template_partition(v, faces, template, name=f"{name} {frame}")
+                   for frame, v in frames_mm.items()}
+        for frame, result in results.items():
+            done(frame, result)
+        beat = EjectionResult(results["ed"], results["es"]) if "es" in results else None
+    elif "es" in frames_mm:
         beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks, progress=done,
                                 distance_method=distance_method)
         results = {"ed": beat.ed, "es": beat.es}
@@ -218,7 +240,8 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
     if folder is None:
         return table
     warnings = [line for line in report if line.startswith("warning:")] + (beat.warnings if beat else [])
-    summary = {"subject": name, "regions": list(REGIONS), "distances": distance_method, "report": report,
+    summary = {"subject": name, "regions": list(REGIONS),
+               "distances": "template" if template is not None else distance_method, "report": report,
                "warnings": warnings,
                "landmarks": {k: getattr(landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
                "ejection_fraction_percent": beat.ejection_fraction_percent if beat else None,
@@ -241,10 +264,16 @@ def _parcellate_command(args) -> str:
         if subject.es_vertices_mm is not None:
             frames["es"] = subject.es_vertices_mm
         times = {"ed": subject.ed_time_ms, "es": subject.es_time_ms}
-        if args.distances != "geodesic":
+        template = None
+        if args.template is not None:
+            from .template import read_template_distances
+
+            template = read_template_distances(args.template)
+            _progress(f"{subject.name}: the template partition of {args.template.name}")
+        elif args.distances != "geodesic":
             _progress(f"{subject.name}: surface distances by the {args.distances} method")
         return _run(frames, subject.faces, subject.landmarks, subject.name, subject.report, folder, times,
-                    subject.valve_faces, args.distances)
+                    subject.valve_faces, args.distances, template)
 
 
 def _demo_command(args) -> str:
@@ -306,6 +335,21 @@ def _validate_command(args) -> str:
         text = (folder.staging / "validation.md").read_text()
         written = folder.commit()
     return text + f"\nwrote {len(written)} files to {folder.target}"
+
+
+def _template_command(args) -> str:
+    from .sequence import load_sequence
+    from .template import build_template, write_template
+
+    with _output_folder(args, ["template.vtk"]) as folder:
+        sequence = load_sequence(args.inputs if len(args.inputs) > 1 else args.inputs[0], args.landmarks)
+        for line in sequence.report:
+            _progress(f"{sequence.name}: {line}")
+        template = build_template(sequence.frames_mm, sequence.faces, sequence.landmarks)
+        write_template(folder.staging / "template.vtk", template)
+        written = folder.commit()
+    return (f"template of {len(sequence.frames_mm)} surfaces ({len(template.vertices_mm)} vertices, Procrustes "
+            f"mean in {template.iterations} iterations)\nwrote {len(written)} files to {folder.target}")
 
 
 def _compare_command(args) -> str:
@@ -412,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
                 "remodel": _remodel_command, "validate": _validate_command, "compare": _compare_command,
-                "reproducibility": _reproducibility_command, "batch": _batch_command,
+                "reproducibility": _reproducibility_command, "template": _template_command, "batch": _batch_command,
                 "demo": _demo_command}
     try:
         print(commands[args.command](args))

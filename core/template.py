@@ -10,6 +10,7 @@ first (the paper used Deformetrica); that is not built.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -18,7 +19,11 @@ from .geodesics import SurfaceDistances, landmark_distances
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
 
-__all__ = ["Template", "similarity_align", "generalised_procrustes", "build_template", "template_partition"]
+__all__ = ["Template", "similarity_align", "generalised_procrustes", "build_template", "template_partition",
+           "write_template", "read_template_distances", "TEMPLATE_FIELDS"]
+
+TEMPLATE_FIELDS = ("d_t_mm", "d_p_mm", "d_a_mm")
+"""The point-data arrays of a template file: its surface distances (mm)."""
 
 
 @dataclass(frozen=True)
@@ -91,3 +96,31 @@ def template_partition(vertices_mm: np.ndarray, faces: np.ndarray, distances: Su
         raise SurfaceError(f"the template has {len(distances.apex_mm)} vertices, the subject {len(vertices_mm)}: the "
                            "template partition needs the same topology (a registration to the template is not built)")
     return parcellate(vertices_mm, faces, distances=distances, **parcellate_options)
+
+
+def write_template(path, template: Template) -> None:
+    """The template as a VTK surface with its distances as point data (:data:`TEMPLATE_FIELDS`)."""
+    from .io import write_vtk_polydata
+
+    d = template.distances
+    write_vtk_polydata(path, template.vertices_mm, template.faces,
+                       point_data=dict(zip(TEMPLATE_FIELDS, (d.tricuspid_mm, d.pulmonary_mm, d.apex_mm))))
+
+
+def read_template_distances(path) -> SurfaceDistances:
+    """The surface distances of a template file written by :func:`write_template` (``rvparc template``).
+
+    Raises
+    ------
+    SurfaceError
+        A file without the template's point data.
+    """
+    from .io import read_mesh
+
+    mesh = read_mesh(path)
+    missing = [name for name in TEMPLATE_FIELDS if name not in mesh.point_data]
+    if missing:
+        raise SurfaceError(f"{Path(path).name} is not a template: it has no {', '.join(missing)} point data (make one "
+                           "with rvparc template)")
+    t, p, a = (np.asarray(mesh.point_data[name], dtype=np.float64).ravel() for name in TEMPLATE_FIELDS)
+    return SurfaceDistances(tricuspid_mm=t, pulmonary_mm=p, apex_mm=a)

@@ -50,3 +50,30 @@ def test_the_template_partition_scales_exactly_with_the_subject(phantom):
     other = make_phantom(resolution=20)
     with pytest.raises(SurfaceError, match="same topology"):
         template_partition(other.ed_vertices_mm, other.faces, template.distances)
+
+
+def test_rvparc_template_and_parcellate_with_it(phantom, tmp_path, capsys):
+    import json
+
+    from shapes import write_phantom_pair
+
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.template import read_template_distances
+
+    ed, es, lm = write_phantom_pair(tmp_path, phantom)
+    assert main(["template", str(ed), str(es), "--landmarks", str(lm), "--out", str(tmp_path / "t")]) == 0
+    template_file = tmp_path / "t" / "template.vtk"
+    distances = read_template_distances(template_file)
+    expected = build_template(np.stack([phantom.ed_vertices_mm, phantom.es_vertices_mm]), phantom.faces,
+                              phantom.landmarks).distances
+    np.testing.assert_allclose(distances.apex_mm, expected.apex_mm, atol=1e-9)
+    out = tmp_path / "p"
+    assert main(["parcellate", str(ed), str(es), "--template", str(template_file), "--landmarks", str(lm),
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "result.json").read_text())
+    assert summary["distances"] == "template" and summary["ejection_fraction_percent"]["total"] > 30
+    enclosed = [f["enclosed_ml"] for f in summary["frames"]]
+    assert [f["sum_ml"] for f in summary["frames"]] == pytest.approx(enclosed, rel=2e-3)
+    capsys.readouterr()
+    assert main(["parcellate", str(ed), "--template", str(ed), "--landmarks", str(lm)]) == 2
+    assert "is not a template" in capsys.readouterr().err

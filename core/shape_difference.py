@@ -90,8 +90,10 @@ def _column_crossings(vertices_mm, faces, xs, ys):
         j = lo_y[face] + k % width
         a, b, c = tri[face, 0], tri[face, 1], tri[face, 2]
         px, py = xs[i], ys[j]
-        # barycentric coordinates of the column's (x, y) in the projected triangle; half-open edges so
-        # that a column through a shared edge or vertex is counted once
+        # barycentric coordinates of the column's (x, y) in the projected triangle. A column exactly through
+        # a shared edge or vertex would be counted in both faces and break the parity: the grid is offset
+        # by odd fractions of a cell so that this does not happen on regular meshes (a measure-zero event
+        # on others)
         det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
         ok = det != 0
         safe = np.where(ok, det, 1.0)

@@ -22,7 +22,7 @@ from scipy.sparse.linalg import splu
 from .errors import LandmarkError
 from .landmarks import Landmarks
 
-__all__ = ["AnatomicalFrame", "anatomical_frame", "cotangent_laplacian", "face_gradients"]
+__all__ = ["AnatomicalFrame", "anatomical_frame", "corner_cotangents", "cotangent_laplacian", "face_gradients"]
 
 FLAT_GRADIENT = 1e-3
 """A face whose |∇u| is below this fraction of the median over the surface has no longitudinal direction."""
@@ -69,26 +69,33 @@ class AnatomicalFrame:
         return ~self.valve_faces & ~self.undefined
 
 
+def corner_cotangents(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m, 3) the cotangent of each face's angle at each corner (0 on zero-area faces)."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cot = np.empty((len(f), 3))
+    for k in range(3):
+        a, b = v[f[:, (k + 1) % 3]] - v[f[:, k]], v[f[:, (k + 2) % 3]] - v[f[:, k]]
+        cross = np.linalg.norm(np.cross(a, b), axis=1)
+        cot[:, k] = np.einsum("ij,ij->i", a, b) / np.where(cross > 0, cross, np.inf)
+    return cot
+
+
 def cotangent_laplacian(vertices_mm: np.ndarray, faces: np.ndarray):
     """The cotangent Laplacian L (n, n), CSR: L_ij = -(cot a_ij + cot b_ij) / 2, rows summing to 0.
 
     Positive semi-definite; the angles are those opposite edge ij in its two faces. Degenerate faces
     (zero area) add nothing.
     """
-    v = np.asarray(vertices_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    rows, cols, weights = [], [], []
-    for k in range(3):  # the angle at corner k is opposite the edge (k+1, k+2)
-        i, j, o = f[:, (k + 1) % 3], f[:, (k + 2) % 3], f[:, k]
-        a, b = v[i] - v[o], v[j] - v[o]
-        cross = np.linalg.norm(np.cross(a, b), axis=1)
-        cot = np.einsum("ij,ij->i", a, b) / np.where(cross > 0, cross, np.inf)
-        rows += [i, j]
-        cols += [j, i]
-        weights += [0.5 * cot, 0.5 * cot]
-    rows, cols, weights = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
-    n = len(v)
-    off = coo_matrix((-weights, (rows, cols)), shape=(n, n)).tocsr()
+    cot = corner_cotangents(vertices_mm, f)
+    # the angle at corner k is opposite the edge (k+1, k+2)
+    i = np.concatenate([f[:, (k + 1) % 3] for k in range(3)])
+    j = np.concatenate([f[:, (k + 2) % 3] for k in range(3)])
+    half = 0.5 * cot.T.ravel()
+    n = len(vertices_mm)
+    off = coo_matrix((-np.concatenate([half, half]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                     shape=(n, n)).tocsr()
     diagonal = -np.asarray(off.sum(axis=1)).ravel()
     return (off + coo_matrix((diagonal, (np.arange(n), np.arange(n))), shape=(n, n))).tocsr()
 

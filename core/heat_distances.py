@@ -14,7 +14,7 @@ import numpy as np
 from scipy.sparse import diags
 from scipy.sparse.linalg import splu
 
-from .anatomical_frame import cotangent_laplacian, face_gradients
+from .anatomical_frame import corner_cotangents, cotangent_laplacian, face_gradients
 from .geodesics import SurfaceDistances
 from .landmarks import Landmarks
 
@@ -27,11 +27,7 @@ def _mass_and_divergence(v: np.ndarray, f: np.ndarray):
     x0, x1, x2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     area = 0.5 * np.linalg.norm(np.cross(x1 - x0, x2 - x0), axis=1)
     mass = np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
-    cot = np.zeros((len(f), 3))  # the cotangent of the angle at each corner
-    for k in range(3):
-        a, b = v[f[:, (k + 1) % 3]] - v[f[:, k]], v[f[:, (k + 2) % 3]] - v[f[:, k]]
-        cross = np.linalg.norm(np.cross(a, b), axis=1)
-        cot[:, k] = np.einsum("ij,ij->i", a, b) / np.where(cross > 0, cross, np.inf)
+    cot = corner_cotangents(v, f)
 
     def divergence(field: np.ndarray) -> np.ndarray:
         out = np.zeros(n)

@@ -16,7 +16,7 @@ import numpy as np
 from .clipping import REGIONS
 from .parcellation import parcellate
 from .results import json_finite
-from .shape_difference import ShapeDifference, align_by_landmarks, landmark_points, meeting_points, shape_difference
+from .shape_difference import ShapeDifference, align_by_landmarks, meeting_points, shape_difference
 from .subject import load_subject
 
 __all__ = ["COMPARE_OUTPUTS", "CompareJob", "run_compare", "format_compare"]
@@ -65,8 +65,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
         subjects.append(subject)
     a, b = subjects
     if align:
-        b = replace(b, ed_vertices_mm=align_by_landmarks(b.ed_vertices_mm, b.landmarks,
-                                                         landmark_points(a.ed_vertices_mm, a.landmarks)))
+        b = replace(b, ed_vertices_mm=align_by_landmarks(b.ed_vertices_mm, b.landmarks, a.ed_vertices_mm, a.landmarks))
         subjects = [a, b]
     say(f"comparing {b.name} against {a.name}{' (aligned by the landmarks)' if align else ''}")
     difference = shape_difference(a.ed_vertices_mm, a.faces, b.ed_vertices_mm, b.faces)

@@ -22,7 +22,7 @@ from .clipping import REGIONS
 from .cycle import parcellate_ed_es
 from .errors import OptionError, RVParcellationError
 from .parcellation import parcellate
-from .shape_difference import align_by_landmarks, landmark_points, shape_difference
+from .shape_difference import align_by_landmarks, shape_difference
 from .subject import load_subject
 
 __all__ = ["PairTask", "read_pairs", "pair_figures", "run_reproducibility", "REPRODUCIBILITY_OUTPUTS"]
@@ -89,7 +89,7 @@ def pair_figures(task: PairTask, align: bool = False) -> dict:
     a, b = readings
     b_ed = b.ed_vertices_mm
     if align:
-        b_ed = align_by_landmarks(b_ed, b.landmarks, landmark_points(a.ed_vertices_mm, a.landmarks))
+        b_ed = align_by_landmarks(b_ed, b.landmarks, a.ed_vertices_mm, a.landmarks)
     difference = shape_difference(a.ed_vertices_mm, a.faces, b_ed, b.faces)
     d = difference.document()
     row = {"subject": task.subject, "error": "", "total_volume_error_ml": d["volume_difference_ml"],

@@ -22,7 +22,7 @@ from .harmonic import closest_points
 from .volume import enclosed_volume_ml
 
 __all__ = ["ShapeDifference", "dice", "node_to_surface_mm", "meeting_points", "shape_difference", "landmark_points",
-           "align_by_landmarks"]
+           "best_fit_transform", "align_by_landmarks"]
 
 
 @dataclass(frozen=True)
@@ -209,15 +209,30 @@ def landmark_points(vertices_mm: np.ndarray, landmarks) -> np.ndarray:
                      v[landmarks.pulmonary].mean(axis=0)])
 
 
-def align_by_landmarks(vertices_mm: np.ndarray, landmarks, target_points_mm: np.ndarray) -> np.ndarray:
+def best_fit_transform(source: np.ndarray, target: np.ndarray, with_scale: bool):
+    """The rotation R, scale s and centroids that best map points ``source`` (k, 3) onto ``target`` (k, 3):
+    x -> s (x − c_source) R + c_target, least squares (Kabsch; Umeyama's scale when ``with_scale``, else 1).
+
+    Returns
+    -------
+    (scale, rotation (3, 3), c_source (3,), c_target (3,))
+    """
+    c_source, c_target = source.mean(axis=0), target.mean(axis=0)
+    s, t = source - c_source, target - c_target
+    u, sigma, vt = np.linalg.svd(s.T @ t)
+    correction = np.array([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    rotation = (u * correction) @ vt
+    scale = float((sigma * correction).sum() / np.einsum("ij,ij->", s, s)) if with_scale else 1.0
+    return scale, rotation, c_source, c_target
+
+
+def align_by_landmarks(vertices_mm: np.ndarray, landmarks, target_vertices_mm: np.ndarray,
+                       target_landmarks) -> np.ndarray:
     """The surface moved rigidly (rotation and translation, no scale) so that its apex and valve centres best
-    fit ``target_points_mm`` (3, 3) in the least-squares sense (Kabsch), as the paper aligns test/retest."""
-    source = landmark_points(vertices_mm, landmarks)
-    mu_s, mu_t = source.mean(axis=0), target_points_mm.mean(axis=0)
-    u, _, vt = np.linalg.svd((source - mu_s).T @ (target_points_mm - mu_t))
-    d = np.sign(np.linalg.det(u @ vt))
-    rotation = (u * [1.0, 1.0, d]) @ vt
-    return (np.asarray(vertices_mm, dtype=np.float64) - mu_s) @ rotation + mu_t
+    fit those of the target surface (Kabsch), as the paper aligns test/retest acquisitions."""
+    scale, rotation, c_source, c_target = best_fit_transform(
+        landmark_points(vertices_mm, landmarks), landmark_points(target_vertices_mm, target_landmarks), False)
+    return (np.asarray(vertices_mm, dtype=np.float64) - c_source) @ rotation + c_target
 
 
 def shape_difference(vertices_a_mm, faces_a, vertices_b_mm, faces_b,

@@ -18,6 +18,7 @@ from .errors import FrameError, SurfaceError
 from .geodesics import SurfaceDistances, landmark_distances
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
+from .shape_difference import best_fit_transform
 
 __all__ = ["Template", "similarity_align", "generalised_procrustes", "build_template", "template_partition",
            "write_template", "read_template_distances", "TEMPLATE_FIELDS"]
@@ -39,14 +40,8 @@ class Template:
 
 def similarity_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """``source`` (n, 3) moved by the rotation, scale and translation that best fit it to ``target`` (Umeyama)."""
-    mu_s, mu_t = source.mean(axis=0), target.mean(axis=0)
-    s, t = source - mu_s, target - mu_t
-    u, sigma, vt = np.linalg.svd(s.T @ t)
-    d = np.sign(np.linalg.det(u @ vt))
-    correction = np.array([1.0, 1.0, d])
-    rotation = (u * correction) @ vt
-    scale = float((sigma * correction).sum() / np.einsum("ij,ij->", s, s))
-    return scale * s @ rotation + mu_t
+    scale, rotation, c_source, c_target = best_fit_transform(source, target, True)
+    return scale * (source - c_source) @ rotation + c_target
 
 
 def generalised_procrustes(shapes_mm: np.ndarray, tolerance: float = 1e-12,

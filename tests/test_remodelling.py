@@ -26,6 +26,7 @@ from rv_parcellation.core.reconstruction import (
 )
 from rv_parcellation.core.remodelling import imposed_strain, remodel
 from rv_parcellation.core.remodelling_presets import PAPER_CASES, available_cases, case_from_dict, load_case
+from rv_parcellation.core.shape_difference import best_fit_transform
 from rv_parcellation.core.strain import strain_between
 from rv_parcellation.core.surface_meshing import jitter_tangentially
 from rv_parcellation.core.validation import parcellation_accuracy, validate_cases
@@ -39,11 +40,8 @@ def phantom():
 
 def rigid_fit_error(a: np.ndarray, b: np.ndarray) -> float:
     """Largest distance between b and a moved rigidly onto it (Kabsch), relative to b's size."""
-    ca, cb = a - a.mean(axis=0), b - b.mean(axis=0)
-    u, _, vt = np.linalg.svd(ca.T @ cb)
-    d = np.sign(np.linalg.det(u @ vt))
-    r = (u * [1, 1, d]) @ vt
-    return float(np.abs(ca @ r - cb).max() / np.abs(cb).max())
+    _, r, ca, cb = best_fit_transform(a, b, with_scale=False)
+    return float(np.abs((a - ca) @ r + cb - b).max() / np.abs(b - cb).max())
 
 
 def test_the_description_holds_edge_lengths_and_frame_rotations(phantom):

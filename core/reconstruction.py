@@ -80,15 +80,27 @@ def _edge_vectors(description: LocalDescription) -> tuple[np.ndarray, np.ndarray
     return tails, heads, d
 
 
-def energy(description: LocalDescription, vertices_mm: np.ndarray, frames: np.ndarray) -> float:
-    """The reconstruction energy of vertex positions (n, 3) and frames (m, 3, 3) for ``description``."""
-    tails, heads, d = _edge_vectors(description)
-    x = np.asarray(vertices_mm, dtype=np.float64)
-    r = x[tails] - x[heads] - np.einsum("mab,meb->mea", frames, d)
+def _residuals(description: LocalDescription, x: np.ndarray, frames: np.ndarray, edges) -> tuple:
+    """The energy's unweighted residuals: per face and edge x_a − x_b − f_t d (m, 3, 3), and per interior
+    edge f_i − f_j R_ij (E, 3, 3); ``edges`` is :func:`_edge_vectors`."""
+    tails, heads, d = edges
     i, j = description.edge_faces.T
-    s = frames[i] - frames[j] @ description.rotation
+    return (x[tails] - x[heads] - np.einsum("mab,meb->mea", frames, d),
+            frames[i] - frames[j] @ description.rotation)
+
+
+def _weighted_energy(description: LocalDescription, edge_residual: np.ndarray, frame_residual: np.ndarray) -> float:
     face_w, edge_w = description.weights()
-    return float(np.einsum("m,mea,mea->", face_w, r, r) + np.einsum("e,eab,eab->", edge_w, s, s))
+    return float(np.einsum("m,mea,mea->", face_w, edge_residual, edge_residual)
+                 + np.einsum("e,eab,eab->", edge_w, frame_residual, frame_residual))
+
+
+def energy(description: LocalDescription, vertices_mm: np.ndarray, frames: np.ndarray, edges=None) -> float:
+    """The reconstruction energy of vertex positions (n, 3) and frames (m, 3, 3) for ``description``
+    (``edges``: :func:`_edge_vectors`, computed when not given)."""
+    edges = _edge_vectors(description) if edges is None else edges
+    return _weighted_energy(description, *_residuals(description, np.asarray(vertices_mm, dtype=np.float64),
+                                                     frames, edges))
 
 
 def _anchor(description: LocalDescription, reference_mm: np.ndarray, anchor_face: int) -> tuple[int, np.ndarray]:
@@ -245,11 +257,10 @@ def _log_energy_and_gradient(z, description, tails, heads, d, fixed_vertex, fixe
     x = z[:3 * n].reshape(n, 3)
     v = z[3 * n:].reshape(-1, 3)
     r = rotation_exp(v)
-    residual = x[tails] - x[heads] - np.einsum("mab,meb->mea", r, d)
+    residual, s = _residuals(description, x, r, (tails, heads, d))
     i, j = description.edge_faces.T
-    s = r[i] - r[j] @ description.rotation
     face_w, edge_w = description.weights()
-    value = np.einsum("m,mea,mea->", face_w, residual, residual) + np.einsum("e,eab,eab->", edge_w, s, s)
+    value = _weighted_energy(description, residual, s)
     residual = residual * face_w[:, None, None]
     s = s * edge_w[:, None, None]
     grad_x = np.zeros((n, 3))
@@ -269,9 +280,8 @@ def _gauss_newton_system(x, r, description, tails, heads, d):
 
     Columns: 3n vertex coordinates (vertex-major), then 3m rotation updates δ (face-major)."""
     n, m = len(x), len(r)
-    residual_edges = x[tails] - x[heads] - np.einsum("mab,meb->mea", r, d)  # (m, 3, 3)
+    residual_edges, residual_frames = _residuals(description, x, r, (tails, heads, d))  # (m, 3, 3), (E, 3, 3)
     i, j = description.edge_faces.T
-    residual_frames = r[i] - r[j] @ description.rotation  # (E, 3, 3)
     rows, cols, vals = [], [], []
     row_edges = np.arange(9 * m).reshape(m, 3, 3)  # face, edge, coordinate
     for a in range(3):
@@ -312,7 +322,7 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
     held = np.r_[3 * fixed_vertex + np.arange(3), 3 * n + 3 * fixed_face + np.arange(3)]
     free = np.setdiff1d(np.arange(3 * n + 3 * m), held)
     diagonal = (np.arange(len(free)),) * 2
-    value = energy(description, x, r)
+    value = energy(description, x, r, (tails, heads, d))
     face_w, _ = description.weights()
     exact = 1e-20 * float(np.einsum("m,mea,mea->", face_w, d, d))  # a misfit of 1e-10 of the edge lengths
     damping, growth, steps, lu, age = 1e-3, 2.0, 0, None, 0
@@ -336,7 +346,7 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
             break
         x_new = x + step[:3 * n].reshape(n, 3)
         r_new = r @ rotation_exp(step[3 * n:].reshape(m, 3))
-        new_value = energy(description, x_new, r_new)
+        new_value = energy(description, x_new, r_new, (tails, heads, d))
         ratio = (value - new_value) / (2 * predicted) if predicted > 0 else -1.0
         if ratio > 0:
             decrease = value - new_value

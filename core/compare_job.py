@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .clipping import REGIONS
+from .io import require_file
 from .parcellation import parcellate
 from .results import json_finite
 from .shape_difference import ShapeDifference, align_by_landmarks, meeting_points, shape_difference
@@ -55,8 +56,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
     """
     say = progress or (lambda line: None)
     for mesh in (mesh_a, mesh_b):  # both paths before any work
-        if not Path(mesh).is_file():
-            raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(mesh))
+        require_file(mesh)
     subjects = []
     for mesh in (mesh_a, mesh_b):
         subject = load_subject(mesh, landmarks=landmarks)

@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import FrameError, OptionError, quoted
 from .frames import choose_ed_es
-from .io import READERS, read_mesh, read_tomtec_zip
+from .io import READERS, read_mesh, read_tomtec_zip, require_file
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, prepare_surface
 from .volume import enclosed_volume_ml
@@ -122,9 +122,7 @@ def _frame_files(inputs) -> tuple[list[Path], str]:
                 raise FrameError(f"no file matches {quoted(text)}")
             paths += found
         else:
-            if not path.is_file():
-                raise FileNotFoundError(2, "does not exist (or is not a file): check the path", text)
-            paths.append(path)
+            paths.append(require_file(path))
     paths = sorted(dict.fromkeys(paths), key=lambda p: natural_key(p.name))
     single = Path(inputs[0])
     name = single.name if len(inputs) == 1 and single.is_dir() else re.sub(r"[\W_]*\d+$", "", paths[0].stem)
@@ -155,9 +153,7 @@ def read_sequence(inputs) -> FrameSequence:
     if not items:
         raise OptionError("no input given: name a TomTec zip, a folder of frames, a pattern or files")
     if len(items) == 1 and str(items[0]).lower().endswith(".zip"):
-        zip_path = Path(items[0])
-        if not zip_path.is_file():
-            raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(zip_path))
+        zip_path = require_file(items[0])
         seq = read_tomtec_zip(zip_path)
         return FrameSequence(seq.frames_mm, seq.faces, seq.frame_names, seq.times_ms, seq.ed_time_ms,
                              seq.es_time_ms, zip_path.name)

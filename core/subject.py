@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FrameError, OptionError
-from .io import read_mesh
+from .io import read_mesh, require_file
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, prepare_surface
 from .sequence import load_sequence
@@ -93,11 +93,8 @@ def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int |
     OSError
         A file that cannot be opened.
     """
-    mesh = Path(mesh)
-    es_mesh = Path(es_mesh) if es_mesh is not None else None
-    for path in (mesh, es_mesh):
-        if path is not None and not path.is_file():
-            raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(path))
+    mesh = require_file(mesh)
+    es_mesh = require_file(es_mesh) if es_mesh is not None else None
     if _is_tomtec_zip(mesh):  # a whole sequence: its ED and ES frames
         if es_mesh is not None:
             raise OptionError(f"{mesh.name} holds the whole sequence: give it alone, without a second mesh")

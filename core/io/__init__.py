@@ -13,8 +13,17 @@ from .vtk import read_vtk, write_vtk_polydata, write_vtk_tetra
 READERS = {".vtk": read_vtk, ".obj": read_obj, ".ply": read_ply, ".stl": read_stl, ".ucd": read_ucd}
 """File extension (lower case) -> reader of one surface."""
 
-__all__ = ["READERS", "MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip", "write_obj",
-           "write_ply", "write_vtk_polydata", "write_vtk_tetra"]
+__all__ = ["READERS", "MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip", "require_file",
+           "write_obj", "write_ply", "write_vtk_polydata", "write_vtk_tetra"]
+
+
+def require_file(path) -> Path:
+    """``path`` as a Path, or FileNotFoundError (an OSError: the command line names the path) when it is not
+    an existing file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(2, "does not exist (or is not a file): check the path", str(path))
+    return path
 
 
 def read_mesh(path) -> MeshData:

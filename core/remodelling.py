@@ -136,7 +136,7 @@ def _target_ml(case: RemodellingCase, volume_ml: float, target_ml: float | None,
 def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, case: RemodellingCase,
             valve_faces: np.ndarray | None = None, target_ml: float | None = None,
             target_percent: float | None = None, method: str = "log",
-            distances: SurfaceDistances | None = None,
+            distances: SurfaceDistances | None = None, frame: AnatomicalFrame | None = None,
             progress: Callable[[str], None] | None = None) -> RemodelResult:
     """Remodel a closed surface by ``case`` until its enclosed volume grows by the target.
 
@@ -158,6 +158,8 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
         The reconstruction.
     distances : SurfaceDistances, optional
         d_t, d_p, d_a on the reference (computed when not given).
+    frame : AnatomicalFrame, optional
+        The reference's anatomical frame (computed when not given).
     progress : callable, optional
         Receives one line per regula falsi step.
 
@@ -179,7 +181,8 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     say = progress or (lambda line: None)
     v = np.asarray(vertices_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    frame = anatomical_frame(v, f, landmarks, valve_faces)
+    if frame is None:
+        frame = anatomical_frame(v, f, landmarks, valve_faces)
     before = enclosed_volume_ml(v, f)
     target = _target_ml(case, before, target_ml, target_percent)
     if case.kind == "global":

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .anatomical_frame import anatomical_frame
+from .anatomical_frame import AnatomicalFrame, anatomical_frame
 from .clipping import REGIONS
 from .errors import RVParcellationError
 from .landmarks import Landmarks
@@ -73,13 +73,13 @@ class CaseOutcome:
 
 
 def strain_reconstruction_error(reference_mm: np.ndarray, result: RemodelResult, faces: np.ndarray,
-                                landmarks: Landmarks, valve_faces: np.ndarray | None) -> tuple[float, float, float]:
+                                frame: AnatomicalFrame) -> tuple[float, float, float]:
     """(mean |ε_obtained − ε_imposed|, that relative to the largest |ε_imposed| in %, the largest |ε_imposed|).
 
     The obtained strain is the small strain along the case's direction (ε_ll or ε_cc), over the myocardial
-    faces where both are defined; for a global scaling, ε_ll (isotropic).
+    faces where both are defined; for a global scaling, ε_ll (isotropic). ``frame`` is the reference's
+    anatomical frame.
     """
-    frame = anatomical_frame(reference_mm, faces, landmarks, valve_faces)
     components = strain_between(reference_mm, result.vertices_mm, faces, frame).components("small")
     obtained = components["circumferential" if result.case.direction == "circumferential" else "longitudinal"]
     ok = frame.myocardial & np.isfinite(obtained) & np.isfinite(result.imposed)
@@ -129,13 +129,14 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     say = progress or (lambda line: None)
     reference = parcellate(vertices_mm, faces, landmarks, mesh_settings=mesh_settings)
     reference_ml = dict(reference.volumes_ml)
+    frame = anatomical_frame(vertices_mm, faces, landmarks, valve_faces)
     outcomes = []
     for case in cases:
         clock = time.perf_counter()
         try:
             target = local_target_ml if case.kind == "local" else None
             result = remodel(vertices_mm, faces, landmarks, case, valve_faces, target_ml=target, method=method,
-                             distances=reference.distances)
+                             distances=reference.distances, frame=frame)
             remodelled = parcellate(result.vertices_mm, faces, landmarks, mesh_settings=mesh_settings)
         except RVParcellationError as error:
             outcomes.append(CaseOutcome(case, None, None, None, None, None, None, None,
@@ -152,8 +153,7 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
         carried_delta["total"] = sum(carried_delta[r] for r in REGIONS)
         mean_error = relative = largest = None  # a global case is affine: no reconstruction to score
         if case.kind == "local":
-            mean_error, relative, largest = strain_reconstruction_error(vertices_mm, result, faces, landmarks,
-                                                                        valve_faces)
+            mean_error, relative, largest = strain_reconstruction_error(vertices_mm, result, faces, frame)
         outcome = CaseOutcome(case, result, delta, expected, accuracy, mean_error, relative, largest,
                               time.perf_counter() - clock, None, carried_delta, carried_accuracy)
         outcomes.append(outcome)

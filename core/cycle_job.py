@@ -17,15 +17,13 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .anatomical_frame import anatomical_frame
 from .beat_strain import CURVE_REGIONS, BeatStrain, strain_over_beat
 from .clipping import REGION_LABELS, REGIONS
 from .cycle import CycleResult, FrameVolumes, parcellate_cycle
 from .errors import FrameError
 from .plots import STRAIN_PANELS
-from .results import json_plain
+from .results import json_finite, json_plain
 from .sequence import PreparedSequence, load_sequence
 from .strain import COMPONENTS
 from .tetrahedralise import DEFAULT_MESH, MeshSettings
@@ -55,13 +53,9 @@ def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dic
         row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None,
                    mesh=f.mesh)
         if strain is not None:
-            row.update({f"strain_{c}_{r}": _number(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
+            row.update({f"strain_{c}_{r}": json_finite(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
         rows.append(row)
     return rows
-
-
-def _number(value) -> float | None:
-    return float(value) if np.isfinite(value) else None
 
 
 def cycle_strain(sequence: PreparedSequence, cycle: CycleResult) -> BeatStrain:

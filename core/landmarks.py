@@ -40,6 +40,9 @@ class LoadedLandmarks:
     landmarks: Landmarks
     snap_distance_mm: dict[str, np.ndarray]
     report: list[str]
+    valve_vertices: np.ndarray | None = None
+    """The file's optional ``valve_vertices`` (int64 indices): the vertices of the faces that close the
+    valves, which :func:`valve_faces_from_vertices` turns into valve faces."""
 
 
 def _listed(values: np.ndarray) -> str:
@@ -243,8 +246,10 @@ def read_landmarks_json(
     path : str or Path
         JSON file. Each set is a list of 0-based vertex indices (a single number is a one-vertex set) or
         ``{"points_mm": [[x, y, z], ...]}``, snapped to the nearest vertex of ``vertices_mm``. An
-        optional ``"n_vertices"`` key must match the mesh; other keys (``_about``, ``valve_faces``, ...)
-        are ignored.
+        optional ``"n_vertices"`` key must match the mesh; an optional ``"valve_vertices"`` list names the
+        vertices of the faces that close the valves (a face with all three among them is valve, not
+        myocardium); other keys (``_about``, ``valve_faces``, ...) are ignored: face numbers do not survive
+        a repair, vertex numbers do.
     vertices_mm : (n, 3) float array, optional
         The mesh vertices (mm); needed for sets given as points, and fixes ``n_vertices``.
     n_vertices : int, optional
@@ -290,8 +295,19 @@ def read_landmarks_json(
         else:
             sets[name] = _index_set(name, raw, source)
     landmarks = Landmarks(**sets)
-    validate_landmarks(landmarks, topology if n_vertices is None else n_vertices)
-    return LoadedLandmarks(landmarks=landmarks, snap_distance_mm=snaps, report=report)
+    size = topology if n_vertices is None else n_vertices
+    validate_landmarks(landmarks, size)
+    valve = None
+    if "valve_vertices" in data:
+        if not isinstance(data["valve_vertices"], list):
+            raise LandmarkError(f"'valve_vertices' in {source} must be a list of 0-based vertex indices; it is "
+                                f"{_shown(data['valve_vertices'])}")
+        valve = np.unique(_index_set("valve_vertices", data["valve_vertices"], source))
+        outside = valve[(valve < 0) | (valve >= (size if size is not None else _INDEX_LIMIT))]
+        if outside.size:
+            raise LandmarkError(f"'valve_vertices' in {source} has index {int(outside[0])}, outside the mesh's "
+                                f"{size} vertices (0-based)")
+    return LoadedLandmarks(landmarks=landmarks, snap_distance_mm=snaps, report=report, valve_vertices=valve)
 
 
 def load_landmarks_json(
@@ -408,27 +424,35 @@ def presets_for_topology(n_vertices: int, n_faces: int) -> list[str]:
             if (data := _preset_data(name)).get("n_vertices") == n_vertices and data.get("n_faces", n_faces) == n_faces]
 
 
-def preset_valve_faces(name: str, faces: np.ndarray, vertex_map: np.ndarray | None = None) -> np.ndarray | None:
-    """Boolean mask (m,) of the faces a preset marks as valve (not myocardium), or None if it marks none.
-
-    A face is a valve face when its three vertices are among the preset's ``valve_vertices`` (for the
-    TomTec topology these are exactly its faces 1701-1871), so the mask does not depend on the face
-    order or on faces the repair dropped.
+def valve_faces_from_vertices(valve_vertices: np.ndarray, faces: np.ndarray,
+                              vertex_map: np.ndarray | None = None) -> np.ndarray:
+    """Boolean mask (m,) of the faces whose three vertices are all valve vertices.
 
     Parameters
     ----------
+    valve_vertices : (k,) int array
+        Vertices of the faces that close the valves, in the input numbering.
     faces : (m, 3) int array
         The faces to mark, in the numbering ``vertex_map`` leads to.
     vertex_map : (n,) int array, optional
-        Input vertex index -> index in ``faces`` (``RepairedSurface.vertex_map``); identity if None.
+        Input vertex index -> index in ``faces`` (``RepairedSurface.vertex_map``; −1 for a dropped
+        vertex); identity if None.
     """
-    data = _preset_data(name)
-    if "valve_vertices" not in data:
-        return None
-    valve = np.asarray(data["valve_vertices"], dtype=np.int64)
+    valve = np.asarray(valve_vertices, dtype=np.int64)
     if vertex_map is not None:
         valve = np.asarray(vertex_map)[valve]
     faces = np.asarray(faces, dtype=np.int64)
     marked = np.zeros(int(max(faces.max(initial=-1), valve.max(initial=-1))) + 1, dtype=bool)
     marked[valve[valve >= 0]] = True
     return marked[faces].all(axis=1)
+
+
+def preset_valve_vertices(name: str) -> np.ndarray | None:
+    """The ``valve_vertices`` of a landmark preset (int64, input numbering), or None if it lists none.
+
+    For the TomTec topology a face with all three among them is exactly one of its faces 1701-1871, so
+    the faces found by :func:`valve_faces_from_vertices` do not depend on the face order or on faces a
+    repair dropped.
+    """
+    data = _preset_data(name)
+    return np.asarray(data["valve_vertices"], dtype=np.int64) if "valve_vertices" in data else None

@@ -20,11 +20,12 @@ from .landmarks import (
     Landmarks,
     available_presets,
     landmarks_preset,
-    preset_valve_faces,
+    preset_valve_vertices,
     presets_for_topology,
     read_landmarks_json,
     remap_landmarks,
     validate_landmarks,
+    valve_faces_from_vertices,
 )
 from .repair import RepairedSurface, carry_frame_mm, repair_surface
 
@@ -92,30 +93,33 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
     """
     repaired = repair_surface(vertices_mm, faces, merge_tolerance_mm)
     report = list(repaired.report)
-    chosen, preset = _choose_landmarks(landmarks, repaired, np.asarray(vertices_mm, dtype=np.float64), report)
+    chosen, preset, valve_vertices = _choose_landmarks(landmarks, repaired, np.asarray(vertices_mm, dtype=np.float64),
+                                                       report)
     valve = repaired.valve_faces.copy()
-    if preset is not None:
-        marked = preset_valve_faces(preset, repaired.faces, repaired.vertex_map)
-        if marked is not None:
-            valve |= marked
+    if valve_vertices is not None:
+        marked = valve_faces_from_vertices(valve_vertices, repaired.faces, repaired.vertex_map)
+        report.append(f"valves: {int(np.count_nonzero(marked & ~valve))} faces whose vertices are all among the "
+                      f"{len(valve_vertices)} valve vertices of the landmarks are valve, not myocardium")
+        valve |= marked
     return PreparedSurface(repaired.vertices_mm, repaired.faces, valve, chosen, repaired, preset, report)
 
 
 def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_vertices_mm: np.ndarray,
-                      report: list[str]) -> tuple[Landmarks, str | None]:
-    """(Landmarks in the repaired numbering, the preset used or None)."""
+                      report: list[str]) -> tuple[Landmarks, str | None, np.ndarray | None]:
+    """(Landmarks in the repaired numbering, the preset used or None, the valve vertices the preset or file
+    lists, in the input numbering, or None)."""
     n_input = len(input_vertices_mm)
     if isinstance(spec, Landmarks):
         landmarks = remap_landmarks(spec, repaired.vertex_map)
         sizes = ", ".join(f"{getattr(spec, k).size} {k}" for k in LANDMARK_NAMES)
         report.append(f"landmarks: given ({sizes} vertices)")
-        return landmarks, None
+        return landmarks, None, None
     spec = "auto" if spec is None else str(spec)
     if spec == "auto":
         if len(repaired.holes) == 2:
             detected = detect_landmarks(repaired.vertices_mm, repaired.faces, repaired.holes)
             report.extend(detected.report)
-            return detected.landmarks, None
+            return detected.landmarks, None, None
         n_kept_faces = int(np.count_nonzero(repaired.face_map >= 0))
         matching = presets_for_topology(n_input, n_kept_faces)
         if len(matching) != 1:
@@ -128,11 +132,11 @@ def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_verti
         report.append(f"the surface has {n_input} vertices and {n_kept_faces} faces, the topology of preset {spec}")
     spec = PRESET_ALIASES.get(spec, spec)
     if spec in available_presets():
-        landmarks, preset = landmarks_preset(spec, n_vertices=n_input), spec
+        landmarks, preset, valve_vertices = landmarks_preset(spec, n_vertices=n_input), spec, preset_valve_vertices(spec)
         report.append(f"landmarks: preset {spec}")
     elif Path(spec).suffix.lower() == ".json":
         loaded = read_landmarks_json(spec, vertices_mm=input_vertices_mm)
-        landmarks, preset = loaded.landmarks, None
+        landmarks, preset, valve_vertices = loaded.landmarks, None, loaded.valve_vertices
         report.extend(loaded.report)
         report.append(f"landmarks: {Path(spec).name}")
     else:
@@ -140,7 +144,7 @@ def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_verti
                             f"({', '.join(available_presets())})")
     landmarks = remap_landmarks(landmarks, repaired.vertex_map)
     validate_landmarks(landmarks, len(repaired.vertices_mm))
-    return landmarks, preset
+    return landmarks, preset, valve_vertices
 
 
 def valve_faces_after_repair(repaired_valve_faces: np.ndarray, input_valve_faces: np.ndarray | None,

@@ -83,6 +83,27 @@ def test_extra_keys_ignored_and_scalar_apex(tmp_path):
                                 "pulmonary": [2]}))
     loaded = load_landmarks_json(path)
     assert loaded.apex.tolist() == [7] and loaded.tricuspid.tolist() == [0, 1]
+    assert read_landmarks_json(path).valve_vertices is None  # 'valve_faces' (face numbers) is not read
+
+
+def test_valve_vertices_mark_the_faces_they_close(tmp_path):
+    """A file's valve_vertices make the faces they close valve faces, through the repair's renumbering."""
+    from rv_parcellation.core.phantom import make_phantom
+    from rv_parcellation.core.prepare import prepare_surface
+
+    p = make_phantom(resolution=20)
+    lm = p.landmarks
+    assert p.valve_faces.sum() > 20  # the phantom closes its valves with caps
+    cap_vertices = np.unique(p.faces[p.valve_faces])
+    path = tmp_path / "lm.json"
+    path.write_text(json.dumps({"apex": lm.apex.tolist(), "tricuspid": lm.tricuspid.tolist(),
+                                "pulmonary": lm.pulmonary.tolist(), "valve_vertices": cap_vertices.tolist()}))
+    prepared = prepare_surface(p.ed_vertices_mm, p.faces, str(path))
+    assert np.array_equal(prepared.valve_faces, p.valve_faces)
+    assert any(line.startswith(f"valves: {p.valve_faces.sum()} faces") for line in prepared.report)
+    # without them the closed phantom has no valve faces: nothing else marks its caps
+    path.write_text(json.dumps({k: getattr(lm, k).tolist() for k in ("apex", "tricuspid", "pulmonary")}))
+    assert not prepare_surface(p.ed_vertices_mm, p.faces, str(path)).valve_faces.any()
 
 
 def test_missing_set_and_bad_values_refused(tmp_path):
@@ -284,6 +305,10 @@ def test_detection_needs_two_holes(n_holes):
     ('{"apex": [[1]], "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list of 0-based"),
     ('{"apex": [true], "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list .* holds 'true'"),
     ('{"apex": "906", "tricuspid": [2], "pulmonary": [3]}', r"'apex' in lm\.json must be a list .* holds '906'"),
+    ('{"apex": [1], "tricuspid": [2], "pulmonary": [3], "valve_vertices": [4, 10]}',
+     r"'valve_vertices' in lm\.json has index 10, outside the mesh's 10 vertices"),
+    ('{"apex": [1], "tricuspid": [2], "pulmonary": [3], "valve_vertices": {"points_mm": []}}',
+     r"'valve_vertices' in lm\.json must be a list of 0-based vertex indices"),
     ('[1, 2, 3]', r"must hold a JSON object"),
     ("[" * 100_000 + "]" * 100_000, r"nests lists or objects too deeply|is not valid JSON"),
     ('{"apex": [1], "tricuspid": [2], "pulmonary": [3]', r"is not valid JSON"),

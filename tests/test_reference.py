@@ -61,7 +61,7 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
 def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
     from conftest import SHARED_DATA
 
-    from rv_parcellation.core.landmarks import preset_valve_faces
+    from rv_parcellation.core.landmarks import preset_valve_vertices, valve_faces_from_vertices
     from rv_parcellation.core.subject import load_subject
 
     subject = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic.UCD.data.zip")
@@ -75,8 +75,12 @@ def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(
     assert set(unique[counts == 1].ravel().tolist()) == set(ring.tolist())
     # The preset marks valve faces by their vertices, so the face order does not matter.
     order = np.random.default_rng(0).permutation(len(subject.faces))
-    shuffled = preset_valve_faces("tomtec_rv_938", subject.faces[order])
+    shuffled = valve_faces_from_vertices(preset_valve_vertices("tomtec_rv_938"), subject.faces[order])
     assert np.array_equal(np.flatnonzero(shuffled), np.sort(np.argsort(order)[1701:1872]))
+    # The shared landmarks file lists the same valve vertices: given as --landmarks, it marks the same faces.
+    from_file = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic_ed.vtk",
+                             landmarks=str(SHARED_DATA / "tomtec_synthetic" / "landmarks.json"))
+    assert np.array_equal(np.flatnonzero(from_file.valve_faces), np.arange(1701, 1872))
 
 
 @pytest.mark.parametrize("spec", ["tomtec", "auto"])

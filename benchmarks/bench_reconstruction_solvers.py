@@ -75,9 +75,10 @@ def main() -> None:
         ok = frame.myocardial
         print(f"{name}: {CASE} at λ = {scale:.4f} (+{target:g} ml), largest imposed strain "
               f"{100 * imposed[ok].max():.2f}% (valve faces weigh 1 here, as in the authors' code)", flush=True)
+        anchor = int(np.argmin(weight))
         runs = {
-            "Gauss-Newton (reconstruct_log)": lambda: _gauss_newton_run(strained, v, int(np.argmin(weight))),
-            "L-BFGS-B, scipy defaults, identity frames": lambda: lbfgs_defaults(strained, v),
+            "Gauss-Newton (reconstruct_log)": lambda d=strained, x=v, a=anchor: _gauss_newton_run(d, x, a),
+            "L-BFGS-B, scipy defaults, identity frames": lambda d=strained, x=v: lbfgs_defaults(d, x),
         }
         for label, run in runs.items():
             start = time.perf_counter()

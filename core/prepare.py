@@ -132,7 +132,8 @@ def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_verti
         report.append(f"the surface has {n_input} vertices and {n_kept_faces} faces, the topology of preset {spec}")
     spec = PRESET_ALIASES.get(spec, spec)
     if spec in available_presets():
-        landmarks, preset, valve_vertices = landmarks_preset(spec, n_vertices=n_input), spec, preset_valve_vertices(spec)
+        landmarks, preset = landmarks_preset(spec, n_vertices=n_input), spec
+        valve_vertices = preset_valve_vertices(spec)
         report.append(f"landmarks: preset {spec}")
     elif Path(spec).suffix.lower() == ".json":
         loaded = read_landmarks_json(spec, vertices_mm=input_vertices_mm)

@@ -8,8 +8,9 @@ faces) is remeshed whole. The landmarks are carried by closest point (:func:`.re
 where the original valve sets held their cap centres (automatic detection), the remeshed ones get theirs.
 Both surfaces are parcellated by :func:`.parcellation.parcellate` and the regional volumes compared.
 
-Writes, per edge length X: ``<stem>_remeshed_<X>mm.<ext>`` (the input's format; VTK for formats we do
-not write) and ``.vtk``, ``<stem>_remeshed_<X>mm_landmarks.json`` (vertex indices of that file); and
+Writes, per edge length X: ``<stem>_remeshed_<X>mm.<ext>`` (the input's format, UCD for a TomTec zip; an
+STL's vertices numbered as an STL reader rebuilds them) and ``.vtk``, ``<stem>_remeshed_<X>mm_landmarks.json``
+(vertex indices of those files); and
 ``remesh.json``, ``remesh.csv`` and ``remesh.md`` (the table, with the paper's figures beside ours).
 """
 from __future__ import annotations
@@ -24,12 +25,12 @@ import numpy as np
 from .clipping import REGIONS
 from .errors import OptionError
 from .io import read_mesh, require_file, write_surface, written_suffix
-from .landmarks import LANDMARK_NAMES, Landmarks
+from .landmarks import LANDMARK_NAMES, Landmarks, remap_landmarks
 from .parcellation import Parcellation, parcellate
 from .prepare import LandmarkSpec, PreparedSurface, prepare_surface
 from .remesh import DEFAULT_ITERATIONS, RemeshError, RemeshResult, remesh, transfer_landmarks
 from .results import json_finite, write_table
-from .topology import compact
+from .topology import compact, first_occurrence_order
 
 __all__ = ["REMESH_TABLES", "PAPER_REMESHING", "RemeshedSurface", "open_surface", "remesh_prepared", "prepare_file",
            "remesh_outputs", "run_remesh", "remesh_markdown"]
@@ -219,10 +220,15 @@ def _write(folder: Path, mesh: Path, document: dict, remeshed_surfaces: dict) ->
     suffix = written_suffix(mesh)
     for edge, remeshed in remeshed_surfaces.items():
         stem = f"{document['subject']}_remeshed_{_tag(edge)}"
-        v, f = remeshed.result.vertices_mm, remeshed.result.faces
+        v, f, landmarks = remeshed.result.vertices_mm, remeshed.result.faces, remeshed.landmarks
+        if suffix == ".stl":  # STL keeps no numbering: number as its reader will, so the landmarks fit
+            used, f = first_occurrence_order(f)
+            new_index = np.full(len(v), -1, dtype=np.int64)
+            new_index[used] = np.arange(len(used))
+            v, landmarks = v[used], remap_landmarks(landmarks, new_index)
         for ext in {suffix, ".vtk"}:
             write_surface(folder / (stem + ext), v, f)
-        save_landmarks_json(folder / f"{stem}_landmarks.json", remeshed.landmarks)
+        save_landmarks_json(folder / f"{stem}_landmarks.json", landmarks)
     (folder / "remesh.json").write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     _write_csv(folder / "remesh.csv", document)
     (folder / "remesh.md").write_text(remesh_markdown(document))

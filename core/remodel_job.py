@@ -1,8 +1,10 @@
 """What ``rvparc remodel`` and ``rvparc validate`` run: files in, remodelled surfaces and tables out.
 
-``remodel`` writes the remodelled surface in the input's format (same vertex order and faces as the
-repaired input; a closed, clean input is not changed by the repair), ``remodelled.vtk`` with the imposed
-strain (ε_ll, ε_cc) as cell data, and ``remodel.json``. ``validate`` runs the cases on one or more meshes
+``remodel`` writes the remodelled surface in the input's format with the input's own vertex order and
+faces (a repaired input is carried back: merged seam vertices move together, cap centres are left out,
+vertices the repair dropped keep their place; a TomTec zip gives its ED frame as UCD),
+``remodelled.vtk`` (the repaired, closed surface that was remodelled, with the imposed strain ε_ll, ε_cc
+and the valve faces as cell data), and ``remodel.json``. ``validate`` runs the cases on one or more meshes
 and writes ``validation.json``, ``validation.csv`` and ``validation.md`` (both of the paper's tables with
 its published figures beside ours; with several meshes, their means).
 """
@@ -16,8 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from .clipping import REGIONS
+from .distance_maps import to_input_numbering
 from .errors import OptionError
-from .io import written_suffix
+from .io import read_mesh, written_suffix
 from .remodelling import RemodelResult, remodel
 from .remodelling_presets import PAPER_CASES, RemodellingCase, available_cases, load_case
 from .results import json_finite, write_table
@@ -39,11 +42,13 @@ class RemodelJob:
     result: RemodelResult
     document: dict
     surface_name: str
+    surface: tuple[np.ndarray, np.ndarray]
+    """(vertices (n_in, 3) mm, faces (m_in, 3)) written as ``surface_name``: the input's numbering."""
 
 
 def _surface_name(mesh: Path) -> str:
     """The remodelled surface's file name: the input's stem and format (VTK for formats we do not write)."""
-    return f"{mesh.stem}_remodelled{written_suffix(mesh)}"
+    return f"{mesh.name.split('.')[0]}_remodelled{written_suffix(mesh)}"  # the subject's name
 
 
 def run_remodel(mesh, case: str | RemodellingCase, folder=None, landmarks="auto", target_ml: float | None = None,
@@ -81,10 +86,20 @@ def run_remodel(mesh, case: str | RemodellingCase, folder=None, landmarks="auto"
                 "max_imposed_strain": float(np.nanmax(np.abs(result.imposed))) if np.isfinite(result.imposed).any()
                 else None, "seconds": result.seconds, "report": subject.report,
                 "files": REMODEL_OUTPUTS + [_surface_name(Path(mesh))]}
-    job = RemodelJob(subject, result, json_finite(document), _surface_name(Path(mesh)))
+    job = RemodelJob(subject, result, json_finite(document), _surface_name(Path(mesh)),
+                     _in_input_numbering(Path(mesh), subject, result.vertices_mm))
     if folder is not None:
         _write_remodel(Path(folder), job)
     return job
+
+
+def _in_input_numbering(mesh: Path, subject: Subject, remodelled_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The remodelled surface on the input file's own vertices and faces (the repaired one for a TomTec
+    zip, or when the repair changed nothing)."""
+    if subject.repair is None or not subject.repair.changed:
+        return remodelled_mm, subject.faces
+    data = read_mesh(mesh)
+    return to_input_numbering(remodelled_mm, subject.repair.vertex_map, fill=data.vertices_mm), data.faces
 
 
 def _write_remodel(folder: Path, job: RemodelJob) -> None:
@@ -99,7 +114,7 @@ def _write_remodel(folder: Path, job: RemodelJob) -> None:
             "imposed_circumferential": np.where(np.isfinite(imposed), imposed if along_c else 0.0, np.nan),
             "valve": job.subject.valve_faces}
     io.write_vtk_polydata(folder / "remodelled.vtk", v, f, cell_data=cell)
-    io.write_surface(folder / job.surface_name, v, f)
+    io.write_surface(folder / job.surface_name, *job.surface)
 
 
 def select_cases(names: str) -> list[RemodellingCase]:

@@ -15,6 +15,7 @@ from .errors import FrameError, OptionError
 from .io import read_mesh, require_file
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, prepare_surface
+from .repair import RepairedSurface
 from .sequence import load_sequence
 from .surface_checks import check_frame_correspondence
 
@@ -26,7 +27,9 @@ class Subject:
     ed_vertices_mm, es_vertices_mm: (n, 3) float64 (mm), ES None for a single frame; faces: (m, 3) int64;
     valve_faces: (m,) bool, faces that are valve, not myocardium (caps added by the repair, or marked by a
     preset); landmarks: in this numbering; ed_time_ms, es_time_ms: frame times when the file gives them;
-    report: one line per repair and choice ('warning: ...' lines call for a look).
+    report: one line per repair and choice ('warning: ...' lines call for a look); repair: how a single
+    mesh file became this surface (its ``vertex_map`` leads from the file's numbering to this one), None
+    for a TomTec zip.
     """
 
     name: str
@@ -38,6 +41,7 @@ class Subject:
     ed_time_ms: float | None = None
     es_time_ms: float | None = None
     report: list[str] = field(default_factory=list)
+    repair: RepairedSurface | None = None
 
     @property
     def warnings(self) -> list[str]:
@@ -106,4 +110,4 @@ def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int |
     prepared = prepare_surface(ed_vertices, faces, landmarks)
     es_out = prepared.carry_frame(es_vertices, "ES frame") if es_vertices is not None else None
     return Subject(mesh.name.split(".")[0], prepared.vertices_mm, es_out, prepared.faces, prepared.valve_faces,
-                   prepared.landmarks, None, None, list(prepared.report))
+                   prepared.landmarks, None, None, list(prepared.report), prepared.repair)

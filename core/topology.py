@@ -185,3 +185,29 @@ def compact(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cells = np.asarray(cells)
     used, inverse = np.unique(cells, return_inverse=True)
     return used, inverse.reshape(cells.shape)
+
+
+def first_occurrence_order(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices that cells use, in the order they first appear (row by row), and the cells renumbered.
+
+    This is the numbering a reader of a format without shared vertices (STL) gives back.
+
+    Parameters
+    ----------
+    cells : (k, w) int array
+        0-based vertex indices.
+
+    Returns
+    -------
+    used : (u,) int64 array
+        The distinct vertex indices of ``cells`` in first-occurrence order.
+    cells : (k, w) int64 array
+        ``cells`` renumbered 0..u-1 so that ``used[new] == old``.
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    flat = cells.ravel()
+    distinct, first = np.unique(flat, return_index=True)
+    used = flat[np.sort(first)]
+    rank = np.empty(int(distinct.max(initial=-1)) + 1, dtype=np.int64)
+    rank[used] = np.arange(len(used))
+    return used, rank[cells]

@@ -14,8 +14,11 @@ from rv_parcellation.core.io import (
     read_tomtec_zip,
     write_obj,
     write_ply,
+    write_stl,
+    write_ucd,
     write_vtk_polydata,
     write_vtk_tetra,
+    written_suffix,
 )
 from rv_parcellation.core.io.vtk import read_vtk_cells
 from rv_parcellation.core.volume import enclosed_volume_ml
@@ -327,6 +330,39 @@ def test_stl_merges_identical_corners(tmp_path, kind):
     assert enclosed_volume_ml(mesh.vertices_mm, mesh.faces) == pytest.approx(1.0, rel=1e-6)
 
 
+def test_stl_written_back_keeps_the_numbering_it_was_read_with(tmp_path):
+    (tmp_path / "c.stl").write_bytes(stl_binary(b"binary cube"))
+    mesh = read_mesh(tmp_path / "c.stl")
+    moved = mesh.vertices_mm * 1.5 - 2.0
+    write_stl(tmp_path / "moved.stl", moved, mesh.faces)
+    again = read_mesh(tmp_path / "moved.stl")
+    np.testing.assert_array_equal(again.faces, mesh.faces)
+    np.testing.assert_allclose(again.vertices_mm, moved, rtol=1e-7)  # float32
+    assert (tmp_path / "moved.stl").stat().st_size == 84 + 50 * 12
+    normals = np.frombuffer((tmp_path / "moved.stl").read_bytes()[84:], dtype=[("n", "<f4", (3,)), ("c", "<f4", (9,)),
+                                                                            ("a", "<u2")])["n"]
+    corners = moved[mesh.faces]
+    expected = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    np.testing.assert_allclose(normals, expected / np.linalg.norm(expected, axis=1, keepdims=True), atol=1e-6)
+
+
+def test_ucd_round_trip_and_tomtec_layout(tmp_path):
+    v = CUBE + np.array([1e-9, -3.25, 1 / 3])
+    write_ucd(tmp_path / "c.ucd", v, TRIS)
+    lines = (tmp_path / "c.ucd").read_text().splitlines()
+    assert lines[0] == "8 12 0 0 0" and lines[1].startswith("0 ") and lines[9].startswith("0 1 tri ")
+    mesh = read_mesh(tmp_path / "c.ucd")
+    np.testing.assert_array_equal(mesh.vertices_mm, v)
+    np.testing.assert_array_equal(mesh.faces, TRIS)
+
+
+def test_the_written_format_is_the_inputs():
+    assert [written_suffix(f"s{ext}") for ext in (".vtk", ".OBJ", ".ply", ".stl", ".ucd")] == [
+        ".vtk", ".obj", ".ply", ".stl", ".ucd"]
+    assert written_suffix("p01.UCD.data.zip") == ".ucd"  # a TomTec export's frames are UCD
+    assert written_suffix("s.off") == ".vtk"
+
+
 def test_stl_truncated(tmp_path):
     (tmp_path / "cut.stl").write_bytes(stl_binary(b"solid cube")[:-30])
     with pytest.raises(MeshFileError, match=r"cut\.stl: binary STL announces 12 triangles \(684 bytes\) but the file "
@@ -347,7 +383,7 @@ def test_unknown_extension_lists_supported(tmp_path):
         read_mesh(tmp_path / "s.UCD.data.zip")
 
 
-@pytest.mark.parametrize("write", [write_obj, write_ply, write_vtk_polydata])
+@pytest.mark.parametrize("write", [write_obj, write_ply, write_stl, write_ucd, write_vtk_polydata])
 def test_writers_need_the_folder_and_touch_only_the_path(tmp_path, write):
     with pytest.raises(FileNotFoundError, match="does not exist; create it first"):
         write(tmp_path / "missing" / "s.out", CUBE, TRIS)

@@ -9,7 +9,8 @@ from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import LandmarkError, RVParcellationError, SurfaceError
 from rv_parcellation.core.harmonic import closest_points
 from rv_parcellation.core.io import write_vtk_polydata
-from rv_parcellation.core.landmarks import LANDMARK_NAMES, Landmarks, save_landmarks_json
+from rv_parcellation.core.landmarks import LANDMARK_NAMES, Landmarks, load_landmarks_json, save_landmarks_json
+from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.phantom import irregular_variants, make_phantom
 from rv_parcellation.core.prepare import prepare_surface
 from rv_parcellation.core.remesh import (
@@ -296,6 +297,35 @@ def test_open_phantom_is_remeshed_open_and_capped_again(tmp_path, variants):
     remeshed = read_mesh(tmp_path / "open_remeshed_2.5mm.obj")
     assert len(_loops(remeshed.vertices_mm, remeshed.faces)) == 2
     assert (tmp_path / "open_remeshed_2.5mm.vtk").is_file()
+
+
+def test_a_remeshed_stl_is_numbered_as_its_reader_rebuilds_it(tmp_path, phantom):
+    """STL keeps no numbering: the remeshed STL, read back, fits its landmarks file and its VTK twin."""
+    from rv_parcellation.core.io import read_mesh, write_stl
+
+    mesh = tmp_path / "ph.stl"
+    write_stl(mesh, phantom.ed_vertices_mm, phantom.faces)
+    document = run_remesh(mesh, [3.0], tmp_path, _landmarks_file(tmp_path, mesh, phantom))
+    stl, vtk = read_mesh(tmp_path / "ph_remeshed_3mm.stl"), read_mesh(tmp_path / "ph_remeshed_3mm.vtk")
+    np.testing.assert_array_equal(stl.faces, vtk.faces)
+    np.testing.assert_allclose(stl.vertices_mm, vtk.vertices_mm, atol=1e-4)  # float32
+    volumes = parcellate(stl.vertices_mm, stl.faces,
+                         load_landmarks_json(tmp_path / "ph_remeshed_3mm_landmarks.json")).volumes_ml
+    expected = document["remeshings"]["3mm"]["volumes_ml"]
+    for region in ("inlet", "outflow", "apical"):
+        assert volumes[region] == pytest.approx(expected[region], abs=0.05)
+
+
+def _landmarks_file(folder, stl_path, p):
+    """Phantom ``p``'s landmarks in the numbering the STL reader gives ``stl_path``."""
+    from rv_parcellation.core.io import read_mesh
+
+    read = read_mesh(stl_path)
+    index = {tuple(np.float32(x)): i for i, x in enumerate(read.vertices_mm)}
+    to_read = np.array([index[tuple(np.float32(x))] for x in p.ed_vertices_mm])
+    path = folder / "stl_landmarks.json"
+    save_landmarks_json(path, Landmarks(*(to_read[getattr(p.landmarks, k)] for k in LANDMARK_NAMES)))
+    return path
 
 
 def test_tomtec_regional_volumes_survive_remeshing(tmp_path, shared_data):

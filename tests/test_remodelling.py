@@ -263,6 +263,42 @@ def test_rvparc_remodel_and_validate_write_their_files(phantom, tmp_path, capsys
 
 
 
+def test_rvparc_remodel_writes_an_open_patched_input_back_in_its_own_numbering(phantom, tmp_path, capsys):
+    """A CMR-style export (open valves, two patches with duplicated seam vertices, mixed windings) comes back
+    as the same file layout: its own vertices moved, its own faces; remodelled.vtk is the capped surface."""
+    from rv_parcellation.core.io import write_obj
+    from rv_parcellation.core.phantom import open_two_patch_export
+    from rv_parcellation.core.subject import load_subject
+
+    vertices, faces = open_two_patch_export(phantom)
+    mesh = tmp_path / "open.obj"
+    write_obj(mesh, vertices, faces)
+    out = tmp_path / "remodel"
+    assert main(["remodel", str(mesh), "--preset", "global_scaling", "--out", str(out)]) == 0, capsys.readouterr().err
+    written = read_mesh(out / "open_remodelled.obj")
+    np.testing.assert_array_equal(written.faces, faces)
+    subject = load_subject(mesh)
+    centre = subject.ed_vertices_mm.mean(axis=0)  # the affine map's centre: the capped surface's
+    np.testing.assert_allclose(written.vertices_mm, (vertices - centre) * np.cbrt(1.1) + centre, atol=1e-9)
+    capped = read_mesh(out / "remodelled.vtk")
+    assert len(capped.vertices_mm) < len(vertices) and capped.cell_data["valve"].sum() > 0  # seams merged, caps
+    assert enclosed_volume_ml(capped.vertices_mm, capped.faces) == pytest.approx(
+        1.1 * enclosed_volume_ml(subject.ed_vertices_mm, subject.faces), rel=1e-9)
+
+
+def test_rvparc_remodel_of_a_tomtec_export_writes_its_ed_frame_as_ucd(tmp_path, shared_data, capsys):
+    zipped = shared_data / "tomtec_synthetic" / "synthetic.UCD.data.zip"
+    out = tmp_path / "remodel"
+    assert main(["remodel", str(zipped), "--preset", "global_scaling", "--out", str(out)]) == 0, capsys.readouterr().err
+    document = json.loads((out / "remodel.json").read_text())
+    assert "synthetic_remodelled.ucd" in document["files"]
+    written = read_mesh(out / "synthetic_remodelled.ucd")
+    ed = read_mesh(shared_data / "tomtec_synthetic" / "synthetic_ed.vtk")
+    np.testing.assert_array_equal(written.faces, ed.faces)
+    assert enclosed_volume_ml(written.vertices_mm, written.faces) == pytest.approx(
+        1.1 * enclosed_volume_ml(ed.vertices_mm, ed.faces), rel=1e-5)  # ED frame; the VTK's float32 points
+
+
 def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
     from rv_parcellation.core import reconstruction
 

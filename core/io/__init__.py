@@ -6,18 +6,18 @@ from pathlib import Path
 from .mesh_data import MeshData, MeshFileError
 from .obj import read_obj, write_obj
 from .ply import read_ply, write_ply
-from .stl import read_stl
-from .ucd import TomtecSequence, read_tomtec_zip, read_ucd
+from .stl import read_stl, write_stl
+from .ucd import TomtecSequence, read_tomtec_zip, read_ucd, write_ucd
 from .vtk import read_vtk, write_vtk_polydata, write_vtk_tetra
 
 READERS = {".vtk": read_vtk, ".obj": read_obj, ".ply": read_ply, ".stl": read_stl, ".ucd": read_ucd}
 """File extension (lower case) -> reader of one surface."""
-WRITERS = {".obj": write_obj, ".ply": write_ply, ".vtk": write_vtk_polydata}
+WRITERS = {".obj": write_obj, ".ply": write_ply, ".stl": write_stl, ".ucd": write_ucd, ".vtk": write_vtk_polydata}
 """File extension (lower case) -> writer of one surface ``(path, vertices_mm, faces)``."""
 
 __all__ = ["READERS", "WRITERS", "MeshData", "MeshFileError", "TomtecSequence", "read_mesh", "read_tomtec_zip",
-           "require_file", "write_obj", "write_ply", "write_surface", "write_vtk_polydata", "write_vtk_tetra",
-           "written_suffix"]
+           "require_file", "write_obj", "write_ply", "write_stl", "write_surface", "write_ucd", "write_vtk_polydata",
+           "write_vtk_tetra", "written_suffix"]
 
 
 def require_file(path) -> Path:
@@ -30,9 +30,11 @@ def require_file(path) -> Path:
 
 
 def written_suffix(path) -> str:
-    """The extension a surface made from the file ``path`` is written with: that file's own when we can write
-    it (.obj, .ply, .vtk), else '.vtk' (STL and UCD)."""
+    """The extension a surface made from the file ``path`` is written with: that file's own (.vtk, .obj,
+    .ply, .stl, .ucd); '.ucd' for a TomTec ``*.UCD.data.zip`` (the format of its frames)."""
     suffix = Path(path).suffix.lower()
+    if suffix == ".zip":
+        return ".ucd"
     return suffix if suffix in WRITERS else ".vtk"
 
 

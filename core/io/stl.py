@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import quoted
-from .mesh_data import TRUNCATED, MeshData, MeshFileError, first_bad, make_mesh, to_numbers
+from .mesh_data import TRUNCATED, MeshData, MeshFileError, checked_cells, first_bad, make_mesh, output_path, to_numbers
 
 _VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", re.IGNORECASE)
 _NL = b"\n"
@@ -99,3 +99,40 @@ def _vertex_line(data: bytes, k: int) -> str:
     """'line N' of the k-th (0-based) ASCII `vertex` record, found again only to name a bad one."""
     match = next(itertools.islice(_VERTEX.finditer(data), k, None))
     return f"line {data.count(_NL, 0, match.start()) + 1}"
+
+
+def write_stl(path, vertices_mm, faces) -> None:
+    """Write a triangulated surface (mm) as binary STL: one record per face, float32 corners and unit normals.
+
+    STL has no shared vertices: :func:`read_stl` merges identical corners again, in first-occurrence order,
+    so a surface read from STL and written back with its faces in the same order keeps its numbering
+    (unless two of its vertices round to the same float32 coordinates). Unreferenced vertices are not
+    written.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    vertices_mm : (n, 3) float array
+        Vertices (mm), written as float32 (about 7 significant digits).
+    faces : (m, 3) int array
+        Triangles, 0-based; a degenerate one gets a zero normal.
+
+    Raises
+    ------
+    SurfaceError
+        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..n-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
+    vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
+    corners = vertices[faces]  # (m, 3, 3)
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    rows = np.zeros(len(faces), dtype=_BINARY_ROW)
+    rows["normal"] = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+    rows["corners"] = corners
+    with open(output_path(path), "wb") as f:
+        f.write(b"binary STL written by rv_parcellation".ljust(80, b" "))
+        f.write(np.uint32(len(faces)).astype("<u4").tobytes() + rows.tobytes())

@@ -19,10 +19,12 @@ from .mesh_data import (
     TRUNCATED,
     MeshData,
     MeshFileError,
+    checked_cells,
     fan_triangles,
     first_bad,
     kind_of,
     make_mesh,
+    output_path,
     parse_count,
     to_numbers,
 )
@@ -511,3 +513,33 @@ def _number(header, key, name) -> float | None:
     if number is not None and not math.isfinite(number):
         raise MeshFileError(name, f"header property '{key}' is {quoted(value)}, not a finite number; re-export it")
     return number
+
+
+def write_ucd(path, vertices_mm, faces) -> None:
+    """Write a triangulated surface (mm) as AVS UCD ASCII, laid out like a TomTec frame.
+
+    A count line ``n m 0 0 0``, node lines ``id x y z`` with 0-based ids, then cell lines
+    ``id 1 tri a b c``; no data blocks.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    vertices_mm : (n, 3) float array
+        Vertices (mm), written with 17 significant digits.
+    faces : (m, 3) int array
+        Triangles, 0-based.
+
+    Raises
+    ------
+    SurfaceError
+        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
+        index outside 0..n-1.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
+    """
+    vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
+    with open(output_path(path), "w", encoding="ascii") as f:
+        f.write(f"{len(vertices)} {len(faces)} 0 0 0\n")
+        np.savetxt(f, np.column_stack([np.arange(len(vertices)), vertices]), fmt="%d %.17g %.17g %.17g")
+        np.savetxt(f, np.column_stack([np.arange(len(faces)), faces]), fmt="%d 1 tri %d %d %d")

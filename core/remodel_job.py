@@ -224,7 +224,7 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
         figures = document["cases"][case.name]
         delta = figures["delta_ml"]
         shown = " / ".join(_cell(delta[r]) for r in (*REGIONS, "total")) if delta else "–"
-        note = "; ".join(figures["errors"])[:160] if figures["errors"] else ""
+        note = "; ".join(figures["errors"]).replace("|", "\\|")  # whole (one line each), pipes escaped
         lines.append(f"| {case.name} | {_cell(figures['accuracy_percent'], 1)} | "
                      f"{_cell(case.paper.get('accuracy_percent'), 1)} | "
                      f"{_cell(figures['registration_accuracy_percent'], 1)} | "

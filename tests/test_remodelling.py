@@ -299,6 +299,20 @@ def test_rvparc_remodel_of_a_tomtec_export_writes_its_ed_frame_as_ucd(tmp_path, 
         1.1 * enclosed_volume_ml(ed.vertices_mm, ed.faces), rel=1e-5)  # ED frame; the VTK's float32 points
 
 
+def test_validation_markdown_keeps_a_refusal_whole_and_the_table_intact():
+    from rv_parcellation.core.remodel_job import validation_markdown
+
+    case = load_case("apex_circumferential")
+    reason = ("the target volume cannot be reached: at the largest plausible strain (λ g h = +1.00) the volume "
+              "is 24.70 ml, the goal 24.82 ml | choose a smaller target or a wider ω")
+    figures = {"accuracy_percent": None, "registration_accuracy_percent": None, "strain_error_mean": None,
+               "strain_error_relative_percent": None, "max_imposed_strain": None, "delta_ml": None,
+               "errors": [reason]}
+    text = validation_markdown({"meshes": {"m": {}}, "method": "log", "cases": {case.name: figures}}, [case])
+    row = next(line for line in text.splitlines() if line.startswith("| apex_circumferential |") and "goal" in line)
+    assert "or a wider ω" in row and row.count(" | ") == 6  # 7 cells: the pipe in the message is escaped
+
+
 def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
     from rv_parcellation.core import reconstruction
 

@@ -145,7 +145,7 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     mesh_settings : MeshSettings
         The volume mesh of every parcellation.
     progress : callable, optional
-        Receives a line per case.
+        Receives a line per step of the volume search (λ and the volume it gives) and per case.
     remesh_mm : float, optional
         Remesh the reference and each remodelled surface to this edge length (mm) before parcellating them
         (module docstring); the reference volumes returned are then the remeshed reference's.
@@ -172,7 +172,8 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
         try:
             target = local_target_ml if case.kind == "local" else None
             result = remodel(vertices_mm, faces, landmarks, case, valve_faces, target_ml=target, method=method,
-                             distances=reference.distances, frame=frame)
+                             distances=reference.distances, frame=frame,
+                             progress=lambda line, name=case.name: say(f"{name}: {line}"))
             surface, carried_distances = _remodelled_surface(vertices_mm, faces, landmarks, reference.distances,
                                                              result.vertices_mm, remesh_mm)
             remodelled = parcellate(*surface, mesh_settings=mesh_settings)

@@ -156,7 +156,8 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         step(1)
         print(f"rv_parcellation: remodelling '{obj.name}' by {case.name} (parcellating before and after: up to a "
               "minute)", flush=True)
-        remodelled = remodel_with_regions(vertices_mm, prepared, case, self.method)
+        remodelled = remodel_with_regions(vertices_mm, prepared, case, self.method,
+                                          progress=lambda line: print(f"rv_parcellation: {line}", flush=True))
         step(2)
         key = shape_keys.set_key_vertices(obj, shape_keys.unique_key_name(obj, f"{KEY_PREFIX} {case.name}"),
                                           remodelled.input_vertices_mm)

@@ -192,17 +192,7 @@ def first_occurrence_order(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     This is the numbering a reader of a format without shared vertices (STL) gives back.
 
-    Parameters
-    ----------
-    cells : (k, w) int array
-        0-based vertex indices.
-
-    Returns
-    -------
-    used : (u,) int64 array
-        The distinct vertex indices of ``cells`` in first-occurrence order.
-    cells : (k, w) int64 array
-        ``cells`` renumbered 0..u-1 so that ``used[new] == old``.
+    Parameters and returns as :func:`compact`, except that ``used`` (int64) is in first-occurrence order.
     """
     cells = np.asarray(cells, dtype=np.int64)
     flat = cells.ravel()

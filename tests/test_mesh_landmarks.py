@@ -43,7 +43,8 @@ def test_the_tomtec_topology_gets_its_preset(shared_data):
     preset = landmarks_preset("tomtec_rv_938", n_vertices=len(mesh.vertices_mm))
     for name in LANDMARK_NAMES:
         np.testing.assert_array_equal(getattr(found.landmarks, name), np.sort(getattr(preset, name)))
-    assert found.report[-1] == "landmarks: preset tomtec_rv_938"
+    assert found.report[-2:] == ["landmarks: preset tomtec_rv_938", "valves: 171 faces whose vertices are all among "
+                                 "the 116 valve vertices of the landmarks are valve, not myocardium"]
 
 
 def test_a_closed_sphere_without_valves_is_refused():

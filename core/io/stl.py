@@ -109,22 +109,8 @@ def write_stl(path, vertices_mm, faces) -> None:
     (unless two of its vertices round to the same float32 coordinates). Unreferenced vertices are not
     written.
 
-    Parameters
-    ----------
-    path : str or Path
-        The file to write.
-    vertices_mm : (n, 3) float array
-        Vertices (mm), written as float32 (about 7 significant digits).
-    faces : (m, 3) int array
-        Triangles, 0-based; a degenerate one gets a zero normal.
-
-    Raises
-    ------
-    SurfaceError
-        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
-        index outside 0..n-1.
-    FileNotFoundError
-        The folder of ``path`` does not exist.
+    Parameters and errors as :func:`.obj.write_obj`, except that the vertices are written as float32 (about
+    7 significant digits) and a degenerate face gets a zero normal.
     """
     vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
     corners = vertices[faces]  # (m, 3, 3)

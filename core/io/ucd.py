@@ -521,22 +521,7 @@ def write_ucd(path, vertices_mm, faces) -> None:
     A count line ``n m 0 0 0``, node lines ``id x y z`` with 0-based ids, then cell lines
     ``id 1 tri a b c``; no data blocks.
 
-    Parameters
-    ----------
-    path : str or Path
-        The file to write.
-    vertices_mm : (n, 3) float array
-        Vertices (mm), written with 17 significant digits.
-    faces : (m, 3) int array
-        Triangles, 0-based.
-
-    Raises
-    ------
-    SurfaceError
-        ``vertices_mm`` or ``faces`` has the wrong shape or dtype, a coordinate that is not finite, or an
-        index outside 0..n-1.
-    FileNotFoundError
-        The folder of ``path`` does not exist.
+    Parameters and errors as :func:`.obj.write_obj` (17 significant digits).
     """
     vertices, faces = checked_cells(vertices_mm, faces, 3, "faces")
     with open(output_path(path), "w", encoding="ascii") as f:

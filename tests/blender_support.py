@@ -136,6 +136,14 @@ def make_active(bpy, obj) -> None:
     obj.select_set(True)
 
 
+def active_empty(bpy):
+    """A new empty (an object without a mesh) linked to the scene and made the active object."""
+    empty = bpy.data.objects.new("empty", None)
+    bpy.context.scene.collection.objects.link(empty)
+    make_active(bpy, empty)
+    return empty
+
+
 def mesh_arrays(obj):
     bridge = importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge")
     return bridge.surface_from_object(obj)

@@ -24,6 +24,7 @@ from blender_support import (
     OPERATOR_CLASS,
     PANEL_CLASS,
     ROOT,
+    active_empty,
     disable,
     draw_panel,
     enable,
@@ -332,9 +333,7 @@ def test_open_two_patch_surface_gets_the_command_lines_repair_and_volumes(blende
 
 def test_operator_polls_only_for_a_mesh_in_object_mode(blender, dev_addon):
     bpy = blender.bpy
-    empty = bpy.data.objects.new("empty", None)
-    bpy.context.scene.collection.objects.link(empty)
-    make_active(bpy, empty)
+    active_empty(bpy)
     assert not bpy.ops.rv_parcellation.parcellate.poll()
 
 

@@ -9,7 +9,16 @@ import importlib
 
 import numpy as np
 import pytest
-from blender_support import DEV_MODULE, disable, draw_panel, enable, make_active, mesh_object, skip_without_bpy
+from blender_support import (
+    DEV_MODULE,
+    active_empty,
+    disable,
+    draw_panel,
+    enable,
+    make_active,
+    mesh_object,
+    skip_without_bpy,
+)
 
 skip_without_bpy()
 
@@ -140,9 +149,7 @@ def test_a_bad_case_file_is_reported_and_nothing_is_added(blender, tomtec, tmp_p
 
 def test_remodel_polls_for_a_surface_in_object_mode_and_unregisters(blender, dev_addon):
     bpy = blender.bpy
-    empty = bpy.data.objects.new("empty", None)
-    bpy.context.scene.collection.objects.link(empty)
-    make_active(bpy, empty)
+    active_empty(bpy)
     assert not bpy.ops.rv_parcellation.remodel.poll()
     assert not getattr(bpy.types, REMODEL_PANEL).poll(bpy.context)
     operator = bpy.types.RV_PARCELLATION_OT_remodel

@@ -1,8 +1,9 @@
 """The whole heartbeat (METHOD.md §5): every frame of a sequence parcellated on one carried volume mesh.
 
 The ED frame is parcellated with the landmarks; its surface distances are carried to every other frame
-by vertex correspondence, and so is its volume mesh (:mod:`.mesh_motion`). A frame on which the carried
-mesh would invert a tetrahedron is meshed afresh, and the report says so. Regional volume curves,
+by vertex correspondence, and so is its volume mesh (:mod:`.mesh_motion`), refined after each move until
+the estimated discretisation error is below :data:`ACCURACY_TARGET`. A frame on which the carried mesh
+would turn over more than a negligible volume is meshed afresh, and the report says so. Regional volume curves,
 regional and total EF between the ED and ES frames, warnings and timings come back in a
 :class:`CycleResult`; only the ED and ES frames keep their full :class:`.parcellation.Parcellation`
 (region meshes), the others their volumes.
@@ -15,16 +16,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .clipping import REGIONS
+from .clipping import REGION_LABELS, REGIONS, partition_volume
 from .ejection import EjectionResult, negative_ef_warnings, regional_ejection_fraction
-from .errors import FrameError, RVParcellationError
+from .errors import FrameError, RVParcellationError, counted
+from .harmonic import harmonic_extension
+from .intersections import find_self_intersections
 from .landmarks import Landmarks
-from .mesh_motion import anchor_volume_mesh, move_volume_mesh
+from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
 from .parcellation import Parcellation, parcellate
-from .surface_checks import check_frame_correspondence
-from .tetrahedralise import DEFAULT_MESH, MeshSettings
+from .surface_checks import check_frame_correspondence, check_no_self_intersections
+from .tetrahedralise import BEAT_MESH, MeshSettings, VolumeMesh, refine_tetrahedra, tetrahedralise
 
-__all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es"]
+__all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
+           "discretisation_error_ml"]
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,13 @@ class FrameVolumes:
         for this frame, because the carried mesh would have inverted ``n_inverted`` tetrahedra) or
         'failed' (the frame is not a valid surface with the ED faces: volumes NaN, the report says why).
     n_inverted : int
-        Tetrahedra the carried mesh turned over on this frame (with 'carried': slivers of negligible
-        volume, below :data:`NEGLIGIBLE_FOLDS` of the cavity).
+        Tetrahedra the carried mesh turned over on this frame (with 'carried': at most
+        :data:`FOLDS_TOLERATED` of the cavity, counted in ``error_ml``).
     timings_s : dict
         Seconds per stage.
+    error_ml : dict
+        Each region's estimated discretisation error (ml, :func:`discretisation_error_ml`); empty for a
+        frame left out.
     """
 
     frame: int
@@ -62,6 +69,7 @@ class FrameVolumes:
     mesh: str
     n_inverted: int = 0
     timings_s: dict[str, float] = field(default_factory=dict)
+    error_ml: dict[str, float] = field(default_factory=dict)
 
     @property
     def total_ml(self) -> float:
@@ -84,6 +92,9 @@ class CycleResult:
     report : list of str
         How frames were meshed (fresh meshes where the carried one would invert), and frames left out
         ('warning: ...': a frame other than ED and ES that is not a valid surface does not stop the beat).
+    mesh_levels : tuple of int
+        Tetrahedra of the carried mesh at each level, coarsest first: fTetWild's, then each refinement
+        (the frames are parcellated on the last, their error estimated against the one before).
     """
 
     frames: list[FrameVolumes]
@@ -92,6 +103,7 @@ class CycleResult:
     ed_parcellation: Parcellation
     es_parcellation: Parcellation
     report: list[str] = field(default_factory=list)
+    mesh_levels: tuple[int, ...] = ()
 
     def volumes_ml(self) -> np.ndarray:
         """(F, 3) regional volumes (ml), columns in :data:`.clipping.REGIONS` order."""
@@ -109,49 +121,203 @@ class CycleResult:
         return left_out + negative_ef_warnings(self.frames[self.ed].total_ml, self.frames[self.es].total_ml)
 
 
-def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: int = 0) -> FrameVolumes:
+ACCURACY_TARGET = 0.002
+"""The carried mesh is refined until every region's estimated discretisation error on the ED and ES
+frames is below this fraction of the region (or the mesh would pass :data:`MAX_BEAT_TETRAHEDRA`)."""
+ACCURACY_WARNING = 0.003
+"""A frame whose estimate exceeds this fraction of a region is named in a warning."""
+MAX_BEAT_TETRAHEDRA = 400_000
+"""No further refinement once the finest level would exceed this many tetrahedra (a solve per frame)."""
+FOLDS_TOLERATED = 1e-4
+"""A carried mesh whose inverted tetrahedra hold more than this fraction of the cavity is not used for
+that frame (meshed afresh); below it, twice their volume is added to every region's error estimate (what
+they can move a region by at most: their signed volumes still add up to the enclosed volume)."""
+
+CROSSINGS_TOLERATED = 1e-2
+"""A frame whose faces cross each other is parcellated on the carried mesh (no fresh mesh can fill it)
+when the mesh's inverted tetrahedra there hold at most this fraction of the cavity (its error estimate
+counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
+walls cross over a few faces (6 of 95 exports; at most 0.34% of the cavity turned over)."""
+
+
+def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:
+    """Regional volumes (ml) of the harmonic fields on ``mesh`` with the given boundary values (b, 3)."""
+    fields = harmonic_extension(mesh, mesh.boundary_nodes(), boundary_values)
+    return partition_volume(mesh.points_mm, mesh.tets, fields).volumes_ml()
+
+
+def discretisation_error_ml(fine: Parcellation, coarse_ml: dict[str, float], inverted_ml: float = 0.0) -> dict:
+    """Each region's estimated discretisation error (ml), from two levels of one mesh.
+
+    The change under the last uniform refinement, ``|V_fine - V_coarse|``, bounds the error of the fine
+    level when each refinement at least halves it (P1 fields converge at second order, so the error left
+    is about a third of the change); to it are added the region's share of the volume mesh's difference
+    from the surface's enclosed volume (a boundary error refinement does not see) and twice the volume of
+    any inverted tetrahedra.
+
+    Parameters
+    ----------
+    fine : Parcellation
+        The frame on the finest level.
+    coarse_ml : dict
+        The same frame's regional volumes (ml) on the level below.
+    inverted_ml : float
+        The carried mesh's inverted tetrahedra (ml).
+
+    Returns
+    -------
+    dict
+        Region -> estimated error (ml), non-negative.
+    """
+    total = sum(fine.volumes_ml.values())
+    boundary = abs(fine.volume_mesh_volume_ml - fine.enclosed_volume_ml)
+    change = _change_ml(fine, coarse_ml)
+    return {r: change[r] + boundary * fine.volumes_ml[r] / total + 2.0 * inverted_ml for r in REGIONS}
+
+
+def _change_ml(fine: Parcellation, coarse_ml: dict) -> dict:
+    """Each region's change (ml) under the last refinement."""
+    return {r: abs(fine.volumes_ml[r] - coarse_ml[r]) for r in REGIONS}
+
+
+def _worst_relative(error_ml: dict, volumes_ml: dict) -> float:
+    return max(error_ml[r] / max(volumes_ml[r], 1e-12) for r in REGIONS)
+
+
+def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: int = 0,
+             error_ml: dict | None = None) -> FrameVolumes:
     return FrameVolumes(frame, time_ms, dict(result.volumes_ml), result.enclosed_volume_ml,
-                        result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s))
+                        result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s), error_ml or {})
 
 
-def _ed_frame(vertices_mm, faces, landmarks, settings, name, distance_method="geodesic"):
-    """(Parcellation, mesh anchors, boundary values (b, 3) mm) of the ED frame."""
-    result = parcellate(vertices_mm, faces, landmarks, mesh_settings=settings, name=name,
-                        distance_method=distance_method)
-    start = time.perf_counter()
-    anchors = anchor_volume_mesh(result.volume_mesh, vertices_mm, faces)
-    boundary_values = anchors.on_surface(result.distances.as_columns(), faces)
-    result.timings_s["anchor_mesh"] = time.perf_counter() - start
-    return result, anchors, boundary_values
+@dataclass
+class _Beat:
+    """What every frame of one beat is parcellated with: the ED distances and the carried mesh."""
+
+    faces: np.ndarray
+    settings: MeshSettings
+    carried: CarriedMesh
+    ed_result: Parcellation | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def boundary_values(self, levels: list[VolumeMesh]) -> list[np.ndarray]:
+        """The ED fields at each level's boundary points (a level's points are a prefix of the next's)."""
+        fields = self.ed_result.fields
+        return [fields[mesh.boundary_nodes()] for mesh in levels]
+
+    def frame(self, vertices_mm, name: str, landmarks=None, distance_method="geodesic"):
+        """(Parcellation on the finest level, regional error estimate (ml), mesh kind, inverted count, and the
+        change (ml) under the last refinement)."""
+        start = time.perf_counter()
+        moved, levels = self.carried.levels(vertices_mm, self.faces)
+        moving_s = time.perf_counter() - start
+        if landmarks is not None:  # the ED frame: its distances, and its fields as every frame's boundary values
+            result = parcellate(vertices_mm, self.faces, landmarks, volume_mesh=levels[-1], name=name,
+                                distance_method=distance_method)
+            self.ed_result = result
+            kind, inverted_ml = "ED", moved.inverted_volume_ml
+        else:
+            crossings = find_self_intersections(vertices_mm, self.faces, max_pairs=1000).count
+            if not crossings and moved.inverted_volume_fraction > FOLDS_TOLERATED:
+                return self._fresh(vertices_mm, name, moved)
+            if crossings and moved.inverted_volume_fraction > CROSSINGS_TOLERATED:
+                check_no_self_intersections(vertices_mm, self.faces, name)  # refused, with where it crosses
+            if crossings:  # no fresh mesh can fill it: its signed volume is measured on the carried one
+                self.notes.append(f"{name} intersects itself ({counted(crossings, 'pair', 'pairs')} of faces cross): "
+                                  f"parcellated on the carried ED mesh, which turns over {moved.n_inverted} "
+                                  f"tetrahedra there ({moved.inverted_volume_ml * 1000:.3g} mm³, in its error "
+                                  "estimate)")
+            result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
+                                boundary_values=self.boundary_values(levels[-1:])[0], name=name,
+                                check_intersections=False)
+            kind, inverted_ml = "carried", moved.inverted_volume_ml
+        start = time.perf_counter()
+        coarse_ml = _regional_ml(levels[-2], self.boundary_values(levels[-2:-1])[0] if landmarks is None
+                                 else result.fields[levels[-2].boundary_nodes()])
+        result.timings_s["carry_mesh"] = moving_s
+        result.timings_s["estimate"] = time.perf_counter() - start
+        return (result, discretisation_error_ml(result, coarse_ml, inverted_ml), kind, moved.n_inverted,
+                _change_ml(result, coarse_ml))
+
+    def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
+        """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
+        coarse = tetrahedralise(vertices_mm, self.faces, replace(self.settings, max_edge_fraction=None))
+        levels = [coarse]
+        for _ in self.carried.refinements:
+            levels.append(refine_tetrahedra(levels[-1]))
+        result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
+                            name=name)
+        coarse_ml = _regional_ml(levels[-2], result.fields[levels[-2].boundary_nodes()])
+        return (result, discretisation_error_ml(result, coarse_ml), "fresh", moved.n_inverted,
+                _change_ml(result, coarse_ml))
 
 
-def _folds(moved) -> bool:
-    """Whether a moved mesh turns over more than a negligible volume of tetrahedra."""
-    return moved.n_inverted > 0 and moved.inverted_volume_fraction > NEGLIGIBLE_FOLDS
+def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], settings: MeshSettings, names,
+               distance_method, target_error: float):
+    """The carried mesh of a beat, refined until the estimates of ED and the ``checked`` frames are below
+    ``target_error`` (or the mesh would grow past :data:`MAX_BEAT_TETRAHEDRA`).
+
+    Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change)}``.
+    """
+    coarse = tetrahedralise(frames_mm[ed], faces, replace(settings, max_edge_fraction=None))
+    beat = _Beat(faces, settings, carry_mesh(coarse, frames_mm[ed], faces, refinements=1))
+    while True:
+        done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}
+        for k in checked:
+            done[k] = beat.frame(frames_mm[k], names(k))
+        # refinement can only shrink the change between levels, not the folds' or the boundary's share
+        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values())
+        if worst <= target_error or 8 * beat.carried.finest_tetrahedra > MAX_BEAT_TETRAHEDRA:
+            return beat, done
+        beat.carried = beat.carried.refined_once_more()
 
 
-def _carried_frame(vertices_mm, faces, moved, boundary_values, ed_result, settings, name) -> Parcellation:
-    """One frame on the moved ED mesh, or on a fresh mesh when the moved one folds."""
-    if _folds(moved):
-        return parcellate(vertices_mm, faces, distances=ed_result.distances, mesh_settings=settings, name=name)
-    return parcellate(vertices_mm, faces, distances=ed_result.distances, volume_mesh=moved.mesh,
-                      boundary_values=boundary_values, name=name)
+def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+                       mesh_settings: MeshSettings = BEAT_MESH, distance_method: str = "geodesic",
+                       target_error: float = ACCURACY_TARGET, name: str = "the surface") -> Parcellation:
+    """One surface parcellated as a beat's ED frame: with its regional error estimate (``error_ml``).
 
+    The mesh is fTetWild's (:data:`.tetrahedralise.BEAT_MESH`), its boundary points put on the surface,
+    and refined until the estimate is below ``target_error`` (see :func:`parcellate_cycle`).
 
-NEGLIGIBLE_FOLDS = 1e-5
-"""Tetrahedra a carried mesh turns over are ignored when their volume is below this fraction of the
-cavity's (slivers: they can change a region by twice that at most); beyond it the mesh is not used."""
-SLIVER_FOLDS = 0.01
-"""A carried unoptimised mesh that would invert fewer than this fraction of its tetrahedra folds at its
-slivers: the ED frame is meshed again with fTetWild's optimisation (whose meshes fold less)."""
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        A closed, outward surface (mm).
+    faces : (m, 3) int array
+        Its triangles.
+    landmarks : Landmarks
+        Landmark vertex sets.
+    mesh_settings, distance_method, target_error
+        As for :func:`parcellate_cycle`.
+    name : str
+        What the surface is, for messages.
+
+    Returns
+    -------
+    Parcellation
+        With ``error_ml`` filled.
+    """
+    frames = np.asarray(vertices_mm, dtype=np.float64)[None]
+    _, done = _beat_mesh(frames, faces, landmarks, 0, (), mesh_settings, lambda k: name, distance_method, target_error)
+    result, error_ml, *_ = done[0]
+    return replace(result, error_ml=error_ml)
 
 
 def parcellate_cycle(
     frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ed: int, es: int,
-    times_ms: np.ndarray | None = None, mesh_settings: MeshSettings = DEFAULT_MESH,
+    times_ms: np.ndarray | None = None, mesh_settings: MeshSettings = BEAT_MESH,
     progress: Callable[[FrameVolumes, Parcellation], None] | None = None, distance_method: str = "geodesic",
+    target_error: float = ACCURACY_TARGET,
 ) -> CycleResult:
     """Parcellate every frame of a sequence on the ED volume mesh carried to each frame.
+
+    The ED cavity is meshed once (fTetWild, optimised: :data:`.tetrahedralise.BEAT_MESH`), tied to the ED
+    surface, moved to every frame and refined there by splits fixed on ED (:class:`.mesh_motion.CarriedMesh`).
+    Each frame is parcellated on the finest level and on the level below; the difference gives each
+    region's error estimate (:func:`discretisation_error_ml`), and the mesh is refined once more while the
+    estimate of the ED or ES frame is above ``target_error``. A frame on which the carried mesh would turn
+    over more than :data:`FOLDS_TOLERATED` of the cavity is meshed afresh, and the report says so.
 
     Parameters
     ----------
@@ -166,11 +332,14 @@ def parcellate_cycle(
     times_ms : (F,) float array, optional
         Frame times (ms), recorded with the volumes.
     mesh_settings : MeshSettings
-        How fTetWild meshes the ED frame (and any frame meshed afresh).
+        How fTetWild meshes the ED frame (and any frame meshed afresh); its ``max_edge_fraction`` is not
+        used (the estimate decides the refinement).
     progress : callable, optional
-        ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then in order).
+        ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then ES, then in order).
     distance_method : 'geodesic' or 'heat'
         How the ED frame's surface distances are computed (:func:`.geodesics.surface_distances`).
+    target_error : float
+        The relative regional error estimate the mesh is refined to (default :data:`ACCURACY_TARGET`).
 
     Returns
     -------
@@ -192,64 +361,55 @@ def parcellate_cycle(
     if ed == es:
         raise FrameError(f"ED and ES are both frame {ed}: give two different frames")
     times = [None] * n_frames if times_ms is None else [float(t) for t in times_ms]
-    done: dict[int, FrameVolumes] = {}
-
-    def finish(summary: FrameVolumes, result: Parcellation) -> None:
-        done[summary.frame] = summary
-        if progress:
-            progress(summary, result)
 
     def frame_name(k: int) -> str:
         role = {ed: "the ED frame", es: "the ES frame"}.get(k)
         return role if role and n_frames == 2 else f"{role} (frame {k})" if role else f"frame {k}"
 
-    settings, remeshed = mesh_settings, None
-    while True:  # twice at most: an unoptimised ED mesh that folds at its slivers is replaced by an optimised one
-        done.clear()
-        report: list[str] = [] if settings is mesh_settings else [remeshed]
-        ed_result, anchors, boundary_values = _ed_frame(frames_mm[ed], faces, landmarks, settings, frame_name(ed),
-                                                        distance_method)
-        finish(_summary(ed, times[ed], ed_result, "ED"), ed_result)
-        es_result, remeshed = None, None
-        for k in range(n_frames):
-            if k == ed:
-                continue
-            name = frame_name(k)
-            start = time.perf_counter()
-            moved = move_volume_mesh(anchors, frames_mm[k], faces)
-            moving_s = time.perf_counter() - start
-            if (_folds(moved) and not ed_result.volume_mesh.topology.get("optimized", True)
-                    and moved.n_inverted < SLIVER_FOLDS * len(moved.mesh.tets)):
-                remeshed = (f"{name}: the carried ED volume mesh (not optimised by fTetWild) would invert "
-                            f"{moved.n_inverted} of its {len(moved.mesh.tets)} tetrahedra, at slivers; the ED frame "
-                            "was meshed again with fTetWild's optimisation and every frame carried on that mesh")
-                break
-            try:
-                result = _carried_frame(frames_mm[k], faces, moved, boundary_values, ed_result, settings, name)
-            except RVParcellationError as error:
-                if k == es:
-                    raise
-                report.append(f"warning: {name} is left out: {' '.join(str(error).split())}")
-                finish(FrameVolumes(k, times[k], {r: float("nan") for r in REGIONS}, float("nan"), float("nan"),
-                                    "failed"), None)
-                continue
-            result.timings_s["carry_mesh"] = moving_s
-            if _folds(moved):
-                report.append(f"{name}: the carried ED volume mesh would invert {moved.n_inverted} tetrahedra; "
-                              "meshed afresh")
-            if k == es:
-                es_result = result
-            mesh = "fresh" if _folds(moved) else "carried"
-            finish(_summary(k, times[k], result, mesh, moved.n_inverted), result)
-        if remeshed is None:
-            break
-        settings = replace(settings, optimize=True)
-    return CycleResult([done[k] for k in range(n_frames)], ed, es, ed_result, es_result, report)
+    report: list[str] = []
+    done: dict[int, FrameVolumes] = {}
+    results: dict[int, Parcellation] = {}
+
+    def finish(k: int, outcome) -> None:
+        result, error_ml, kind, n_inverted, _ = outcome
+        if kind == "fresh":
+            report.append(f"{frame_name(k)}: the carried ED volume mesh would invert {n_inverted} tetrahedra; "
+                          "meshed afresh")
+        done[k] = _summary(k, times[k], result, kind, n_inverted, error_ml)
+        results[k] = replace(result, error_ml=error_ml)
+        if progress:
+            progress(done[k], result)
+
+    beat, first = _beat_mesh(frames_mm, faces, landmarks, ed, (es,), mesh_settings, frame_name, distance_method,
+                             target_error)
+    for k in (ed, es):
+        finish(k, first[k])
+    for k in range(n_frames):
+        if k in done:
+            continue
+        try:
+            finish(k, beat.frame(frames_mm[k], frame_name(k)))
+        except RVParcellationError as error:
+            report.append(f"warning: {frame_name(k)} is left out: {' '.join(str(error).split())}")
+            done[k] = FrameVolumes(k, times[k], {r: float("nan") for r in REGIONS}, float("nan"), float("nan"),
+                                   "failed")
+            if progress:
+                progress(done[k], None)
+    report.extend(dict.fromkeys(beat.notes))
+    for k in range(n_frames):
+        f = done[k]
+        if f.error_ml and _worst_relative(f.error_ml, f.volumes_ml) > ACCURACY_WARNING:
+            worst = max(REGIONS, key=lambda r: f.error_ml[r] / f.volumes_ml[r])
+            report.append(f"warning: {frame_name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "
+                          f"error is {100 * f.error_ml[worst] / f.volumes_ml[worst]:.2f}% (more than "
+                          f"{100 * ACCURACY_WARNING:g}%); check it with rvparc cycle --check-convergence")
+    levels = tuple(len(beat.carried.anchors.mesh.tets) * 8**k for k in range(len(beat.carried.refinements) + 1))
+    return CycleResult([done[k] for k in range(n_frames)], ed, es, results[ed], results[es], report, levels)
 
 
 def parcellate_ed_es(
     ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
-    progress: Callable[[str, Parcellation], None] | None = None, mesh_settings: MeshSettings = DEFAULT_MESH,
+    progress: Callable[[str, Parcellation], None] | None = None, mesh_settings: MeshSettings = BEAT_MESH,
     distance_method: str = "geodesic",
 ) -> EjectionResult:
     """Parcellate ED with the landmarks, then ES with the ED distances and volume mesh carried over.

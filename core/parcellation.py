@@ -43,7 +43,8 @@ class Parcellation:
     volumes_ml: inlet, outflow (RVOT), apical volumes (ml); enclosed_volume_ml: the surface's volume
     by the divergence theorem; volume_mesh_volume_ml: the tetrahedra's volume (= sum of the regions);
     distances: the surface distances d_t, d_p, d_a (mm); fields: u_t, u_p, u_a (mm) at the volume
-    mesh points; timings_s: seconds per stage.
+    mesh points; timings_s: seconds per stage; error_ml: each region's estimated discretisation error
+    (ml) where the volume mesh came in two levels (:func:`.cycle.discretisation_error_ml`), else empty.
     """
 
     volumes_ml: dict[str, float]
@@ -54,6 +55,7 @@ class Parcellation:
     fields: np.ndarray
     partition: PartitionedMesh
     timings_s: dict[str, float] = field(default_factory=dict)
+    error_ml: dict[str, float] = field(default_factory=dict)
 
     @property
     def relative_volume_difference(self) -> float:
@@ -93,6 +95,7 @@ def parcellate(
     mesh_settings: MeshSettings = DEFAULT_MESH,
     name: str | None = None,
     distance_method: str = "geodesic",
+    check_intersections: bool = True,
 ) -> Parcellation:
     """Parcellate one closed, outward-oriented surface into inlet, outflow and apical volumes.
 
@@ -121,6 +124,10 @@ def parcellate(
         How fTetWild meshes the cavity when no ``volume_mesh`` is given.
     name : str, optional
         What the frame is ("ES frame"), for messages.
+    check_intersections : bool
+        Refuse a surface whose faces cross (default). A frame on a carried ``volume_mesh`` may skip it:
+        the carried mesh's signed volumes still measure the surface, and its folds are counted where it
+        was moved (:mod:`.cycle`).
 
     Returns
     -------
@@ -148,7 +155,7 @@ def parcellate(
         raise FrameError(f"the carried distances are for {len(distances.apex_mm)} vertices, {name} has "
                          f"{len(vertices_mm)}: frames must share the ED topology")
     with clock.stage("checks"):
-        check_surface(vertices_mm, faces, name, carried=carried)
+        check_surface(vertices_mm, faces, name, carried=carried, intersections=check_intersections)
     if distances is None:
         with clock.stage("geodesics"):
             distances = surface_distances(vertices_mm, faces, landmarks, distance_method)

@@ -551,9 +551,14 @@ def open_two_patch_export(phantom: Phantom, frame: str = "ed", flip_every: int =
     -------
     (vertices_mm (n', 3) float64, faces (m', 3) int64)
     """
-    keep = phantom.faces[~phantom.valve_faces]
-    used, faces = compact(keep)
-    vertices = getattr(phantom, f"{frame}_vertices_mm")[used]
+    return _two_patch_wall(getattr(phantom, f"{frame}_vertices_mm"), phantom.faces[~phantom.valve_faces], flip_every)
+
+
+def _two_patch_wall(vertices_mm: np.ndarray, wall_faces: np.ndarray, flip_every: int = 7):
+    """The wall faces alone, split in two patches at x = 0 with the seam vertices copied, every
+    ``flip_every``-th face wound the other way: (vertices (n', 3) mm, faces (m', 3))."""
+    used, faces = compact(wall_faces)
+    vertices = np.asarray(vertices_mm, dtype=np.float64)[used]
     second = vertices[faces].mean(axis=1)[:, 0] >= 0
     copy_of = np.unique(faces[second])  # the second patch gets its own copy of every vertex it uses
     renumber = np.full(len(vertices), -1)
@@ -618,3 +623,61 @@ def phantom_sequence(phantom: Phantom, n_frames: int = 25, beat_ms: float = 800.
     s = 0.5 * (1.0 - np.cos(np.pi * np.clip(phase, 0.0, 1.0)))
     frames = phantom.ed_vertices_mm[None] + s[:, None, None] * (phantom.es_vertices_mm - phantom.ed_vertices_mm)[None]
     return frames, t * beat_ms
+
+
+HARD_BEAT_SHAPE = PhantomShape(radial_contraction_inlet=0.40, radial_contraction_outflow=0.25,
+                               radial_contraction_apex=0.55, long_axis_shortening=0.0)
+"""The phantom's shape with a stronger contraction (EF about 55%); the long axis moves by :func:`hard_beat`."""
+
+
+def beat_motion(x_mm: np.ndarray, s: float, shape: PhantomShape, base_z_mm: float, pulmonary_centre_mm: np.ndarray,
+                descent_mm: float = 12.0, twist_deg: float = 10.0, outflow_shortening: float = 0.2) -> np.ndarray:
+    """Points of the ED cavity's space carried to systolic phase ``s`` in [0, 1] (1 = ES), in mm.
+
+    The radial contraction of :func:`_end_systole`, then a base descending ``descent_mm`` towards the fixed
+    apex, a twist about the long axis from +``twist_deg`` at the apex to −``twist_deg`` at the base, and the
+    outflow tract drawn towards the pulmonary orifice's centre (its length shortened by up to
+    ``outflow_shortening``); every step, scaled by ``s``, is a diffeomorphism, so the frames stay embedded.
+    """
+    x = np.asarray(x_mm, dtype=np.float64)
+    y = x + s * (_end_systole(x, shape, base_z_mm) - x)
+    height = np.clip(y[:, 2] / base_z_mm, 0.0, 1.2)
+    y[:, 2] -= s * descent_mm * height
+    angle = np.radians(s * twist_deg * (1.0 - 2.0 * height))
+    centre = y[:, :2].mean(axis=0)
+    rel = y[:, :2] - centre
+    y[:, 0] = centre[0] + np.cos(angle) * rel[:, 0] - np.sin(angle) * rel[:, 1]
+    y[:, 1] = centre[1] + np.sin(angle) * rel[:, 0] + np.cos(angle) * rel[:, 1]
+    pull = outflow_shortening * s * np.exp(-np.sum((x - pulmonary_centre_mm) ** 2, axis=1) / (2 * 25.0**2))
+    return y + pull[:, None] * (pulmonary_centre_mm - y)
+
+
+def hard_beat(n_frames: int = 25, resolution: int = 22, beat_ms: float = 800.0, systole_fraction: float = 0.4,
+              anisotropy_rounds: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A demanding synthetic beat on an irregular, fitted-like triangulation: the test of a carried mesh.
+
+    The wall of a :data:`HARD_BEAT_SHAPE` phantom is refined anisotropically along the long axis
+    (``anisotropy_rounds`` rounds: triangles of aspect ratio up to about 8), opened at both valves and cut
+    into two patches with duplicated seam vertices and mixed windings (as a CMR model-fitting export;
+    :func:`.prepare.prepare_surface` welds it and caps the valves with fans of thin triangles). Its frames
+    move by :func:`beat_motion`: EF about 55%, the base 12 mm towards the apex, ±10° of twist, the outflow
+    tract shortening.
+
+    Returns
+    -------
+    (frames_mm (F, n, 3) float64, faces (m, 3) int64, times_ms (F,) float64, es)
+        Every frame's vertices (an open two-patch export, in correspondence), the shared faces, the
+        frame times and the ES frame.
+    """
+    phantom = make_phantom(resolution=resolution, shape=HARD_BEAT_SHAPE, name="hard beat")
+    refined = refine_along(phantom.ed_vertices_mm, phantom.faces, (0.0, 0.0, 1.0), rounds=anisotropy_rounds)
+    valve = phantom.valve_faces[refined.parent_face]
+    vertices, faces = _two_patch_wall(refined.vertices_mm, refined.faces[~valve])
+    base_z = float(phantom.ed_vertices_mm[:, 2].max())
+    pulmonary = phantom.ed_vertices_mm[phantom.pulmonary_ring].mean(axis=0)
+    t = np.arange(n_frames) / n_frames
+    systole = t <= systole_fraction
+    phase = np.where(systole, t / systole_fraction, (1.0 - t) / (1.0 - systole_fraction))
+    s = 0.5 * (1.0 - np.cos(np.pi * np.clip(phase, 0.0, 1.0)))
+    frames = np.stack([beat_motion(vertices, sk, HARD_BEAT_SHAPE, base_z, pulmonary) for sk in s])
+    return frames, faces, t * beat_ms, int(np.argmax(s))

@@ -148,7 +148,7 @@ def check_no_self_intersections(v: np.ndarray, f: np.ndarray, name: str = "the s
 
 
 def check_surface(vertices_mm: np.ndarray, faces: np.ndarray, name: str = "the surface",
-                  carried: bool = False) -> None:
+                  carried: bool = False, intersections: bool = True) -> None:
     """SurfaceError unless the surface meets the method's input contract (module docstring).
 
     Parameters
@@ -162,6 +162,9 @@ def check_surface(vertices_mm: np.ndarray, faces: np.ndarray, name: str = "the s
     carried : bool
         True for a frame that uses another frame's faces (frames of a sequence are not repaired on their
         own): the messages say so instead of suggesting a repair.
+    intersections : bool
+        Look for faces that cross each other (a frame parcellated on a carried mesh whose folds were
+        measured instead skips this: :mod:`.cycle`).
     """
     fix = ("frames of a sequence share the ED surface's repair and are not repaired on their own: check the "
            "export of that frame") if carried else \
@@ -183,4 +186,5 @@ def check_surface(vertices_mm: np.ndarray, faces: np.ndarray, name: str = "the s
                                f"mirrored or turned inside out; {fix}")
         raise SurfaceError(f"{name} is oriented inward (negative enclosed volume): repair it first "
                            "(repair_surface flips it), or reverse the face winding")
-    check_no_self_intersections(v, f, name)
+    if intersections:
+        check_no_self_intersections(v, f, name)

@@ -166,6 +166,12 @@ REFINED_REFERENCE_MESH = MeshSettings(max_edge_fraction=0.015, optimize=True, ed
                                       stop_energy=10.0, max_iterations=80)
 """A cheaper reference of the same density: half the edge length, fully optimised, refined once (within
 0.11% of :data:`CONVERGED_MESH` on the shared TomTec frames and the phantom, in a third of the time)."""
+BEAT_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=30.0, max_iterations=10)
+"""The coarse volume mesh a beat is carried on (:mod:`.cycle`): fTetWild's optimisation, ten passes at
+most, stopping at a worst conformal AMIPS energy of 30; not refined here (the beat refines it after moving
+it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on 6-21
+frames of every beat; this one on no frame of 16 beats, and on a few frames of 4 beats by at most 0.02% of
+the cavity (README, *Real beats*)."""
 
 
 def median_triangle_aspect(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
@@ -282,6 +288,64 @@ def _child_patterns() -> np.ndarray:
 _CHILD_PATTERNS = _child_patterns()
 
 
+@dataclass(frozen=True)
+class TetRefinement:
+    """One uniform refinement of a tetrahedral mesh, its choices fixed: the same children for any points.
+
+    :func:`refine_tetrahedra` picks each octahedron's shortest diagonal on the points it is given; a mesh
+    carried over a beat must keep one topology, so the choice is made once (on ED) and replayed on every
+    frame. The children of a tetrahedron are then affine images of the parent's own split, so they keep
+    its orientation: a carried mesh refined after it has moved inverts nothing its parent did not.
+
+    Attributes
+    ----------
+    edge_ends : (e, 2) int64 array
+        The two parent points of each new (midpoint) point; new point j is ``k + j``.
+    tets : (8t, 4) int64 array
+        The children, positively oriented where the parent is.
+    topology : dict
+        Shared by every mesh :meth:`apply` makes (the stiffness assembler, the boundary points).
+    """
+
+    edge_ends: np.ndarray
+    tets: np.ndarray
+    topology: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def apply(self, points_mm: np.ndarray) -> VolumeMesh:
+        """The refined mesh of the parent's points (k, 3) in mm: k + e points, the midpoints appended."""
+        p = np.asarray(points_mm, dtype=np.float64)
+        midpoints = 0.5 * (p[self.edge_ends[:, 0]] + p[self.edge_ends[:, 1]])
+        return VolumeMesh(np.vstack([p, midpoints]), self.tets, self.topology)
+
+
+def refinement_of(mesh: VolumeMesh) -> TetRefinement:
+    """Each tetrahedron split into 8 at its edge midpoints (conforming), the interior octahedron along
+    its shortest diagonal on ``mesh``'s points (see :class:`TetRefinement`).
+
+    Parameters
+    ----------
+    mesh : VolumeMesh
+        Points (k, 3) in mm and tetrahedra (t, 4).
+
+    Returns
+    -------
+    TetRefinement
+    """
+    p, t = mesh.points_mm, mesh.tets
+    ends = np.array(_TET_EDGES)
+    a, b = t[:, ends[:, 0]].ravel(), t[:, ends[:, 1]].ravel()  # (6t,)
+    keys, first, inverse = np.unique(np.minimum(a, b) * len(p) + np.maximum(a, b), return_index=True,
+                                     return_inverse=True)
+    local = np.concatenate([t, len(p) + inverse.reshape(-1, 6)], axis=1)  # (t, 10): corners, midpoints
+    midpoints = (p[a[first]] + p[b[first]]) / 2
+    diagonal_mm = np.stack([np.linalg.norm(midpoints[inverse.reshape(-1, 6)[:, i]] -
+                                           midpoints[inverse.reshape(-1, 6)[:, j]], axis=1)
+                            for i, j in ((0, 5), (1, 4), (2, 3))], axis=1)
+    choice = np.argmin(diagonal_mm, axis=1)
+    children = np.take_along_axis(local, _CHILD_PATTERNS[choice].reshape(len(t), -1), axis=1)
+    return TetRefinement(np.stack([a[first], b[first]], axis=1), children.reshape(-1, 4))
+
+
 def refine_tetrahedra(mesh: VolumeMesh) -> VolumeMesh:
     """Each tetrahedron split into 8 at its edge midpoints (shared between neighbours: conforming).
 
@@ -299,16 +363,5 @@ def refine_tetrahedra(mesh: VolumeMesh) -> VolumeMesh:
     VolumeMesh
         k + (number of edges) points, the midpoints appended; 8t tetrahedra.
     """
-    p, t = mesh.points_mm, mesh.tets
-    ends = np.array(_TET_EDGES)
-    a, b = t[:, ends[:, 0]].ravel(), t[:, ends[:, 1]].ravel()  # (6t,)
-    keys, first, inverse = np.unique(np.minimum(a, b) * len(p) + np.maximum(a, b), return_index=True,
-                                     return_inverse=True)
-    local = np.concatenate([t, len(p) + inverse.reshape(-1, 6)], axis=1)  # (t, 10): corners, midpoints
-    midpoints = (p[a[first]] + p[b[first]]) / 2
-    diagonal_mm = np.stack([np.linalg.norm(midpoints[inverse.reshape(-1, 6)[:, i]] -
-                                           midpoints[inverse.reshape(-1, 6)[:, j]], axis=1)
-                            for i, j in ((0, 5), (1, 4), (2, 3))], axis=1)
-    choice = np.argmin(diagonal_mm, axis=1)
-    children = np.take_along_axis(local, _CHILD_PATTERNS[choice].reshape(len(t), -1), axis=1)
-    return VolumeMesh(np.vstack([p, midpoints]), children.reshape(-1, 4))
+    refined = refinement_of(mesh).apply(mesh.points_mm)
+    return VolumeMesh(refined.points_mm, refined.tets)

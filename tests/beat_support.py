@@ -40,12 +40,13 @@ class VolumeMeshReplay:
 
     def __init__(self, monkeypatch):
         self.made, self.replayed = [], 0
-        extension = importlib.import_module(f"{DEV_MODULE}.core.parcellation")
-        reference = importlib.import_module("rv_parcellation.core.parcellation")
-        real = extension.tetrahedralise
-        monkeypatch.setattr(extension, "tetrahedralise",
-                            lambda *args, **kwargs: self.made.append(real(*args, **kwargs)) or self.made[-1])
-        monkeypatch.setattr(reference, "tetrahedralise", self._replay)
+        for module in ("parcellation", "cycle"):  # one frame meshes in parcellation, a beat's in cycle
+            extension = importlib.import_module(f"{DEV_MODULE}.core.{module}")
+            reference = importlib.import_module(f"rv_parcellation.core.{module}")
+            real = extension.tetrahedralise
+            monkeypatch.setattr(extension, "tetrahedralise", lambda *args, real=real, **kwargs:
+                                self.made.append(real(*args, **kwargs)) or self.made[-1])
+            monkeypatch.setattr(reference, "tetrahedralise", self._replay)
 
     def _replay(self, *args, **kwargs):
         from rv_parcellation.core.tetrahedralise import VolumeMesh

@@ -48,7 +48,8 @@ def test_every_frame_on_the_carried_mesh_matches_a_fresh_parcellation(phantom, b
     for k in (3, es, 13, N_FRAMES - 1):
         fresh = volumes(parcellate(frames[k], phantom.faces, distances=ed.distances))
         carried = volumes(cycle.frames[k])
-        np.testing.assert_array_less(np.abs(carried / fresh - 1), spread + 1e-3, err_msg=f"frame {k}")
+        # the fresh default mesh is itself up to 0.23% off converged on the phantom (README's accuracy table)
+        np.testing.assert_array_less(np.abs(carried / fresh - 1), spread + 3e-3, err_msg=f"frame {k}")
     # The regions of every carried frame add up to its mesh, and the mesh to the surface.
     for f in cycle.frames:
         assert f.total_ml == pytest.approx(f.volume_mesh_volume_ml, rel=1e-12)
@@ -76,15 +77,12 @@ def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom):
     direction = normal[centre] / np.linalg.norm(normal[centre])
     dent = v - 14.0 * np.exp(-np.sum((v - v[centre]) ** 2, axis=1) / 25.0)[:, None] * direction  # a sharp fold in
     frames = np.stack([v, dent, phantom.es_vertices_mm])
-    # The default (unoptimised) ED mesh folds at a few slivers: the ED frame is meshed again, optimised;
-    # that mesh folds too at so sharp a dent, so frame 1 alone is meshed afresh.
+    # So sharp a dent turns over tetrahedra of the carried (optimised) mesh: frame 1 alone is meshed afresh.
     cycle = parcellate_cycle(frames, f, phantom.landmarks, 0, 2)
-    assert cycle.report[0].startswith("frame 1: the carried ED volume mesh (not optimised by fTetWild) would "
-                                      "invert") and "meshed again with fTetWild's optimisation" in cycle.report[0]
-    assert cycle.ed_parcellation.volume_mesh.topology["optimized"]
     assert cycle.frames[1].mesh == "fresh" and cycle.frames[1].n_inverted > 0
     assert cycle.frames[2].mesh == "carried"
-    assert cycle.report[1].startswith("frame 1: the carried ED volume mesh would invert")
+    assert cycle.report[0].startswith("frame 1: the carried ED volume mesh would invert")
+    assert len(cycle.frames[1].error_ml) == 3
     assert cycle.frames[1].total_ml == pytest.approx(cycle.frames[1].enclosed_volume_ml, rel=2e-3)
 
 

@@ -32,12 +32,14 @@ from . import __version__ as TOOL_VERSION
 from .clipping import REGIONS
 from .errors import OptionError, RVParcellationError, quoted
 from .io import READERS
-from .tetrahedralise import DEFAULT_MESH, MeshSettings
+from .tetrahedralise import BEAT_MESH, MeshSettings
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
            "run_task", "run_batch", "COHORT_OUTPUTS"]
 
 MANIFEST_COLUMNS = ("subject", "input", "landmarks", "ed", "es")
+TOMTEC_KEYS = ("edv_ml", "esv_ml", "ef_percent")
+"""TomTec's own figures, from a TomTec OBJ export's report, as ``tomtec_*`` columns of the cohort summary."""
 COHORT_OUTPUTS = ["cohort_volumes.csv", "cohort_summary.csv", "cohort_ef.png", "batch.json"]
 SUBJECTS = "subjects"
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
@@ -199,7 +201,7 @@ def _previous_hash(folder: Path) -> str | None:
         return None
 
 
-def run_task(task: SubjectTask, out_root, settings: MeshSettings = DEFAULT_MESH, force: bool = False) -> TaskOutcome:
+def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, force: bool = False) -> TaskOutcome:
     """Run one subject into ``out_root/subjects/<subject>/`` (never raises for a subject's problem).
 
     Returns
@@ -297,7 +299,7 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
 
 
 def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: str | None = None, force: bool = False,
-              settings: MeshSettings = DEFAULT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None
+              settings: MeshSettings = BEAT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None
               ) -> BatchResult:
     """Run every subject (see the module docstring) and write the cohort tables and plot.
 
@@ -380,13 +382,18 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
         for component, region in PEAK_COLUMNS:
             peak = (peaks.get(component) or {}).get(region)
             row[f"peak_{component}_strain_{region}"] = peak["value"] if peak else None
+        tomtec = (document.get("tomtec_report") or {}).get("tomtec") or {}
+        row.update({f"tomtec_{k}": tomtec.get(k) for k in TOMTEC_KEYS})
+        row["max_error_percent"] = max((100 * f[f"{r}_error_ml"] / f[f"{r}_ml"] for f in document["frames"]
+                                        for r in REGIONS if f.get(f"{r}_error_ml") is not None), default=None)
         row["warnings"] = " | ".join(document.get("warnings", []))
         summary_rows.append(row)
         ef_rows.append((task.subject, [ef[r] for r in (*REGIONS, "total")]))
     volume_columns = ["subject", *CYCLE_COLUMNS]
     summary_columns = ["subject", "status", "error", "ed_frame", "es_frame",
                        *(f"{r}_{k}" for r in (*REGIONS, "total") for k in ("edv_ml", "esv_ml", "ef_percent")),
-                       *(f"peak_{c}_strain_{r}" for c, r in PEAK_COLUMNS), "warnings"]
+                       *(f"peak_{c}_strain_{r}" for c, r in PEAK_COLUMNS), "max_error_percent",
+                       *(f"tomtec_{k}" for k in TOMTEC_KEYS), "warnings"]
 
     def table(rows, columns):
         def write(path: Path) -> None:

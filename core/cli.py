@@ -193,22 +193,23 @@ def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> N
 
 
 def _add_mesh_options(p: argparse.ArgumentParser) -> None:
-    from .tetrahedralise import DEFAULT_MESH  # light: numpy only
+    from .tetrahedralise import BEAT_MESH  # light: numpy only
 
-    p.add_argument("--edge-length", type=float, metavar="F", default=DEFAULT_MESH.edge_length_fraction,
-                   help="target tetrahedron edge length, as a fraction of the surface's bounding-box diagonal "
-                        f"(default {DEFAULT_MESH.edge_length_fraction:g})")
+    p.add_argument("--edge-length", type=float, metavar="F", default=BEAT_MESH.edge_length_fraction,
+                   help="fTetWild's edge length for the ED volume mesh, as a fraction of the surface's bounding-box "
+                        f"diagonal (default {BEAT_MESH.edge_length_fraction:g}); the mesh is then refined until the "
+                        "estimated regional error is below 0.2%%")
 
 
 def _mesh_settings(args):
     from dataclasses import replace
 
     from .errors import OptionError
-    from .tetrahedralise import DEFAULT_MESH
+    from .tetrahedralise import BEAT_MESH
 
     if not 0.002 <= args.edge_length <= 0.5:
         raise OptionError(f"--edge-length {args.edge_length:g} is not a fraction of the diagonal between 0.002 and 0.5")
-    return replace(DEFAULT_MESH, edge_length_fraction=args.edge_length)
+    return replace(BEAT_MESH, edge_length_fraction=args.edge_length)
 
 
 def _progress(message: str) -> None:
@@ -229,8 +230,7 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
          valve_faces=None, distance_method: str = "geodesic", template=None) -> str:
     """Parcellate ED (and ES), write the outputs into ``folder`` (an OutputFolder or None), return the table."""
     from .clipping import REGIONS
-    from .cycle import parcellate_ed_es
-    from .parcellation import parcellate
+    from .cycle import parcellate_ed_es, parcellate_surface
     from .results import format_table, write_outputs
 
     times_ms = times_ms or {}
@@ -254,7 +254,8 @@ def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder
                                 distance_method=distance_method)
         results = {"ed": beat.ed, "es": beat.es}
     else:
-        beat, results = None, {"ed": parcellate(frames_mm["ed"], faces, landmarks, distance_method=distance_method)}
+        beat, results = None, {"ed": parcellate_surface(frames_mm["ed"], faces, landmarks,
+                                                        distance_method=distance_method)}
         done("ed", results["ed"])
     for line in beat.warnings if beat else []:
         _progress(f"{name}: {line}")

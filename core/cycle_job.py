@@ -22,35 +22,39 @@ from .clipping import REGION_LABELS, REGIONS
 from .cycle import CycleResult, FrameVolumes, parcellate_cycle
 from .errors import FrameError
 from .plots import STRAIN_PANELS
-from .results import json_finite, json_plain, write_table
+from .results import error_rows, json_finite, json_plain, write_table
 from .sequence import PreparedSequence, load_sequence
 from .strain import COMPONENTS
-from .tetrahedralise import DEFAULT_MESH, MeshSettings
+from .tetrahedralise import BEAT_MESH, MeshSettings
 from .triangle_split import region_area_fractions
 
 __all__ = ["CYCLE_COLUMNS", "CYCLE_OUTPUTS", "STRAIN_COLUMNS", "PEAK_COLUMNS", "CycleJob", "run_cycle", "cycle_rows",
-           "cycle_document", "format_cycle_table", "write_cycle_outputs", "check_convergence", "cycle_strain"]
+           "cycle_document", "format_cycle_table", "write_cycle_outputs", "check_convergence", "cycle_strain",
+           "ERROR_COLUMNS", "tomtec_comparison", "format_tomtec_comparison"]
 
 PEAK_COLUMNS = tuple((c, r) for c in STRAIN_PANELS for r in CURVE_REGIONS)
 """(component, region) of each strain curve written: the columns of volumes.csv and the cohort's peaks."""
 STRAIN_COLUMNS = tuple(f"strain_{c}_{r}" for c, r in PEAK_COLUMNS)
 """Regional mean small strain (U − I, dimensionless) of each frame against ED, in ``volumes.csv``."""
-CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", "mesh", *STRAIN_COLUMNS)
+ERROR_COLUMNS = tuple(f"{r}_error_ml" for r in REGIONS)
+"""Each region's estimated discretisation error (ml) of each frame, in ``volumes.csv``."""
+CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", *ERROR_COLUMNS,
+                 "mesh", *STRAIN_COLUMNS)
 CYCLE_OUTPUTS = ["volumes.csv", "volumes.png", "strain.png", "ed_regions.png", "es_regions.png", "result.json"]
 CONVERGENCE_LIMIT_PERCENT = 0.3
 
 
 def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dict]:
     """One row per frame: ``frame``, ``time_ms``, regional volumes and their sum ``total_ml``, the surface's
-    ``enclosed_ml`` (ml), ``mesh`` ('ED', 'carried', 'fresh' or 'failed') and, given ``strain``, the
-    :data:`STRAIN_COLUMNS`."""
+    ``enclosed_ml`` (ml), each region's estimated error :data:`ERROR_COLUMNS` (ml), ``mesh`` ('ED', 'carried',
+    'fresh' or 'failed') and, given ``strain``, the :data:`STRAIN_COLUMNS`."""
     rows = []
     for k, f in enumerate(cycle.frames):
         measured = f.mesh != "failed"  # a frame left out has no volumes (empty in the CSV, null in JSON)
         row = {"frame": f.frame, "time_ms": f.time_ms,
                **{f"{r}_ml": f.volumes_ml[r] if measured else None for r in REGIONS}}
-        row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None,
-                   mesh=f.mesh)
+        row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None)
+        row.update({f"{r}_error_ml": f.error_ml.get(r) for r in REGIONS}, mesh=f.mesh)
         if strain is not None:
             row.update({f"strain_{c}_{r}": json_finite(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
         rows.append(row)
@@ -76,7 +80,45 @@ def format_cycle_table(cycle: CycleResult) -> str:
         lines.append(f"{f'{label} frame {frame} (ml)':16}" + "".join(f"{v:10.2f}" for v in values))
     ef = cycle.ejection_fraction_percent
     lines.append(f"{'EF (%)':16}" + "".join(f"{ef[k]:10.1f}" for k in (*REGIONS, "total")))
+    lines += error_rows({"ED": cycle.ed_parcellation, "ES": cycle.es_parcellation}, 16)
     return "\n".join(lines)
+
+
+def tomtec_comparison(sequence: PreparedSequence, cycle: CycleResult) -> dict | None:
+    """Our EDV, ESV and EF beside TomTec's own report, when the input had one (None otherwise).
+
+    Returns
+    -------
+    dict or None
+        ``tomtec`` (its EDV, ESV in ml, EF in %), ``ours`` (the same from our ED and ES frames),
+        ``difference`` (ours − TomTec's: ml, ml, EF points) and ``curve_at_our_frames`` (TomTec's curve at
+        our ED and ES frame times, ml: the figures a frame can match, since TomTec's EDV and ESV are its
+        interpolated curve's extremes, often between two frames).
+    """
+    report = sequence.reference
+    if report is None:
+        return None
+    ed, es = cycle.frames[cycle.ed], cycle.frames[cycle.es]
+    ours = {"edv_ml": ed.total_ml, "esv_ml": es.total_ml, "ef_percent": cycle.ejection_fraction_percent["total"]}
+    theirs = {"edv_ml": report.edv_ml, "esv_ml": report.esv_ml, "ef_percent": report.ef_percent}
+    times = sequence.times_ms
+    curve = {"edv_ml": report.curve_at(None if times is None else times[cycle.ed]),
+             "esv_ml": report.curve_at(None if times is None else times[cycle.es])}
+    return {"tomtec": theirs, "ours": ours, "difference": {k: ours[k] - theirs[k] for k in ours},
+            "curve_at_our_frames": curve}
+
+
+def format_tomtec_comparison(comparison: dict) -> str:
+    """One line: TomTec's EDV, ESV and EF beside ours, with the differences."""
+    t, o, d = comparison["tomtec"], comparison["ours"], comparison["difference"]
+    line = (f"TomTec's report: EDV {t['edv_ml']:.2f} ml, ESV {t['esv_ml']:.2f} ml, EF {t['ef_percent']:.2f}%; ours "
+            f"{o['edv_ml']:.2f} ml ({100 * d['edv_ml'] / t['edv_ml']:+.2f}%), {o['esv_ml']:.2f} ml "
+            f"({100 * d['esv_ml'] / t['esv_ml']:+.2f}%), {o['ef_percent']:.2f}% ({d['ef_percent']:+.2f} points)")
+    curve = comparison["curve_at_our_frames"]
+    if curve["esv_ml"] is not None:
+        line += (f"; TomTec's curve at our ED and ES frames: {curve['edv_ml']:.2f} and {curve['esv_ml']:.2f} ml "
+                 "(its EDV and ESV are its interpolated curve's extremes)")
+    return line
 
 
 def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: MeshSettings) -> dict:
@@ -115,7 +157,11 @@ def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatS
                     strain=strain_summary, frame_names=list(sequence.names),
                     ejection_fraction_percent=cycle.ejection_fraction_percent,
                     warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
-                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS)
+                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS,
+                    tomtec_report=tomtec_comparison(sequence, cycle),
+                    volume_mesh={"tetrahedra_per_level": list(cycle.mesh_levels),
+                                 "frames": {kind: [f.frame for f in cycle.frames if f.mesh == kind]
+                                            for kind in ("ED", "carried", "fresh", "failed")}})
     return json.loads(json.dumps(document, default=json_plain))  # plain JSON types, as read back from the file
 
 
@@ -152,7 +198,7 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
 
 
 def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: int | None = None,
-              mesh_settings: MeshSettings = DEFAULT_MESH, convergence: bool = False,
+              mesh_settings: MeshSettings = BEAT_MESH, convergence: bool = False,
               progress: Callable[[str], None] | None = None, extra: dict | None = None) -> CycleJob:
     """Load a sequence, parcellate every frame and, given a folder, write the results there.
 
@@ -201,8 +247,14 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
 
     cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
                              sequence.times_ms, mesh_settings, progress=frame_done)
+    if cycle.mesh_levels:
+        say(f"{sequence.name}: volume mesh: fTetWild's {cycle.mesh_levels[0]} tetrahedra refined "
+            f"{len(cycle.mesh_levels) - 1}x to {cycle.mesh_levels[-1]}, carried to every frame")
     for line in dict.fromkeys(cycle.report + cycle.warnings):
         say(f"{sequence.name}: {line}")
+    comparison = tomtec_comparison(sequence, cycle)
+    if comparison is not None:
+        say(f"{sequence.name}: {format_tomtec_comparison(comparison)}")
     summary = {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
                "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
                "mesh_settings": asdict(mesh_settings), **(extra or {})}

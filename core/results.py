@@ -14,7 +14,7 @@ from .io import write_vtk_polydata, write_vtk_tetra
 from .parcellation import Parcellation
 
 VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "enclosed_ml",
-                  "mesh_vs_enclosed_percent")
+                  "mesh_vs_enclosed_percent", *(f"{r}_error_ml" for r in REGIONS))
 
 
 def write_table(path: Path, rows, columns, ignore_extra: bool = False) -> None:
@@ -41,7 +41,8 @@ def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None
     list of dict
         Keys :data:`VOLUME_COLUMNS`: ``frame``, ``time_ms``; ``inlet_ml``, ``outflow_ml``, ``apical_ml``
         and their sum ``sum_ml`` (ml); ``enclosed_ml``, the surface's enclosed volume (ml);
-        ``mesh_vs_enclosed_percent``, 100 (volume-mesh volume - enclosed) / enclosed (%).
+        ``mesh_vs_enclosed_percent``, 100 (volume-mesh volume - enclosed) / enclosed (%); each region's
+        estimated discretisation error ``*_error_ml`` (ml; None where the parcellation has none).
     """
     rows = []
     for frame, r in frames.items():
@@ -49,6 +50,7 @@ def frame_rows(frames: dict[str, Parcellation], times_ms: dict[str, float | None
         row.update({f"{k}_ml": v for k, v in r.volumes_ml.items()})
         row.update(sum_ml=sum(r.volumes_ml.values()), enclosed_ml=r.enclosed_volume_ml,
                    mesh_vs_enclosed_percent=100 * r.relative_volume_difference)
+        row.update({f"{k}_error_ml": r.error_ml.get(k) for k in REGIONS})
         rows.append(row)
     return rows
 
@@ -67,7 +69,7 @@ def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = 
     -------
     str
         Columns Inlet, RVOT, Apical, Sum, Enclosed: volumes in ml (two decimals), EF in % (one decimal,
-        the total under Sum); no final newline.
+        the total under Sum), then each frame's estimated error (± %, where it has one); no final newline.
     """
     names = [REGION_LABELS[r] for r in REGIONS] + ["Sum", "Enclosed"]
     lines = [f"{'':10}" + "".join(f"{n:>10}" for n in names)]
@@ -77,7 +79,16 @@ def format_table(frames: dict[str, Parcellation], beat: EjectionResult | None = 
     if beat is not None:
         ef = beat.ejection_fraction_percent
         lines.append(f"{'EF (%)':10}" + "".join(f"{ef[k]:10.1f}" for k in (*REGIONS, "total")))
+    lines += error_rows({frame: r for frame, r in frames.items() if r.error_ml}, 10)
     return "\n".join(lines)
+
+
+def error_rows(frames: dict[str, Parcellation], width: int) -> list[str]:
+    """'<frame> error (%)' rows: each region's estimated discretisation error as ± % of the region."""
+    def cell(r: Parcellation, k: str) -> str:
+        return f"{'±' + format(100 * r.error_ml[k] / r.volumes_ml[k], '.2f'):>10}"
+
+    return [f"{frame + ' error (%)':{width}}" + "".join(cell(r, k) for k in REGIONS) for frame, r in frames.items()]
 
 
 def output_names(frames) -> list[str]:

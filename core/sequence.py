@@ -19,6 +19,7 @@ import numpy as np
 from .errors import FrameError, OptionError, quoted
 from .frames import choose_ed_es
 from .io import READERS, read_mesh, read_tomtec_zip, require_file
+from .io.tomtec import TomtecReport, find_tomtec_folder
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, PreparedSurface, prepare_surface, valve_faces_after_repair
 from .volume import enclosed_volume_ml
@@ -41,9 +42,13 @@ class FrameSequence:
     times_ms : (F,) float64 array or None
         Frame times, when the input gives them (a TomTec header).
     header_ed_ms, header_es_ms : float or None
-        The input's end-diastole and end-systole times.
+        The input's end-diastole and end-systole times (on the frames' clock).
     source : str
         What was read, for messages.
+    reference : TomtecReport or None
+        TomTec's own EDV, ESV and EF, when a TomTec OBJ export has its report.
+    notes : tuple of str
+        What reading decided (a TomTec export's times, ED and ES), for the report.
     """
 
     frames_mm: np.ndarray
@@ -53,6 +58,8 @@ class FrameSequence:
     header_ed_ms: float | None = None
     header_es_ms: float | None = None
     source: str = ""
+    reference: TomtecReport | None = None
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,8 @@ class PreparedSequence:
         Each frame's file name.
     report : list of str
         Every repair and choice ('warning: ...' lines call for a look).
+    reference : TomtecReport or None
+        TomTec's own figures for the beat, when the input came with them.
     """
 
     name: str
@@ -91,6 +100,7 @@ class PreparedSequence:
     times_ms: np.ndarray | None
     names: tuple[str, ...]
     report: list[str] = field(default_factory=list)
+    reference: TomtecReport | None = None
 
     @property
     def warnings(self) -> list[str]:
@@ -157,9 +167,20 @@ def read_sequence(inputs) -> FrameSequence:
         seq = read_tomtec_zip(zip_path)
         return FrameSequence(seq.frames_mm, seq.faces, seq.frame_names, seq.times_ms, seq.ed_time_ms,
                              seq.es_time_ms, zip_path.name)
+    tomtec = find_tomtec_folder(items[0]) if len(items) == 1 and Path(items[0]).is_dir() else None
+    if tomtec is not None:
+        ed_ms, es_ms, choice = tomtec.ed_es_times()
+        frames = _read_frames(tomtec.frames)
+        return replace(frames, source=Path(items[0]).name, times_ms=tomtec.times_ms, header_ed_ms=ed_ms,
+                       header_es_ms=es_ms, reference=tomtec.report, notes=tuple(tomtec.notes + choice))
     paths, source = _frame_files(items)
     if any(p.name.lower().endswith(".zip") for p in paths):
         raise OptionError("a TomTec zip holds a whole sequence: give it alone")
+    return replace(_read_frames(paths), source=source)
+
+
+def _read_frames(paths: list[Path]) -> FrameSequence:
+    """The frames of these files, in this order, checked to share the first one's topology."""
     first = read_mesh(paths[0])
     frames = [first.vertices_mm]
     for path in paths[1:]:
@@ -171,7 +192,14 @@ def read_sequence(inputs) -> FrameSequence:
                              f"tracked over the beat (vertex correspondence); frames in order: "
                              f"{', '.join(p.name for p in paths[:4])}{', ...' if len(paths) > 4 else ''}")
         frames.append(mesh.vertices_mm)
-    return FrameSequence(np.stack(frames), first.faces, tuple(p.name for p in paths), source=source)
+    return FrameSequence(np.stack(frames), first.faces, tuple(p.name for p in paths))
+
+
+def _times_source(seq: FrameSequence) -> str:
+    """Where a sequence's ED and ES times come from, for messages."""
+    if seq.reference is not None and seq.reference.curve_times_ms is not None:
+        return "TomTec's volume curve"
+    return f"the header of {seq.source}"
 
 
 def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = None,
@@ -203,7 +231,8 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     name = seq.source.split(".")[0] or "sequence"
     sequence, _ = prepare_frames(seq.frames_mm, seq.faces, landmarks, ed, es, times_ms=seq.times_ms,
                                  header_ed_ms=seq.header_ed_ms, header_es_ms=seq.header_es_ms, names=seq.names,
-                                 name=name, source=f"the header of {seq.source}")
+                                 name=name, source=_times_source(seq))
+    sequence = replace(sequence, report=[*seq.notes, *sequence.report], reference=seq.reference)
     n_frames, names = len(seq.names), seq.names
     if n_frames < 3 or seq.times_ms is not None:
         return sequence

@@ -51,12 +51,12 @@ def parcellate_object(operator, source: bpy.types.Object, scene: bpy.types.Scene
     geometry, key_name : str
         See :mod:`.geometry_source`.
     """
-    from ..core.parcellation import parcellate
+    from ..core.cycle import parcellate_surface
 
     used = geometry_source.describe(source, geometry, key_name)
     vertices_mm, faces = geometry_source.surface(source, geometry, key_name)
     prepared = mesh_bridge.prepared_surface(source, vertices_mm, faces)
-    result = parcellate(prepared.vertices_mm, prepared.faces, prepared.landmarks)
+    result = parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks)
     results.write_regions(source, result, scene)  # all or nothing
     results.store_volumes(source, result, len(vertices_mm), prepared.report)
     report_lines(operator, prepared.report)

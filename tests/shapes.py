@@ -95,3 +95,37 @@ def write_phantom_pair(folder, phantom) -> tuple:
     write_vtk_polydata(es, phantom.es_vertices_mm, phantom.faces)
     save_landmarks_json(lm, phantom.landmarks)
     return ed, es, lm
+
+
+def write_tomtec_obj_export(folder, frames_mm, faces, times_ms, ed_ms, es_ms, stem="Subject 1", extra_times=0,
+                            curve=None, report=True):
+    """A folder laid out as TomTec 4D RV-Function's OBJ export: ``<stem>_NNN.obj`` frames, ``<stem>_header.txt``
+    (tab-separated times with units, then '#Timestamps', ``extra_times`` more than the frames, as the
+    exports list the clip's next beat) and, with ``report``, ``<stem>.txt``: TomTec's EDV, ESV and EF and its
+    volume curve ``curve = (times_ms, volumes_ml)`` (default: the frames' own volumes at their times)."""
+    from pathlib import Path
+
+    from rv_parcellation.core.io import write_obj
+    from rv_parcellation.core.volume import enclosed_volume_ml
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, vertices in enumerate(frames_mm):
+        write_obj(folder / f"{stem}_{k:03d}.obj", vertices, faces)
+    step = float(np.median(np.diff(times_ms)))
+    stamps = list(times_ms) + [times_ms[-1] + step * (j + 1) for j in range(extra_times)]
+    header = ["#Timing Information", "Average RR Duration\t\t800\t\tms", f"Enddiastole time   \t\t{ed_ms:g}\t\tms",
+              f"Endsystole time    \t\t{es_ms:g}\t\tms", "", "", "#Timestamps"] + [f"{t:g}\t\tms" for t in stamps]
+    (folder / f"{stem}_header.txt").write_text("\n".join(header) + "\n")
+    if report:
+        if curve is None:
+            curve = (np.asarray(times_ms), np.array([enclosed_volume_ml(v, faces) for v in frames_mm]))
+        t, v = curve
+        edv, esv = float(np.max(v)), float(np.min(v))
+        lines = ["Timing Information", "=" * 58, f"Enddiastolic frame time,{ed_ms:g},ms", "", "Results", "=" * 58,
+                 "Global", "-" * 58, f"EDV,{edv:.2f},ml", f"ESV,{esv:.2f},ml", f"SV,{edv - esv:.2f},ml",
+                 f"EF,{100 * (edv - esv) / edv:.2f},%", "", "Curves", "=" * 58, "Global", "Global", "Unit [ml]",
+                 "Time [ ms]," + ",".join(f"{x:6.2f}" for x in t) + ",",
+                 " Segment Global," + ",".join(f"{x:6.2f}" for x in v) + ","]
+        (folder / f"{stem}.txt").write_text("\n".join(lines) + "\n")
+    return folder

@@ -64,7 +64,6 @@ def test_extension_enables_from_the_source_folder(blender, dev_addon):
 def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_addon, monkeypatch, kind):
     from rv_parcellation.core.clipping import REGION_LABELS, REGIONS
     from rv_parcellation.core.landmarks import Landmarks
-    from rv_parcellation.core.parcellation import parcellate
     from rv_parcellation.core.tetrahedralise import VolumeMesh
     from rv_parcellation.core.volume import enclosed_volume_ml
 
@@ -79,10 +78,10 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
 
     # fTetWild is not deterministic between runs: record the volume mesh the operator's core call
     # makes, so that core can be run again on the very same tetrahedra.
-    ext_parcellation = importlib.import_module(f"{DEV_MODULE}.core.parcellation")
+    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.cycle")
     made = []
-    tetrahedralise = ext_parcellation.tetrahedralise
-    monkeypatch.setattr(ext_parcellation, "tetrahedralise",
+    tetrahedralise = ext_cycle.tetrahedralise
+    monkeypatch.setattr(ext_cycle, "tetrahedralise",
                         lambda *args, **kwargs: made.append(tetrahedralise(*args, **kwargs)) or made[-1])
 
     assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
@@ -99,10 +98,12 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
     for landmark, indices in sets.items():
         np.testing.assert_array_equal(np.sort(getattr(landmarks, landmark)), np.sort(indices))
 
-    reference = parcellate(
-        world_mm, tris, Landmarks(landmarks.apex, landmarks.tricuspid, landmarks.pulmonary),
-        volume_mesh=VolumeMesh(made[0].points_mm, made[0].tets),
-    )
+    import rv_parcellation.core.cycle as core_cycle
+
+    monkeypatch.setattr(core_cycle, "tetrahedralise",
+                        lambda *args, **kwargs: VolumeMesh(made[0].points_mm, made[0].tets))
+    reference = core_cycle.parcellate_surface(world_mm, tris, Landmarks(landmarks.apex, landmarks.tricuspid,
+                                                                        landmarks.pulmonary))
     stored = source["rv_volumes_ml"].to_dict()
     summary = source["rv_parcellation"].to_dict()
     assert sorted(stored) == sorted(REGIONS)
@@ -262,12 +263,12 @@ def test_a_bug_is_reported_as_one_and_leaves_the_scene_unchanged(blender, dev_ad
     vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
     obj = mesh_object(bpy, "bug", vertices, faces, landmark_groups(sets))
     make_active(bpy, obj)
-    ext_parcellation = importlib.import_module(f"{DEV_MODULE}.core.parcellation")
+    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.cycle")
 
     def broken(*args, **kwargs):
         raise TypeError("a programming error")
 
-    monkeypatch.setattr(ext_parcellation, "parcellate", broken)
+    monkeypatch.setattr(ext_cycle, "parcellate_surface", broken)
     before = _state(bpy)
     result, reports = _execute_directly(bpy)
     assert result == {"CANCELLED"} and reports[0][0] == {"ERROR"}

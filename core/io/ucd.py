@@ -506,8 +506,8 @@ def _header(text: str, name: str) -> tuple[dict[str, str], np.ndarray]:
 def _number(header, key, name) -> float | None:
     """A numeric header property, looked up case-insensitively; None if absent."""
     value = next((v for k, v in header.items() if k.lower() == key.lower()), None)
-    try:
-        number = None if value in (None, "") else float(value)
+    try:  # the first token: TomTec's OBJ headers write the unit after the number ('154.484<TAB><TAB>ms')
+        number = None if value in (None, "") else float(value.split()[0])
     except ValueError:
         number = math.nan
     if number is not None and not math.isfinite(number):

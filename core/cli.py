@@ -104,7 +104,7 @@ def _parser() -> argparse.ArgumentParser:
                         "global_circumferential, global_scaling, or a case file")
     target = r.add_mutually_exclusive_group()
     target.add_argument("--target-ml", type=float, metavar="X", help="volume change (ml; default the case's)")
-    target.add_argument("--target-percent", type=float, metavar="X", help="volume change (% of the volume)")
+    target.add_argument("--target-percent", type=float, metavar="X", help="volume change (%% of the volume)")
     r.add_argument("--method", choices=("log", "linear"), default="log",
                    help="reconstruction: log-domain frames (rotations, default) or linear (can shrink)")
     r.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")

@@ -98,3 +98,12 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, phantom, case, messag
     status, out, err = run(capsys, "parcellate", *args)
     assert status == 2
     assert err.startswith("rvparc: error:") and message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("command", ["parcellate", "cycle", "strain", "remodel", "validate", "compare", "remesh",
+                                     "template", "reproducibility", "batch", "demo"])
+def test_every_command_has_a_help_that_exits_0(command, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main([command, "--help"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.startswith("usage: rvparc " + command)

@@ -19,7 +19,7 @@ import numpy as np
 from .errors import FrameError, OptionError, quoted
 from .frames import choose_ed_es
 from .io import READERS, read_mesh, read_tomtec_zip, require_file
-from .io.tomtec import TomtecReport, find_tomtec_folder
+from .io.tomtec import TomtecFolder, TomtecReport, find_tomtec_folder
 from .landmarks import Landmarks
 from .prepare import LandmarkSpec, PreparedSurface, prepare_surface, valve_faces_after_repair
 from .volume import enclosed_volume_ml
@@ -167,16 +167,31 @@ def read_sequence(inputs) -> FrameSequence:
         seq = read_tomtec_zip(zip_path)
         return FrameSequence(seq.frames_mm, seq.faces, seq.frame_names, seq.times_ms, seq.ed_time_ms,
                              seq.es_time_ms, zip_path.name)
-    tomtec = find_tomtec_folder(items[0]) if len(items) == 1 and Path(items[0]).is_dir() else None
+    tomtec = _tomtec_export(items)
     if tomtec is not None:
         ed_ms, es_ms, choice = tomtec.ed_es_times()
         frames = _read_frames(tomtec.frames)
-        return replace(frames, source=Path(items[0]).name, times_ms=tomtec.times_ms, header_ed_ms=ed_ms,
+        return replace(frames, source=tomtec.frames[0].parent.name, times_ms=tomtec.times_ms, header_ed_ms=ed_ms,
                        header_es_ms=es_ms, reference=tomtec.report, notes=tuple(tomtec.notes + choice))
     paths, source = _frame_files(items)
     if any(p.name.lower().endswith(".zip") for p in paths):
         raise OptionError("a TomTec zip holds a whole sequence: give it alone")
     return replace(_read_frames(paths), source=source)
+
+
+def _tomtec_export(items) -> TomtecFolder | None:
+    """The TomTec OBJ export that ``items`` name: its folder, or all its frame files (as a file browser
+    selects them); None for anything else."""
+    paths = [Path(item) for item in items]
+    if len(paths) == 1 and paths[0].is_dir():
+        return find_tomtec_folder(paths[0])
+    folders = {p.parent for p in paths}
+    if len(folders) != 1 or not all(p.is_file() and p.suffix.lower() == ".obj" for p in paths):
+        return None
+    export = find_tomtec_folder(folders.pop())
+    if export is None or {p.resolve() for p in export.frames} != {p.resolve() for p in paths}:
+        return None
+    return export
 
 
 def _read_frames(paths: list[Path]) -> FrameSequence:

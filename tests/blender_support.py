@@ -190,13 +190,13 @@ def draw_panel(bpy, panel_class, context=None) -> list[tuple[str, str, str]]:
 def replay_first_volume_mesh(monkeypatch) -> list:
     """Make every tetrahedralisation after the first return the first's volume mesh.
 
-    Both the extension's core (``bl_ext...core.parcellation``) and the pip-installed one are patched, so
+    Both the extension's core (``bl_ext...core.parcellation`` and ``.cycle``) and the pip-installed one are patched, so
     an operator and the command line it is compared with parcellate the same tetrahedra (fTetWild is not
     deterministic). Returns the list that holds the first volume mesh once it is made.
     """
     meshes = []
-    for module in (importlib.import_module(f"{DEV_MODULE}.core.parcellation"),
-                   importlib.import_module("rv_parcellation.core.parcellation")):
+    for module in (importlib.import_module(f"{root}.core.{name}") for root in (DEV_MODULE, "rv_parcellation")
+                   for name in ("parcellation", "cycle")):  # one frame's meshing, and a beat's (and Parcellate's)
         real = module.tetrahedralise
         monkeypatch.setattr(module, "tetrahedralise", lambda *a, real=real, **k: meshes[0] if meshes else
                             meshes.append(real(*a, **k)) or meshes[0])

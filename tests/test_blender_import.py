@@ -8,6 +8,7 @@ import csv
 import importlib
 import inspect
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -281,6 +282,33 @@ def test_open_two_patch_obj_folder_imports_repaired_and_parcellates_as_the_comma
     for region in ("inlet", "outflow", "apical"):
         assert relative(stored[region], float(rows["ed"][f"{region}_ml"])) < 1e-6, region
     assert len(meshes) == 1
+
+
+def test_a_tomtec_obj_export_imports_with_its_times_and_tomtecs_ed_and_es(blender, dev_addon, tmp_path):
+    from shapes import write_tomtec_obj_export
+
+    from rv_parcellation.core.landmarks import save_landmarks_json
+    from rv_parcellation.core.phantom import make_phantom, phantom_sequence
+    from rv_parcellation.core.sequence import load_sequence
+    from rv_parcellation.core.volume import enclosed_volume_ml
+
+    bpy = blender.bpy
+    phantom = make_phantom(resolution=16)
+    frames, times = phantom_sequence(phantom, 8)
+    folder = write_tomtec_obj_export(tmp_path / "Subject 7", as_float32(frames), phantom.faces, times, ed_ms=154.5,
+                                     es_ms=470.0, extra_times=4)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    every_frame = [SimpleNamespace(name=p.name) for p in sorted(folder.glob("*.obj"))]
+    for selection in ({"directory": str(folder)}, {"directory": str(folder), "files": every_frame}):
+        result, reports, messages = import_directly(bpy, landmarks="FILE", landmarks_file=str(tmp_path / "lm.json"),
+                                                    **selection)
+        assert result == {"FINISHED"}, reports
+        reference = load_sequence(folder, phantom.landmarks)
+        beat = bpy.context.active_object.rv_beat
+        assert [f.time_ms for f in beat.frames] == pytest.approx(list(times))
+        volumes = [enclosed_volume_ml(f, reference.faces) for f in reference.frames_mm]
+        assert (beat.ed, beat.es) == (reference.ed, reference.es) == (int(np.argmax(volumes)), int(np.argmin(volumes)))
+        assert any("TomTec's volume curve" in line for line in messages)
 
 
 # --- menu, file handler, panel, unregister ----------------------------------------------------------------

@@ -9,10 +9,11 @@ ThoraxcenterBME/right-ventricle-analysis at commit 644e5dd (no licence: use it l
 Per subject it prints the frames carried / meshed afresh / left out, the time of the beat (in this process,
 imports excluded) and per frame, our EDV, ESV and EF against TomTec's report and against TomTec's curve
 at our ED and ES frames, and the largest estimated regional error. Unless ``--no-reference``, the ED and
-ES frames are also parcellated on a converged mesh with the same distances: fTetWild fully optimised at a
-quarter of its default edge length (:data:`CONVERGED_MESH`), its boundary points put on the surface (so
-its volume is the surface's within about 0.01%, where fTetWild's own boundary loses about 0.1%); cached
-under ``~/.cache/rv_parcellation/references``. The true regional error is set beside the printed estimate.
+ES frames are also parcellated with the same distances on an independent, finer mesh: fTetWild fully
+optimised at half the beat mesh's edge length (:data:`REFERENCE_MESH`), its boundary points put on the
+surface and refined once with its new boundary points on the surface (about 8x the beat's tetrahedra and
+a boundary four times closer; fTetWild's own boundary loses about 0.1% of the volume); cached under
+``~/.cache/rv_parcellation/references``. The true regional error is set beside the printed estimate.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import json
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,23 +34,26 @@ from rv_parcellation.core.errors import RVParcellationError
 from rv_parcellation.core.mesh_motion import carry_mesh
 from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.sequence import load_sequence
-from rv_parcellation.core.tetrahedralise import CONVERGED_MESH, tetrahedralise
+from rv_parcellation.core.tetrahedralise import BEAT_MESH, tetrahedralise
 
 CACHE = Path.home() / ".cache" / "rv_parcellation" / "references"
+REFERENCE_MESH = replace(BEAT_MESH, edge_length_fraction=BEAT_MESH.edge_length_fraction / 2, stop_energy=10.0,
+                         max_iterations=80)
+"""The reference's own fTetWild run: half the beat mesh's edge length, fully optimised."""
 
 
 def reference_ml(vertices_mm, faces, distances) -> dict:
     """Regional volumes (ml) on the converged reference mesh, cached by the frame's bytes."""
     key = hashlib.sha256(np.ascontiguousarray(vertices_mm).tobytes() + np.ascontiguousarray(faces).tobytes()
-                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"snapped quarter edge"
+                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"half edge, refined once"
                          ).hexdigest()[:24]
     path = CACHE / f"{key}.json"
     if path.is_file():
         return json.loads(path.read_text())
-    fine = tetrahedralise(vertices_mm, faces, CONVERGED_MESH)
-    _, (snapped,) = carry_mesh(fine, vertices_mm, faces, refinements=0).levels(vertices_mm, faces)
-    result = parcellate(vertices_mm, faces, distances=distances, volume_mesh=snapped, check_intersections=False)
-    volumes = dict(result.volumes_ml, tetrahedra=len(snapped.tets),
+    fine = tetrahedralise(vertices_mm, faces, REFERENCE_MESH)
+    _, levels = carry_mesh(fine, vertices_mm, faces, refinements=1).levels(vertices_mm, faces)
+    result = parcellate(vertices_mm, faces, distances=distances, volume_mesh=levels[-1], check_intersections=False)
+    volumes = dict(result.volumes_ml, tetrahedra=len(levels[-1].tets),
                    mesh_vs_enclosed_percent=100 * (result.volume_mesh_volume_ml / result.enclosed_volume_ml - 1))
     CACHE.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(volumes))
@@ -121,9 +126,11 @@ def main() -> None:
     folders = subject_folders(args.data, args.only)[:: args.every][: args.subjects]
     if not folders:
         sys.exit(f"no TomTec subject folders (with a *_header.txt) in {args.data}")
-    rows = [row for folder in folders if (row := run_subject(folder, not args.no_reference)) is not None]
-    for row in rows:
-        print_row(row)
+    rows = []
+    for folder in folders:
+        if (row := run_subject(folder, not args.no_reference)) is not None:
+            print_row(row)
+            rows.append(row)
     if not rows:
         return
     frames = sum(r["frames"] for r in rows)

@@ -25,7 +25,7 @@ from .landmarks import Landmarks
 from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
 from .parcellation import Parcellation, parcellate
 from .surface_checks import check_frame_correspondence, check_no_self_intersections
-from .tetrahedralise import BEAT_MESH, MeshSettings, VolumeMesh, refine_tetrahedra, tetrahedralise
+from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, MeshSettings, VolumeMesh, refine_tetrahedra, tetrahedralise
 
 __all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
            "discretisation_error_ml"]
@@ -133,11 +133,14 @@ FOLDS_TOLERATED = 1e-4
 that frame (meshed afresh); below it, twice their volume is added to every region's error estimate (what
 they can move a region by at most: their signed volumes still add up to the enclosed volume)."""
 
+LARGE_SURFACE_FACES = 8_000
+"""Above this many faces one surface is meshed without fTetWild's optimisation (which costs about 28 s
+at 11k faces, against 1.5 s at TomTec's 1.9k), so without the two-level estimate."""
 CROSSINGS_TOLERATED = 1e-2
 """A frame whose faces cross each other is parcellated on the carried mesh (no fresh mesh can fill it)
 when the mesh's inverted tetrahedra there hold at most this fraction of the cavity (its error estimate
 counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
-walls cross over a few faces (6 of 95 exports; at most 0.34% of the cavity turned over)."""
+walls cross over a few faces (5 of the 92 export folders we have; XXREAL2)."""
 
 
 def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:
@@ -296,8 +299,12 @@ def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: La
     Returns
     -------
     Parcellation
-        With ``error_ml`` filled.
+        With ``error_ml`` filled; on a surface of more than :data:`LARGE_SURFACE_FACES` faces, the
+        default single-frame mesh (:data:`.tetrahedralise.DEFAULT_MESH`, no optimisation) and no estimate.
     """
+    if len(faces) > LARGE_SURFACE_FACES:
+        return parcellate(vertices_mm, faces, landmarks, mesh_settings=DEFAULT_MESH, name=name,
+                          distance_method=distance_method)
     frames = np.asarray(vertices_mm, dtype=np.float64)[None]
     _, done = _beat_mesh(frames, faces, landmarks, 0, (), mesh_settings, lambda k: name, distance_method, target_error)
     result, error_ml, *_ = done[0]

@@ -169,9 +169,9 @@ REFINED_REFERENCE_MESH = MeshSettings(max_edge_fraction=0.015, optimize=True, ed
 BEAT_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=30.0, max_iterations=10)
 """The coarse volume mesh a beat is carried on (:mod:`.cycle`): fTetWild's optimisation, ten passes at
 most, stopping at a worst conformal AMIPS energy of 30; not refined here (the beat refines it after moving
-it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on 6-21
-frames of every beat; this one on no frame of 16 beats, and on a few frames of 4 beats by at most 0.02% of
-the cavity (README, *Real beats*)."""
+it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on most
+frames of every beat; this one on no frame of 15 beats, and a few tetrahedra on 1-9 frames of the other 5
+(README, *Real beats*)."""
 
 
 def median_triangle_aspect(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
@@ -351,17 +351,8 @@ def refine_tetrahedra(mesh: VolumeMesh) -> VolumeMesh:
 
     The interior octahedron is split along its shortest diagonal. Children of a positively oriented
     tetrahedron are positively oriented (read off a reference tetrahedron, not off rounded volumes), and
-    the mesh's volume and boundary surface are unchanged.
-
-    Parameters
-    ----------
-    mesh : VolumeMesh
-        Points (k, 3) in mm and tetrahedra (t, 4).
-
-    Returns
-    -------
-    VolumeMesh
-        k + (number of edges) points, the midpoints appended; 8t tetrahedra.
+    the mesh's volume and boundary surface are unchanged. ``mesh`` (k points (mm), t tetrahedra) gives
+    k + (number of edges) points, the midpoints appended, and 8t tetrahedra (:func:`refinement_of`).
     """
     refined = refinement_of(mesh).apply(mesh.points_mm)
     return VolumeMesh(refined.points_mm, refined.tets)

@@ -19,7 +19,7 @@ from .clipping import REGION_LABELS, REGIONS
 from .errors import FrameError
 from .io import READERS
 from .results import json_finite
-from .sequence import PreparedSequence, load_sequence
+from .sequence import PreparedSequence, load_sequence, natural_key
 from .strain import COMPONENTS, MEASURES, RegionalStrain, regional_strain
 
 __all__ = ["STRAIN_OUTPUTS", "StrainJob", "run_strain", "write_strain_outputs", "format_strain_table"]
@@ -93,9 +93,13 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     say = progress or (lambda line: None)
     if reference is not None and reference == deformed:
         raise FrameError(f"the reference and deformed frames are both frame {reference}: give two different frames")
-    if _two_mesh_files(inputs):
-        reference = 0 if reference is None else reference
-        deformed = 1 if deformed is None else deformed
+    if _two_mesh_files(inputs):  # read in natural order of their names: the user's order is found there
+        read = sorted(range(2), key=lambda i: natural_key(Path(inputs[i]).name))  # as read_sequence sorts (stable)
+        for given in (reference, deformed):
+            if given is not None and given not in (0, 1):
+                raise FrameError(f"frame {given} does not exist: two files are frames 0 (the first given) and 1")
+        reference = read.index(0 if reference is None else reference)
+        deformed = read.index(1 if deformed is None else deformed)
     sequence = load_sequence(inputs, landmarks, ed=reference, es=deformed)
     for line in sequence.report:
         say(f"{sequence.name}: {line}")

@@ -246,3 +246,21 @@ def test_rvparc_strain_refuses_frames_that_do_not_correspond(phantom, tmp_path, 
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert main(["strain", str(ed), str(ed), "--reference", "0", "--deformed", "0"]) == 2
     assert "both frame 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("names", [("z_reference.vtk", "a_deformed.vtk"), ("pre.obj", "post.obj"),
+                                   ("es.vtk", "ed.vtk")])
+def test_rvparc_strain_takes_the_first_file_as_the_reference_whatever_their_names(phantom, tmp_path, capsys, names):
+    from rv_parcellation.core.io import write_surface
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    reference, deformed = (tmp_path / n for n in names)
+    write_surface(reference, phantom.ed_vertices_mm, phantom.faces)
+    write_surface(deformed, 1.1 * phantom.ed_vertices_mm, phantom.faces)  # a 10% stretch of the first file
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    out = tmp_path / "out"
+    assert main(["strain", str(reference), str(deformed), "--landmarks", str(tmp_path / "lm.json"),
+                 "--out", str(out)]) == 0, capsys.readouterr().err
+    document = json.loads((out / "strain.json").read_text())
+    assert document["frame_names"] == list(names)
+    assert document["mean_strain"]["small"]["longitudinal"]["whole"] == pytest.approx(0.1, abs=1e-6)

@@ -112,17 +112,23 @@ def manifest_rows(path: Path, required: tuple[str, ...], optional: str) -> list[
     Raises
     ------
     OptionError
-        Not UTF-8, no rows, or a required column missing (the message lists ``required`` and ``optional``).
+        Not UTF-8, no rows, a row with more fields than the header, or a required column missing (the
+        message lists ``required`` and ``optional``).
     """
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise OptionError(f"manifest {path} is not UTF-8 text: save it as a UTF-8 CSV") from None
-    rows = list(csv.DictReader(text.splitlines()))
-    header = [h.strip().lower() for h in (rows[0].keys() if rows else text.splitlines()[:1] or [""])]
+    reader = csv.DictReader(text.splitlines())
+    rows = list(reader)
+    header = [(h or "").strip().lower() for h in (reader.fieldnames or [])]
     if not rows or any(column not in header for column in required):
         raise OptionError(f"manifest {Path(path).name} needs a header with the columns {' and '.join(required)} (and "
                           f"optionally {optional}) and one row per line")
+    for line, raw in enumerate(rows, 2):
+        if None in raw:  # csv puts the cells beyond the header under None
+            raise OptionError(f"{Path(path).name} line {line} has {len(header) + len(raw[None])} fields but the header "
+                              f"has {len(header)}: quote a value that holds a comma, or remove the extra ones")
     return [(line, {(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()})
             for line, raw in enumerate(rows, 2)]
 
@@ -288,7 +294,7 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
         raise OptionError('--dask needs Dask distributed: pip install "rv-parcellation[dask]"') from None
     try:
         client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as error:
+    except (OSError, TimeoutError, ValueError) as error:  # ValueError: an address that is not one
         raise OptionError(f"cannot reach the Dask scheduler at {address} ({error}): start it (dask scheduler) and its "
                           "workers (dask worker ADDRESS), or check the address") from None
     with client:

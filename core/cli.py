@@ -103,8 +103,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="a case: apex_circumferential, apex_longitudinal, inlet_..., rvot_..., global_longitudinal, "
                         "global_circumferential, global_scaling, or a case file")
     target = r.add_mutually_exclusive_group()
-    target.add_argument("--target-ml", type=float, metavar="X", help="volume change (ml; default the case's)")
-    target.add_argument("--target-percent", type=float, metavar="X", help="volume change (%% of the volume)")
+    target.add_argument("--target-ml", type=_finite("volume change in ml", -1000, 1000), metavar="X",
+                        help="volume change (ml; default the case's)")
+    target.add_argument("--target-percent", type=_finite("volume change in %", -100, 100), metavar="X",
+                        help="volume change (%% of the volume)")
     r.add_argument("--method", choices=("log", "linear"), default="log",
                    help="reconstruction: log-domain frames (rotations, default) or linear (can shrink)")
     r.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
@@ -119,7 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
     v.add_argument("--cases", default="all", metavar="all|NAME,...", help="the cases (default: the paper's nine)")
     v.add_argument("--method", choices=("log", "linear"), default="log", help="as for remodel")
-    v.add_argument("--local-target-ml", type=float, metavar="X",
+    v.add_argument("--local-target-ml", type=_finite("volume change in ml", 0, 1000, positive=True), metavar="X",
                    help="target of the local cases (ml; default the paper's 5 ml, out of reach of small ventricles)")
     v.add_argument("--remesh", type=float, metavar="EDGE_MM",
                    help="remesh each remodelled surface to edges of EDGE_MM mm before parcellating it, as the paper's "
@@ -185,6 +187,19 @@ def _parser() -> argparse.ArgumentParser:
                             description="Parcellate the built-in phantom RV at ED and ES and print the table.")
     _add_output_options(d)
     return parser
+
+
+def _finite(what: str, low: float, high: float, positive: bool = False):
+    """An argparse type: a number within (low, high) (exit 2 with one line otherwise)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (low < value < high) or (positive and value <= 0) or value == 0:
+            raise argparse.ArgumentTypeError(f"{text} is not a {what} (give a number from {low:g} to {high:g}, not 0)")
+        return value
+    return parse
 
 
 def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> None:

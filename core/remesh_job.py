@@ -161,8 +161,9 @@ def _check_edges(edges_mm) -> list[float]:
     if bad:
         raise RemeshError(f"the target edge length {bad[0]:g} mm makes no sense: give lengths > 0 mm (an RV "
                           "surface: 1-5 mm)")
-    if len(set(edges)) != len(edges):
-        raise OptionError(f"--edge-mm {' '.join(f'{e:g}' for e in edges)}: the edge lengths repeat")
+    if len({_tag(e) for e in edges}) != len(edges):  # the tag names each remeshing's files
+        raise OptionError(f"--edge-mm {' '.join(repr(e) for e in edges)}: the edge lengths repeat (to 6 significant "
+                          "digits, which name each remeshing's files)")
     return edges
 
 

@@ -110,7 +110,8 @@ class PreparedSequence:
 
 def natural_key(name: str) -> list:
     """Sort key that orders the digit runs of a name by value: 'frame_2' < 'frame_10'."""
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+    # ASCII digits only: str.isdigit() also holds for '²', which int() refuses
+    return [int(part) if part.isascii() and part.isdigit() else part.lower() for part in re.split(r"([0-9]+)", name)]
 
 
 def _frame_files(inputs) -> tuple[list[Path], str]:

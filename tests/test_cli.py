@@ -107,3 +107,40 @@ def test_every_command_has_a_help_that_exits_0(command, capsys):
         main([command, "--help"])
     assert stop.value.code == 0
     assert capsys.readouterr().out.startswith("usage: rvparc " + command)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["validate", "x.vtk", "--local-target-ml", "nan", "--out", "v"], "nan is not a volume change in ml"),
+    (["validate", "x.vtk", "--local-target-ml", "0", "--out", "v"], "0 is not a volume change in ml"),
+    (["remodel", "x.vtk", "--preset", "global_scaling", "--target-percent", "1e300", "--out", "r"],
+     "1e300 is not a volume change in %"),
+    (["remodel", "x.vtk", "--preset", "global_scaling", "--target-ml", "inf", "--out", "r"], "inf is not a volume"),
+])
+def test_numbers_that_are_no_targets_are_refused_before_any_work(argv, message, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_edge_lengths_that_would_name_the_same_files_are_refused(tmp_path, capsys):
+    from rv_parcellation.core.errors import OptionError
+    from rv_parcellation.core.remesh_job import _check_edges
+
+    with pytest.raises(OptionError, match="the edge lengths repeat"):
+        _check_edges([3.0, 3.0000001])
+    assert _check_edges([2.0, 3.0]) == [2.0, 3.0]
+
+
+def test_a_manifest_row_with_more_fields_than_its_header_or_a_bad_dask_address(tmp_path, capsys):
+    (tmp_path / "m.csv").write_text("subject,input,landmarks,ed,es\ns1,a.zip,,,,extra\n")
+    assert main(["batch", str(tmp_path / "m.csv"), "--out", str(tmp_path / "o")]) == 2
+    assert "line 2 has 6 fields but the header has 5" in capsys.readouterr().err
+    (tmp_path / "p.csv").write_text("subject,a,b\np1,a.vtk,b.vtk,c.vtk\n")
+    assert main(["reproducibility", str(tmp_path / "p.csv"), "--out", str(tmp_path / "r")]) == 2
+    assert "line 2 has 4 fields but the header has 3" in capsys.readouterr().err
+    pytest.importorskip("distributed")
+    (tmp_path / "s").mkdir()
+    phantom = make_phantom(resolution=12)
+    write_vtk_polydata(tmp_path / "s" / "f_0.vtk", phantom.ed_vertices_mm, phantom.faces)
+    assert main(["batch", str(tmp_path), "--out", str(tmp_path / "d"), "--dask", "not an address"]) == 2
+    assert "cannot reach the Dask scheduler at not an address" in capsys.readouterr().err

@@ -94,6 +94,7 @@ def test_frames_are_read_in_natural_order_and_must_share_a_topology(phantom, tmp
     assert sequence.names == tuple(f"beat_{k}.vtk" for k in range(1, 13))  # beat_2 before beat_10
     np.testing.assert_array_equal(sequence.frames_mm, frames)
     assert sorted(["f10", "f2", "F1"], key=natural_key) == ["F1", "f2", "f10"]
+    assert sorted(["f10", "f1²0", "f2"], key=natural_key) == ["f1²0", "f2", "f10"]  # '²' is not a digit to sort by
     assert read_sequence(str(tmp_path / "beat_*.vtk")).names == sequence.names  # a pattern, the same order
     assert read_sequence([tmp_path / "beat_10.vtk", tmp_path / "beat_9.vtk"]).names == ("beat_9.vtk", "beat_10.vtk")
     write_vtk_polydata(tmp_path / "beat_7.vtk", frames[6][:-1], phantom.faces[np.all(phantom.faces < len(frames[6]) - 1,

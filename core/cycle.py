@@ -24,7 +24,7 @@ from .intersections import find_self_intersections
 from .landmarks import Landmarks
 from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
 from .parcellation import Parcellation, parcellate
-from .surface_checks import check_frame_correspondence, check_no_self_intersections
+from .surface_checks import check_frame_correspondence, check_no_self_intersections, check_surface
 from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, MeshSettings, VolumeMesh, refine_tetrahedra, tetrahedralise
 
 __all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
@@ -219,7 +219,8 @@ class _Beat:
                                 distance_method=distance_method)
             self.ed_result = result
             kind, inverted_ml = "ED", moved.inverted_volume_ml
-        else:
+        else:  # checked before any native library sees it (fTetWild crashes on a frame collapsed to a point)
+            check_surface(vertices_mm, self.faces, name, carried=True, intersections=False)
             crossings = find_self_intersections(vertices_mm, self.faces, max_pairs=1000).count
             if not crossings and moved.inverted_volume_fraction > FOLDS_TOLERATED:
                 return self._fresh(vertices_mm, name, moved)

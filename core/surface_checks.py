@@ -125,7 +125,7 @@ def check_encloses_volume(v: np.ndarray, f: np.ndarray, name: str = "the surface
     volume_ml = enclosed_volume_ml(v, f)
     area_mm2 = surface_area_mm2(v, f)
     sphere_ml = area_mm2**1.5 / (6.0 * np.sqrt(np.pi)) / 1000.0
-    if not abs(volume_ml) >= MIN_VOLUME_RATIO * sphere_ml:  # also catches a zero area
+    if not (area_mm2 > 0 and abs(volume_ml) >= MIN_VOLUME_RATIO * sphere_ml):  # a point has no area, 0 >= 0
         raise SurfaceError(
             f"{name} encloses almost no volume ({volume_ml:.3g} ml inside {area_mm2:.4g} mm² of surface, "
             f"{100 * abs(volume_ml) / max(sphere_ml, 1e-300):.2g}% of a sphere of that area): a flat, collapsed or "

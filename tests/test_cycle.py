@@ -158,3 +158,15 @@ def test_a_broken_frame_is_left_out_with_a_warning_but_a_broken_es_frame_stops(p
     assert np.isfinite(cycle.volumes_ml()[[0, 1, 2, 4]]).all()
     with pytest.raises(SurfaceError, match="the ES frame \\(frame 3\\) intersects itself"):
         parcellate_cycle(broken, phantom.faces, phantom.landmarks, 0, 3, times)
+
+
+def test_collapsed_flat_and_mirrored_frames_are_refused_before_any_native_library(phantom):
+    frames, times = phantom_sequence(phantom, 5)
+    for broken in (lambda x: x * 0 + x.mean(axis=0), lambda x: x * [1, 1, 0], lambda x: x * [-1, 1, 1]):
+        beat = frames.copy()
+        beat[3] = broken(beat[3])  # collapsed to a point (crashed fTetWild), flattened, mirrored
+        cycle = parcellate_cycle(beat, phantom.faces, phantom.landmarks, 0, 2, times)
+        assert cycle.frames[3].mesh == "failed" and cycle.warnings[0].startswith("warning: frame 3 is left out")
+        beat[2] = broken(beat[2])
+        with pytest.raises(SurfaceError, match="the ES frame \\(frame 2\\)"):
+            parcellate_cycle(beat, phantom.faces, phantom.landmarks, 0, 2, times)

@@ -9,8 +9,8 @@ ThoraxcenterBME/right-ventricle-analysis at commit 644e5dd (no licence: use it l
 Per subject it prints the frames carried / meshed afresh / left out, the time of the beat (in this process,
 imports excluded) and per frame, our EDV, ESV and EF against TomTec's report and against TomTec's curve
 at our ED and ES frames, and the largest estimated regional error. Unless ``--no-reference``, the ED and
-ES frames are also parcellated with the same distances on an independent, finer mesh: fTetWild fully
-optimised at half the beat mesh's edge length (:data:`REFERENCE_MESH`), its boundary points put on the
+ES frames are also parcellated with the same distances on an independent, finer mesh: fTetWild optimised
+at half the beat mesh's edge length (:data:`REFERENCE_MESH`), its boundary points put on the
 surface and refined once with its new boundary points on the surface (about 8x the beat's tetrahedra and
 a boundary four times closer; fTetWild's own boundary loses about 0.1% of the volume); cached under
 ``~/.cache/rv_parcellation/references``. The true regional error is set beside the printed estimate.
@@ -38,14 +38,15 @@ from rv_parcellation.core.tetrahedralise import BEAT_MESH, tetrahedralise
 
 CACHE = Path.home() / ".cache" / "rv_parcellation" / "references"
 REFERENCE_MESH = replace(BEAT_MESH, edge_length_fraction=BEAT_MESH.edge_length_fraction / 2, stop_energy=10.0,
-                         max_iterations=80)
-"""The reference's own fTetWild run: half the beat mesh's edge length, fully optimised."""
+                         max_iterations=20)
+"""The reference's own fTetWild run: half the beat mesh's edge length, optimised to fTetWild's default
+quality target (energy 10) in at most 20 passes (its 80-pass default took up to 3 minutes a frame)."""
 
 
 def reference_ml(vertices_mm, faces, distances) -> dict:
     """Regional volumes (ml) on the converged reference mesh, cached by the frame's bytes."""
     key = hashlib.sha256(np.ascontiguousarray(vertices_mm).tobytes() + np.ascontiguousarray(faces).tobytes()
-                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"half edge, refined once"
+                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"half edge E10 it20, refined once"
                          ).hexdigest()[:24]
     path = CACHE / f"{key}.json"
     if path.is_file():
@@ -65,9 +66,36 @@ def subject_folders(data: Path, only: list[str] | None) -> list[Path]:
     return [p for p in folders if not only or p.name in only]
 
 
-def run_subject(folder: Path, with_reference: bool) -> dict | None:
+def synthetic_beats() -> list[tuple[str, object]]:
+    """(name, prepared sequence) of the generated beats: the hard beat on its fitted-like triangulation, and
+    the phantom's 25-frame beat on its irregular triangulations (anisotropic, jittered, fan-capped, two
+    patches), each variant's vertex moved as its nearest phantom vertex."""
+    from scipy.spatial import cKDTree
+
+    from rv_parcellation.core.phantom import hard_beat, irregular_variants, make_phantom, phantom_sequence
+    from rv_parcellation.core.sequence import prepare_frames
+
+    frames, faces, times, es = hard_beat()
+    beats = [("hard beat", frames, faces, times, es, "auto")]
+    phantom = make_phantom()
+    beat, times = phantom_sequence(phantom, 25)
+    motion = beat - phantom.ed_vertices_mm[None]  # (F, n, 3)
+    for name, (vertices, faces, landmarks) in irregular_variants(phantom).items():
+        nearest = cKDTree(phantom.ed_vertices_mm).query(vertices)[1]
+        es = int(np.argmax(np.abs(motion).sum(axis=(1, 2))))
+        beats.append((name, vertices[None] + motion[:, nearest], faces, times, es, landmarks))
+    out = []
+    for name, frames, faces, times, es, landmarks in beats:
+        sequence, _ = prepare_frames(frames, faces, landmarks, 0, es, times_ms=times,
+                                     names=tuple(str(k) for k in range(len(frames))), name=name, source="-")
+        out.append((name, sequence))
+    return out
+
+
+def run_subject(folder, with_reference: bool) -> dict | None:
     try:
-        seq = load_sequence(folder)
+        seq = folder[1] if isinstance(folder, tuple) else load_sequence(folder)
+        folder = Path(folder[0]) if isinstance(folder, tuple) else folder
         start = time.perf_counter()
         cycle = parcellate_cycle(seq.frames_mm, seq.faces, seq.landmarks, seq.ed, seq.es, seq.times_ms)
         beat_s = time.perf_counter() - start
@@ -116,14 +144,18 @@ def print_row(row: dict) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("data", type=Path)
+    parser.add_argument("data", type=Path, nargs="?", default=Path("."))
     parser.add_argument("--subjects", type=int, default=None, help="at most this many subjects")
     parser.add_argument("--every", type=int, default=1, help="every K-th subject (a spread over the cohort)")
     parser.add_argument("--only", nargs="*", help="these subject folder names")
     parser.add_argument("--no-reference", action="store_true", help="skip the converged references")
     parser.add_argument("--json", type=Path, help="also write the rows here")
+    parser.add_argument("--synthetic", action="store_true", help="the generated beats instead of DATA")
     args = parser.parse_args()
-    folders = subject_folders(args.data, args.only)[:: args.every][: args.subjects]
+    if args.synthetic:
+        folders = synthetic_beats()
+    else:
+        folders = subject_folders(args.data, args.only)[:: args.every][: args.subjects]
     if not folders:
         sys.exit(f"no TomTec subject folders (with a *_header.txt) in {args.data}")
     rows = []

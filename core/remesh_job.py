@@ -6,7 +6,8 @@ the surface as the user's pipeline made it: a surface whose valves were open is 
 kept where they were) and capped again by the same repair; a closed surface (TomTec's, valves closed by
 faces) is remeshed whole. The landmarks are carried by closest point (:func:`.remesh.transfer_landmarks`);
 where the original valve sets held their cap centres (automatic detection), the remeshed ones get theirs.
-Both surfaces are parcellated by :func:`.parcellation.parcellate` and the regional volumes compared.
+Both surfaces are parcellated as by ``rvparc parcellate`` (:func:`.cycle.parcellate_surface`) and the regional
+volumes compared.
 
 Writes, per edge length X: ``<stem>_remeshed_<X>mm.<ext>`` (the input's format, UCD for a TomTec zip; an
 STL's vertices numbered as an STL reader rebuilds them) and ``.vtk``, ``<stem>_remeshed_<X>mm_landmarks.json``
@@ -23,10 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from .clipping import REGIONS
+from .cycle import parcellate_surface
 from .errors import OptionError
 from .io import read_mesh, require_file, write_surface, written_suffix
 from .landmarks import LANDMARK_NAMES, Landmarks, remap_landmarks
-from .parcellation import Parcellation, parcellate
+from .parcellation import Parcellation
 from .prepare import LandmarkSpec, PreparedSurface, prepare_surface
 from .remesh import DEFAULT_ITERATIONS, RemeshError, RemeshResult, remesh, transfer_landmarks
 from .results import json_finite, write_table
@@ -196,14 +198,14 @@ def run_remesh(mesh, edges_mm: list[float], folder=None, landmarks: LandmarkSpec
             f"{r.edge_length_mm['median']:.2f} mm, {r.timings_s['total']:.1f} s")
     state = "open" if prepared.repair.holes else "closed"
     say(f"{name}: parcellating the original ({len(vertices)} vertices, {state}) and each remeshing")
-    original = _volumes(parcellate(prepared.vertices_mm, prepared.faces, prepared.landmarks))
+    original = _volumes(parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks))
     document = {"subject": name, "original": {"vertices": int(len(vertices)), "faces": int(len(faces)),
                                               "volumes_ml": original},
                 "remeshings": {}, "paper": PAPER_REMESHING, "report": prepared.report}
     for edge, remeshed in remeshed_surfaces.items():
         r = remeshed.result
-        volumes = _volumes(parcellate(remeshed.prepared.vertices_mm, remeshed.prepared.faces,
-                                      remeshed.prepared.landmarks))
+        volumes = _volumes(parcellate_surface(remeshed.prepared.vertices_mm, remeshed.prepared.faces,
+                                              remeshed.prepared.landmarks))
         document["remeshings"][_tag(edge)] = {**r.document(), "volumes_ml": volumes,
                                               "differences": _differences(original, volumes),
                                               "landmark_sizes": {k: int(np.size(getattr(remeshed.landmarks, k)))

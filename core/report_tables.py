@@ -9,7 +9,7 @@ are the same), and :func:`write_report_tables` writes ``volumes.csv`` and
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .results import VOLUME_COLUMNS, json_plain, write_table
@@ -27,6 +27,7 @@ class StoredFrame:
     volumes_ml: dict
     enclosed_volume_ml: float
     relative_volume_difference: float
+    error_ml: dict = field(default_factory=dict)
 
 
 def report_names(figure: bool = True) -> list[str]:

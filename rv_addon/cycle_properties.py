@@ -29,6 +29,8 @@ from bpy.props import (
 from ..core.clipping import REGIONS
 
 VOLUME_FIELDS = (*(f"{r}_ml" for r in REGIONS), "total_ml")
+ERROR_FIELDS = tuple(f"{r}_error_ml" for r in REGIONS)
+"""Each region's estimated discretisation error (ml), as volumes.csv has it."""
 """The per-frame volumes, which are also the keyframed (current) values of the cycle."""
 STRAIN_REGIONS = (*REGIONS, "whole")
 STRAIN_COMPONENTS = ("longitudinal", "circumferential", "area")
@@ -58,6 +60,9 @@ class RV_PARCELLATION_PG_cycle_frame(bpy.types.PropertyGroup):
     apical_ml: _volume("Apical", "Apical volume (ml)")
     total_ml: _volume("Total", "Sum of the three regions (ml)")
     enclosed_ml: _volume("Enclosed", "The frame's surface volume by the divergence theorem (ml)")
+    inlet_error_ml: _volume("Inlet error", "Estimated discretisation error of the inlet volume (ml)")
+    outflow_error_ml: _volume("RVOT error", "Estimated discretisation error of the RVOT volume (ml)")
+    apical_error_ml: _volume("Apical error", "Estimated discretisation error of the apical volume (ml)")
     mesh: StringProperty(name="Mesh", description="ED, carried (the ED mesh moved here), fresh or failed")
     strain: CollectionProperty(type=RV_PARCELLATION_PG_named_value, name="Strain",
                                description="Regional mean strain against ED, by volumes.csv column")
@@ -110,14 +115,15 @@ def _plain(value: float):
 def cycle_rows(obj: bpy.types.Object) -> list[dict]:
     """The stored cycle as the rows of ``rvparc cycle``'s volumes.csv (:data:`core.cycle_job.CYCLE_COLUMNS`).
 
-    ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml`` (None
-    for a frame left out), ``mesh`` and the strain columns (None where a region has no myocardium); [] when
-    the cycle has not been run. Values are single precision, as Blender stores them.
+    ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml`` and the
+    error estimates (None for a frame left out), ``mesh`` and the strain columns (None where a region has no
+    myocardium); [] when the cycle has not been run. Values are single precision, as Blender stores them.
     """
     rows = []
     for frame in obj.rv_cycle.frames:
         row = {"frame": frame.frame, "time_ms": _plain(frame.time_ms)}
-        row.update({field: _plain(getattr(frame, field)) for field in (*VOLUME_FIELDS, "enclosed_ml")})
+        fields = (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS)
+        row.update({field: _plain(getattr(frame, field)) for field in fields})
         row["mesh"] = frame.mesh
         row.update({item.name: _plain(item.value) for item in frame.strain})
         rows.append(row)

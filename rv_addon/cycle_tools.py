@@ -24,7 +24,7 @@ import numpy as np
 from bpy.props import BoolProperty
 
 from . import beat_bridge, geometry_source, mesh_bridge, shape_keys
-from .cycle_properties import VOLUME_FIELDS
+from .cycle_properties import ERROR_FIELDS, VOLUME_FIELDS
 from .panel import BeatSubPanel
 from .results import REGION_LABELS, REGIONS
 from .running import progress, report_lines, run_reported, ui
@@ -110,7 +110,7 @@ def store_cycle(obj: bpy.types.Object, outcome: CycleOutcome) -> None:
         frame = stored.frames.add()
         frame.frame, frame.key_name, frame.scene_frame = row["frame"], beat_frame.key_name, beat_frame.scene_frame
         frame.time_ms = _float(row["time_ms"])
-        for field in (*VOLUME_FIELDS, "enclosed_ml"):
+        for field in (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS):
             setattr(frame, field, _float(row[field]))
         frame.mesh = row["mesh"]
         for column in (c for c in row if c.startswith("strain_")):

@@ -48,7 +48,8 @@ def _frame_tables(source) -> dict:
     from ..core.results import frame_rows
 
     volumes, summary = results.stored_volumes(source)
-    frame = StoredFrame(volumes, summary["enclosed_volume_ml"], summary["relative_volume_difference"])
+    frame = StoredFrame(volumes, summary["enclosed_volume_ml"], summary["relative_volume_difference"],
+                        summary.get("error_ml", {}))
     document = dict(_summary(source, summary.get("report", "").splitlines()), distances="geodesic",
                     ejection_fraction_percent=None, timings_s={"ed": {"total": summary.get("seconds")}})
     return {"rows": frame_rows({"ed": frame}, {}), "document": document}

@@ -124,6 +124,7 @@ def store_volumes(source: bpy.types.Object, result, n_vertices: int, report=()) 
         "seconds": float(sum(result.timings_s.values())),
         "n_vertices": int(n_vertices),
         "report": "\n".join(report),
+        "error_ml": {region: float(ml) for region, ml in result.error_ml.items()},
     }
 
 

@@ -65,7 +65,7 @@ def _keyed_sphere(bpy):
 
 
 def test_parcellate_uses_the_chosen_shape_key_and_says_what_it_left_out(blender, dev_addon, monkeypatch):
-    from rv_parcellation.core.parcellation import parcellate
+    from rv_parcellation.core.cycle import parcellate_surface
     from rv_parcellation.core.prepare import prepare_surface
 
     bpy = blender.bpy
@@ -88,7 +88,7 @@ def test_parcellate_uses_the_chosen_shape_key_and_says_what_it_left_out(blender,
     vertices_mm, faces = geometry.surface(obj, "SHAPE_KEY", "big")
     landmarks = reference_landmarks(obj)
     prepared = prepare_surface(vertices_mm, faces, landmarks)
-    reference = parcellate(prepared.vertices_mm, prepared.faces, prepared.landmarks)
+    reference = parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks)
     stored = obj["rv_volumes_ml"].to_dict()
     for region, volume in reference.volumes_ml.items():
         assert relative(stored[region], volume) <= 1e-9, region
@@ -186,13 +186,13 @@ def test_cycle_of_the_tomtec_beat_equals_core_on_the_same_frames(blender, dev_ad
     assert cls.poll(bpy.context)
     result, reports = _execute(bpy, "RV_PARCELLATION_OT_parcellate_cycle", keyframe=True, show_regions=True)
     assert result == {"FINISHED"}, reports
-    assert any("meshed afresh" in message for _, message in reports)  # as rvparc cycle reports it
+    assert not any("meshed afresh" in message for _, message in reports)  # the beat's mesh carries ES too
     assert reports[-1][1].startswith("tomtec: 2 frames (shape keys of the beat), ED frame 0, ES frame 1: EF Inlet")
 
     landmarks = reference_landmarks(obj)
     reference_sequence, cycle, reference_rows = _reference_cycle(obj, sequence.faces, landmarks, sequence.ed,
                                                                  sequence.es, sequence.times_ms)
-    assert replay.replayed == len(replay.made) == 2  # the ED mesh, and a fresh one for ES
+    assert replay.replayed == len(replay.made) == 1  # the ED mesh, carried to ES
     rows = _addon("cycle_properties").cycle_rows(obj)
     _assert_rows_match(rows, reference_rows)
     assert [r["time_ms"] for r in rows] == [0.0, 350.0]

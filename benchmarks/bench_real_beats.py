@@ -9,10 +9,9 @@ ThoraxcenterBME/right-ventricle-analysis at commit 644e5dd (no licence: use it l
 Per subject it prints the frames carried / meshed afresh / left out, the time of the beat (in this process,
 imports excluded) and per frame, our EDV, ESV and EF against TomTec's report and against TomTec's curve
 at our ED and ES frames, and the largest estimated regional error. Unless ``--no-reference``, the ED and
-ES frames are also parcellated with the same distances on an independent, finer mesh: fTetWild optimised
-at half the beat mesh's edge length (:data:`REFERENCE_MESH`), its boundary points put on the
-surface and refined once with its new boundary points on the surface (about 8x the beat's tetrahedra and
-a boundary four times closer; fTetWild's own boundary loses about 0.1% of the volume); cached under
+ES frames are also parcellated with the same distances on an independent, finer mesh: another fTetWild
+run of the beat's settings refined twice where the beat's is refined once (:data:`REFERENCE_REFINEMENTS`:
+8x the tetrahedra, about 320k, its boundary four times closer to the surface); cached under
 ``~/.cache/rv_parcellation/references``. The true regional error is set beside the printed estimate.
 """
 from __future__ import annotations
@@ -23,7 +22,6 @@ import json
 import statistics
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,22 +35,22 @@ from rv_parcellation.core.sequence import load_sequence
 from rv_parcellation.core.tetrahedralise import BEAT_MESH, tetrahedralise
 
 CACHE = Path.home() / ".cache" / "rv_parcellation" / "references"
-REFERENCE_MESH = replace(BEAT_MESH, edge_length_fraction=BEAT_MESH.edge_length_fraction / 2, stop_energy=10.0,
-                         max_iterations=20)
-"""The reference's own fTetWild run: half the beat mesh's edge length, optimised to fTetWild's default
-quality target (energy 10) in at most 20 passes (its 80-pass default took up to 3 minutes a frame)."""
+REFERENCE_REFINEMENTS = 2
+"""The reference: an independent fTetWild run of the beat's mesh settings, refined twice (the beat's once):
+8x the tetrahedra, the boundary four times closer to the surface. (fTetWild's full optimisation at half
+the edge length, tried first, took from 30 s to more than 18 minutes a frame.)"""
 
 
 def reference_ml(vertices_mm, faces, distances) -> dict:
     """Regional volumes (ml) on the converged reference mesh, cached by the frame's bytes."""
     key = hashlib.sha256(np.ascontiguousarray(vertices_mm).tobytes() + np.ascontiguousarray(faces).tobytes()
-                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"half edge E10 it20, refined once"
+                         + np.ascontiguousarray(distances.as_columns()).tobytes() + b"beat mesh refined twice"
                          ).hexdigest()[:24]
     path = CACHE / f"{key}.json"
     if path.is_file():
         return json.loads(path.read_text())
-    fine = tetrahedralise(vertices_mm, faces, REFERENCE_MESH)
-    _, levels = carry_mesh(fine, vertices_mm, faces, refinements=1).levels(vertices_mm, faces)
+    coarse = tetrahedralise(vertices_mm, faces, BEAT_MESH)
+    _, levels = carry_mesh(coarse, vertices_mm, faces, REFERENCE_REFINEMENTS).levels(vertices_mm, faces)
     result = parcellate(vertices_mm, faces, distances=distances, volume_mesh=levels[-1], check_intersections=False)
     volumes = dict(result.volumes_ml, tetrahedra=len(levels[-1].tets),
                    mesh_vs_enclosed_percent=100 * (result.volume_mesh_volume_ml / result.enclosed_volume_ml - 1))

@@ -186,7 +186,7 @@ def test_panel_shows_landmark_groups_and_stored_volumes(blender, dev_addon):
     results = importlib.import_module(f"{DEV_MODULE}.rv_addon.results")
     fake = SimpleNamespace(volumes_ml={"inlet": 40.0, "outflow": 25.5, "apical": 20.25},
                            volume_mesh_volume_ml=85.75, enclosed_volume_ml=86.0,
-                           relative_volume_difference=-0.25 / 86.0, timings_s={"all": 1.0})
+                           relative_volume_difference=-0.25 / 86.0, timings_s={"all": 1.0}, error_ml={})
     results.store_volumes(obj, fake, len(vertices))
     texts = [line[1] for line in draw()]
     for label, value in (("Inlet", "40.00 ml"), ("RVOT", "25.50 ml"), ("Apical", "20.25 ml"),

@@ -21,6 +21,7 @@ from .io import READERS
 from .results import json_finite
 from .sequence import PreparedSequence, load_sequence, natural_key
 from .strain import COMPONENTS, MEASURES, RegionalStrain, regional_strain
+from .surface_checks import check_surface
 
 __all__ = ["STRAIN_OUTPUTS", "StrainJob", "run_strain", "write_strain_outputs", "format_strain_table"]
 
@@ -106,6 +107,9 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     ref, other = sequence.ed, sequence.es
     say(f"{sequence.name}: strain of frame {other} ({sequence.names[other]}) against frame {ref} "
         f"({sequence.names[ref]}), {len(sequence.faces)} faces")
+    # a mirrored frame has the reference's edge lengths: its strain would read as none, not as an error
+    check_surface(sequence.frames_mm[other], sequence.faces, f"the deformed frame ({sequence.names[other]})",
+                  carried=True, intersections=False)
     result = regional_strain(sequence.frames_mm[ref], sequence.frames_mm[other], sequence.faces, sequence.landmarks,
                              sequence.valve_faces)
     warnings = sequence.warnings + _warnings(result)

@@ -264,3 +264,14 @@ def test_rvparc_strain_takes_the_first_file_as_the_reference_whatever_their_name
     document = json.loads((out / "strain.json").read_text())
     assert document["frame_names"] == list(names)
     assert document["mean_strain"]["small"]["longitudinal"]["whole"] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_rvparc_strain_refuses_a_mirrored_deformed_frame(phantom, tmp_path, capsys):
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    write_vtk_polydata(tmp_path / "ed.vtk", phantom.ed_vertices_mm, phantom.faces)
+    write_vtk_polydata(tmp_path / "mirror.vtk", phantom.ed_vertices_mm * [-1, 1, 1], phantom.faces)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    assert main(["strain", str(tmp_path / "ed.vtk"), str(tmp_path / "mirror.vtk"), "--landmarks",
+                 str(tmp_path / "lm.json")]) == 2
+    assert "mirrored or turned inside out" in capsys.readouterr().err

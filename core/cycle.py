@@ -25,7 +25,7 @@ from .landmarks import Landmarks
 from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
 from .parcellation import Parcellation, parcellate
 from .surface_checks import check_frame_correspondence, check_no_self_intersections, check_surface
-from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, MeshSettings, VolumeMesh, refine_tetrahedra, tetrahedralise
+from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, MeshSettings, VolumeMesh, tetrahedralise
 
 __all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
            "discretisation_error_ml"]
@@ -252,9 +252,8 @@ class _Beat:
     def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
         """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
         coarse = tetrahedralise(vertices_mm, self.faces, replace(self.settings, max_edge_fraction=None))
-        levels = [coarse]
-        for _ in self.carried.refinements:
-            levels.append(refine_tetrahedra(levels[-1]))
+        own = carry_mesh(coarse, vertices_mm, self.faces, refinements=len(self.carried.refinements))
+        _, levels = own.levels(vertices_mm, self.faces)  # its boundary on this frame's surface, as the carried
         result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
                             name=name)
         coarse_ml = _regional_ml(levels[-2], result.fields[levels[-2].boundary_nodes()])

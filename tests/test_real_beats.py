@@ -158,3 +158,17 @@ def test_rvparc_cycle_and_batch_set_tomtecs_figures_beside_ours(beat, tmp_path, 
     summary = list(csv.DictReader(open(tmp_path / "b" / "cohort_summary.csv")))[0]
     assert float(summary["tomtec_edv_ml"]) == pytest.approx(theirs["edv_ml"])
     assert 0 < float(summary["max_error_percent"]) < 0.3
+
+
+def test_tomtecs_curve_running_on_past_the_last_frame_gives_ed_and_es_within_the_frames(beat, tmp_path):
+    phantom, frames, times = beat
+    volumes = np.array([enclosed_volume_ml(f, phantom.faces) for f in frames])
+    step = times[1] - times[0]
+    # the curve peaks just after the last frame (nearest to it) and goes on, higher still, past the beat
+    curve_t = np.concatenate([times, [times[-1] + 0.4 * step, times[-1] + 2 * step]])
+    curve_v = np.concatenate([volumes, [volumes.max() + 1.0, volumes.max() + 2.0]])
+    folder = write_tomtec_obj_export(tmp_path / "s", frames, phantom.faces, times, ed_ms=0, es_ms=0,
+                                     curve=(curve_t, curve_v))
+    prepared = load_sequence(folder, phantom.landmarks)  # refused before: the peak was outside the beat
+    assert prepared.ed == len(frames) - 1 and prepared.es == int(np.argmin(volumes))
+    assert any("the curve runs on past them" in line for line in prepared.report)

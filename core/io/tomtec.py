@@ -53,15 +53,28 @@ class TomtecReport:
     curve_times_ms: np.ndarray | None = None
     curve_volumes_ml: np.ndarray | None = None
 
+    def extreme_time_ms(self, largest: bool, within_ms: tuple[float, float] | None = None) -> float | None:
+        """Where TomTec's curve peaks (``largest``: its end-diastole) or is lowest (its end-systole), on the
+        frames' clock (ms), looking only within ``within_ms`` (the frames' span: the curve may run on past
+        the last frame); None without a curve or without a sample there."""
+        if self.curve_times_ms is None:
+            return None
+        t, v = self.curve_times_ms, self.curve_volumes_ml
+        inside = np.ones(len(t), dtype=bool) if within_ms is None else (t >= within_ms[0]) & (t <= within_ms[1])
+        if not inside.any():
+            return None
+        k = np.flatnonzero(inside)[(np.argmax if largest else np.argmin)(v[inside])]
+        return float(t[k])
+
     @property
     def ed_time_ms(self) -> float | None:
-        """Where TomTec's curve peaks (its end-diastole on the frames' clock), or None without a curve."""
-        return None if self.curve_times_ms is None else float(self.curve_times_ms[np.argmax(self.curve_volumes_ml)])
+        """Where TomTec's whole curve peaks (its end-diastole on the frames' clock), or None without a curve."""
+        return self.extreme_time_ms(True)
 
     @property
     def es_time_ms(self) -> float | None:
-        """Where TomTec's curve is lowest (its end-systole on the frames' clock), or None without a curve."""
-        return None if self.curve_times_ms is None else float(self.curve_times_ms[np.argmin(self.curve_volumes_ml)])
+        """Where TomTec's whole curve is lowest (its end-systole on the frames' clock), or None without a curve."""
+        return self.extreme_time_ms(False)
 
     def curve_at(self, time_ms: float | None) -> float | None:
         """TomTec's curve at a time (ml, linear between its samples), or None without a curve or time."""
@@ -109,10 +122,14 @@ class TomtecFolder:
         header = [t for t in (self.header_ed_ms, self.header_es_ms) if t is not None]
         said = f"the header's end-diastole and end-systole times ({', '.join(f'{t:g}' for t in header)} ms)"
         on_clock = len(header) == 2 and all(np.min(np.abs(self.times_ms - t)) <= 0.5 for t in header)
-        if self.report is not None and self.report.curve_times_ms is not None:
-            ed, es = self.report.ed_time_ms, self.report.es_time_ms
+        half_step = 0.5 * float(np.median(np.diff(self.times_ms))) if len(self.times_ms) > 1 else 0.0
+        span = (float(self.times_ms[0]) - half_step, float(self.times_ms[-1]) + half_step)
+        ed, es = (None, None) if self.report is None else (self.report.extreme_time_ms(True, span),
+                                                            self.report.extreme_time_ms(False, span))
+        if ed is not None and es is not None:
             lines = [f"ED and ES: the frames nearest the peak ({ed:g} ms) and the trough ({es:g} ms) of TomTec's "
-                     "volume curve"]
+                     "volume curve" + ("" if self.report.ed_time_ms == ed and self.report.es_time_ms == es else
+                                       " over the frames' times (the curve runs on past them)")]
             if header and not (on_clock and np.allclose(header, [ed, es], atol=0.5)):
                 lines.append(f"{said} are not used: in TomTec's OBJ exports they are often on another clock than "
                              "the frames' timestamps")

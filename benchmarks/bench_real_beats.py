@@ -109,6 +109,7 @@ def run_subject(folder, with_reference: bool) -> dict | None:
            "tetrahedra": len(cycle.ed_parcellation.volume_mesh.tets),
            "worst_estimate_percent": max(100 * f.error_ml[r] / f.volumes_ml[r] for f in cycle.frames if f.error_ml
                                          for r in REGIONS)}
+    row["crossing_frames"] = [line for line in cycle.report if "intersects itself" in line]
     ref = seq.reference
     if ref is not None:
         row.update(tomtec_edv=ref.edv_ml, tomtec_esv=ref.esv_ml, tomtec_ef=ref.ef_percent,
@@ -133,6 +134,8 @@ def print_row(row: dict) -> None:
                  f" ({off('edv', 'tomtec_edv')} {off('esv', 'tomtec_esv')} {row['ef'] - row['tomtec_ef']:+.2f} pt;"
                  f" its curve at our frames {off('edv', 'curve_edv')} {off('esv', 'curve_esv')})")
     line += f" | worst estimate {row['worst_estimate_percent']:.2f}%"
+    if row["crossing_frames"]:
+        line += f" | {len(row['crossing_frames'])} frames cross themselves: {row['crossing_frames'][0]}"
     if "ed_error_percent" in row:
         for label in ("ed", "es"):
             err, est = row[f"{label}_error_percent"], row[f"{label}_estimate_percent"]

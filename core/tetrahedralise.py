@@ -295,7 +295,8 @@ class TetRefinement:
     :func:`refine_tetrahedra` picks each octahedron's shortest diagonal on the points it is given; a mesh
     carried over a beat must keep one topology, so the choice is made once (on ED) and replayed on every
     frame. The children of a tetrahedron are then affine images of the parent's own split, so they keep
-    its orientation: a carried mesh refined after it has moved inverts nothing its parent did not.
+    its orientation: a carried mesh refined after it has moved inverts nothing its parent did not (as long
+    as no new point is moved off its edge's midpoint).
 
     Attributes
     ----------

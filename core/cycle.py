@@ -268,10 +268,13 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
 
     Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change)}``.
     """
+    start = time.perf_counter()
     coarse = tetrahedralise(frames_mm[ed], faces, replace(settings, max_edge_fraction=None))
     beat = _Beat(faces, settings, carry_mesh(coarse, frames_mm[ed], faces, refinements=1))
+    meshing_s = time.perf_counter() - start
     while True:
         done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}
+        done[ed][0].timings_s["tetrahedralise"] = meshing_s  # fTetWild and the mesh's anchoring, once a beat
         for k in checked:
             done[k] = beat.frame(frames_mm[k], names(k))
         # refinement can only shrink the part from the change between levels, not the folds' or the boundary's

@@ -98,10 +98,11 @@ def write_phantom_pair(folder, phantom) -> tuple:
 
 
 def write_tomtec_obj_export(folder, frames_mm, faces, times_ms, ed_ms, es_ms, stem="Subject 1", extra_times=0,
-                            curve=None, report=True):
+                            curve=None, report=True, first_number=0):
     """A folder laid out as TomTec 4D RV-Function's OBJ export: ``<stem>_NNN.obj`` frames, ``<stem>_header.txt``
     (tab-separated times with units, then '#Timestamps', ``extra_times`` more than the frames, as the
-    exports list the clip's next beat) and, with ``report``, ``<stem>.txt``: TomTec's EDV, ESV and EF and its
+    exports list the clip's next beat; frames numbered from ``first_number``, timestamp NNN for frame NNN)
+    and, with ``report``, ``<stem>.txt``: TomTec's EDV, ESV and EF and its
     volume curve ``curve = (times_ms, volumes_ml)`` (default: the frames' own volumes at their times)."""
     from pathlib import Path
 
@@ -111,9 +112,10 @@ def write_tomtec_obj_export(folder, frames_mm, faces, times_ms, ed_ms, es_ms, st
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     for k, vertices in enumerate(frames_mm):
-        write_obj(folder / f"{stem}_{k:03d}.obj", vertices, faces)
+        write_obj(folder / f"{stem}_{k + first_number:03d}.obj", vertices, faces)
     step = float(np.median(np.diff(times_ms)))
-    stamps = list(times_ms) + [times_ms[-1] + step * (j + 1) for j in range(extra_times)]
+    before = [times_ms[0] - step * (first_number - j) for j in range(first_number)]  # timestamps of no frame
+    stamps = before + list(times_ms) + [times_ms[-1] + step * (j + 1) for j in range(extra_times)]
     header = ["#Timing Information", "Average RR Duration\t\t800\t\tms", f"Enddiastole time   \t\t{ed_ms:g}\t\tms",
               f"Endsystole time    \t\t{es_ms:g}\t\tms", "", "", "#Timestamps"] + [f"{t:g}\t\tms" for t in stamps]
     (folder / f"{stem}_header.txt").write_text("\n".join(header) + "\n")

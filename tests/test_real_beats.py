@@ -129,8 +129,19 @@ def test_a_tomtec_export_with_a_broken_report_or_too_few_timestamps(beat, tmp_pa
     assert any(line.startswith("warning: TomTec's report Subject 1.txt is not used") for line in prepared.report)
     header = folder / "Subject 1_header.txt"
     header.write_text(header.read_text().split("#Timestamps")[0] + "#Timestamps\n0\t\tms\n")
-    with pytest.raises(MeshFileError, match="lists 1 timestamps for 10 frames"):
+    with pytest.raises(MeshFileError, match="lists 1 timestamps but the frames run to number 9"):
         read_sequence(folder)
+
+
+def test_a_tomtec_export_numbered_from_1_takes_the_timestamps_of_its_numbers(beat, tmp_path):
+    phantom, frames, times = beat
+    folder = write_tomtec_obj_export(tmp_path / "s", frames, phantom.faces, times, ed_ms=0, es_ms=0, first_number=1,
+                                     extra_times=3)
+    seq = read_sequence(folder)
+    assert seq.names[0] == "Subject 1_001.obj"
+    np.testing.assert_allclose(seq.times_ms, times)  # timestamp k for frame _00k, not the first ten
+    volumes = [enclosed_volume_ml(f, phantom.faces) for f in frames]
+    np.testing.assert_allclose([seq.reference.curve_at(t) for t in seq.times_ms], volumes, atol=0.006)
 
 
 def test_rvparc_cycle_and_batch_set_tomtecs_figures_beside_ours(beat, tmp_path, capsys):

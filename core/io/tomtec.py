@@ -5,7 +5,9 @@ What these files say, measured on 84 real exports (healthy controls and tetralog
 
 - The header's ``# Timestamps`` are the frames' times on the clock of TomTec's volume curve (the report's
   curve, sampled at them, equals our enclosed volume of each frame within 0.02% on all 84). The first is
-  written as 0; the list may go on past the frames (the clip's next beat): the first F are the frames'.
+  written as 0; the list may go on past the frames (the clip's next beat). Frame ``_NNN`` has timestamp
+  NNN: an export whose frames start at ``_001`` (asd-1) has its curve 12% off the frames when they take
+  the first timestamps, 0.007% when they take their own numbers'.
 - The header's end-diastole and end-systole times are on that clock in only some exports (in 11 of 84
   the end-diastole time is a frame's timestamp); in the others they are offset by up to a few hundred ms,
   and the frames they name are up to 25% off TomTec's own ESV.
@@ -97,7 +99,7 @@ class TomtecFolder:
     frames : list of Path
         The ``<name>_NNN.obj`` frames, in the order of NNN.
     times_ms : (F,) float64 array
-        The frames' timestamps (the header's first F).
+        The frames' timestamps (the header's timestamp NNN for frame ``_NNN``).
     header_ed_ms, header_es_ms : float or None
         The header's end-diastole and end-systole times as written.
     report : TomtecReport or None
@@ -235,14 +237,16 @@ def find_tomtec_folder(folder) -> TomtecFolder | None:
     if not numbered:
         raise MeshFileError(folder.name, f"has {header_path.name} but no '{name}_NNN.obj' frame: put the header "
                                          "beside the frames it describes")
-    frames = [numbered[k] for k in sorted(numbered)]
+    numbers = sorted(numbered)
+    frames = [numbered[k] for k in numbers]
     header, times = _header(header_path.read_bytes().decode("latin-1"), header_path.name)
-    if len(times) < len(frames):
-        raise MeshFileError(header_path.name, f"lists {len(times)} timestamps for {len(frames)} frames: re-export "
-                                              "the sequence, or remove the header to order the frames by name")
+    if len(times) <= numbers[-1]:
+        raise MeshFileError(header_path.name, f"lists {len(times)} timestamps but the frames run to number "
+                                              f"{numbers[-1]} ({frames[-1].name}): re-export the sequence, or remove "
+                                              "the header to order the frames by name")
     notes = [f"TomTec export: {len(frames)} frames {frames[0].name} ... {frames[-1].name}, times from "
-             f"{header_path.name}" + (f" (its first {len(frames)} of {len(times)} timestamps)"
-                                      if len(times) > len(frames) else "")]
+             f"{header_path.name}" + (f" (timestamps {numbers[0]}..{numbers[-1]} of its {len(times)}: the frames' "
+                                      "numbers)" if len(times) != len(frames) else "")]
     report = None
     report_path = folder / f"{name}.txt"
     if report_path.is_file():
@@ -252,5 +256,5 @@ def find_tomtec_folder(folder) -> TomtecFolder | None:
                          f"EF {report.ef_percent:g}%")
         except (MeshFileError, OSError) as error:
             notes.append(f"warning: TomTec's report {report_path.name} is not used: {error}")
-    return TomtecFolder(frames, times[: len(frames)], _number(header, "Enddiastole time", header_path.name),
+    return TomtecFolder(frames, times[numbers], _number(header, "Enddiastole time", header_path.name),
                         _number(header, "Endsystole time", header_path.name), report, notes)

@@ -25,7 +25,7 @@ from .landmarks import Landmarks
 from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
 from .parcellation import Parcellation, parcellate
 from .surface_checks import check_frame_correspondence, check_no_self_intersections, check_surface
-from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, MeshSettings, VolumeMesh, tetrahedralise
+from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, SURFACE_MESH, MeshSettings, VolumeMesh, tetrahedralise
 
 __all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
            "discretisation_error_ml"]
@@ -285,12 +285,13 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
 
 
 def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
-                       mesh_settings: MeshSettings = BEAT_MESH, distance_method: str = "geodesic",
+                       mesh_settings: MeshSettings = SURFACE_MESH, distance_method: str = "geodesic",
                        target_error: float = ACCURACY_TARGET, name: str = "the surface") -> Parcellation:
     """One surface parcellated as a beat's ED frame: with its regional error estimate (``error_ml``).
 
-    The mesh is fTetWild's (:data:`.tetrahedralise.BEAT_MESH`), its boundary points put on the surface,
-    and refined until the estimate is below ``target_error`` (see :func:`parcellate_cycle`).
+    The mesh is fTetWild's with one optimisation pass (:data:`.tetrahedralise.SURFACE_MESH`: it need not
+    be carried), its boundary points put on the surface, and refined until the estimate is below
+    ``target_error`` (see :func:`parcellate_cycle`).
 
     Parameters
     ----------

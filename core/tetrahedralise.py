@@ -172,6 +172,11 @@ most, stopping at a worst conformal AMIPS energy of 30; not refined here (the be
 it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on most
 frames of every beat; this one on no frame of 15 beats, and a few tetrahedra on 1-9 frames of the other 5
 (README, *Real beats*)."""
+SURFACE_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=100.0, max_iterations=1)
+"""The coarse mesh of one surface parcellated on its own (:func:`.cycle.parcellate_surface`): one pass of
+fTetWild's optimisation, which need not survive a beat's motion. Measured on three real TomTec ED frames
+against the references of *Real beats*: 1.7-1.8 s and regional errors of 0.004-0.028%, where the beat's
+ten passes took 3.3-5.2 s for 0.022-0.053%; the estimate bounded the error on both."""
 
 
 def median_triangle_aspect(vertices_mm: np.ndarray, faces: np.ndarray) -> float:

@@ -140,7 +140,8 @@ CROSSINGS_TOLERATED = 1e-2
 """A frame whose faces cross each other is parcellated on the carried mesh (no fresh mesh can fill it)
 when the mesh's inverted tetrahedra there hold at most this fraction of the cavity (its error estimate
 counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
-walls cross over a few faces (5 of the 92 export folders we have; XXREAL2)."""
+walls cross over a few faces (5 of the 92 export folders we have; at most 0.31% of the cavity turned over,
+HC 42's ES frame with 31 crossing face pairs, whose estimate, 2.7%, is then named in a warning)."""
 
 
 def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:

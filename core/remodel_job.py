@@ -139,7 +139,7 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
     say = progress or (lambda line: None)
     chosen = select_cases(cases)
     per_mesh = {}
-    for mesh in meshes:
+    for mesh, key in zip(meshes, _distinct_names(meshes)):
         subject = load_subject(mesh, landmarks=landmarks)
         for line in subject.report:
             say(f"{subject.name}: {line}")
@@ -147,7 +147,7 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
                                                 subject.valve_faces, method, local_target_ml,
                                                 progress=lambda line, s=subject.name: say(f"{s}: {line}"),
                                                 remesh_mm=remesh_mm)
-        per_mesh[subject.name] = {"reference_ml": reference_ml, "outcomes": outcomes}
+        per_mesh[key] = {"reference_ml": reference_ml, "outcomes": outcomes}
     document = {"method": method, "local_target_ml": local_target_ml, "remesh_mm": remesh_mm,
                 "cases": {c.name: _mean_figures([m["outcomes"][k] for m in per_mesh.values()])
                           for k, c in enumerate(chosen)},
@@ -161,6 +161,16 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
         _write_csv(folder / "validation.csv", per_mesh)
         (folder / "validation.md").write_text(validation_markdown(document, chosen))
     return document
+
+
+def _distinct_names(meshes) -> list[str]:
+    """One name per mesh for the tables: its file's stem, with its folder where two stems are alike
+    (``a/ed.vtk`` and ``b/ed.vtk`` had been one entry), and a count where even that repeats."""
+    paths = [Path(m) for m in meshes]
+    stems = [p.name.split(".")[0] for p in paths]
+    names = [f"{p.parent.name}/{stem}" if stems.count(stem) > 1 else stem for p, stem in zip(paths, stems)]
+    return [f"{name} ({names[:k].count(name) + 1})" if names.count(name) > 1 else name
+            for k, name in enumerate(names)]
 
 
 _FIGURES = ("accuracy_percent", "registration_accuracy_percent", "strain_error_mean", "strain_error_relative_percent",

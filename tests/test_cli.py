@@ -144,3 +144,21 @@ def test_a_manifest_row_with_more_fields_than_its_header_or_a_bad_dask_address(t
     write_vtk_polydata(tmp_path / "s" / "f_0.vtk", phantom.ed_vertices_mm, phantom.faces)
     assert main(["batch", str(tmp_path), "--out", str(tmp_path / "d"), "--dask", "not an address"]) == 2
     assert "cannot reach the Dask scheduler at not an address" in capsys.readouterr().err
+
+
+def test_validate_keeps_two_meshes_of_one_name_apart(tmp_path, capsys):
+    from rv_parcellation.core.landmarks import save_landmarks_json
+    from rv_parcellation.core.remodel_job import _distinct_names
+
+    assert _distinct_names(["a/ed.vtk", "b/ed.vtk", "c/es.vtk", "a/ed.vtk"]) == ["a/ed (1)", "b/ed", "es", "a/ed (2)"]
+    phantom = make_phantom(resolution=14)
+    for folder, scale in (("a", 1.0), ("b", 1.1)):
+        (tmp_path / folder).mkdir()
+        write_vtk_polydata(tmp_path / folder / "ed.vtk", scale * phantom.ed_vertices_mm, phantom.faces)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    assert main(["validate", str(tmp_path / "a" / "ed.vtk"), str(tmp_path / "b" / "ed.vtk"), "--landmarks",
+                 str(tmp_path / "lm.json"), "--cases", "global_scaling", "--out", str(tmp_path / "v")]) == 0
+    meshes = json.loads((tmp_path / "v" / "validation.json").read_text())["meshes"]
+    assert sorted(meshes) == ["a/ed", "b/ed"]  # one entry each, not one for both
+    ratio = sum(meshes["b/ed"]["reference_ml"].values()) / sum(meshes["a/ed"]["reference_ml"].values())
+    assert ratio == pytest.approx(1.1**3, rel=3e-3)

@@ -19,7 +19,7 @@ __version__ = "0.3.0"
 _EXPORTS = {
     "REGIONS": "clipping", "REGION_LABELS": "clipping",
     "EjectionResult": "ejection", "parcellate_ed_es": "cycle",
-    "parcellate_cycle": "cycle", "CycleResult": "cycle",
+    "parcellate_cycle": "cycle", "CycleResult": "cycle", "parcellate_surface": "cycle",
     "read_mesh": "io", "read_tomtec_zip": "io",
     "Landmarks": "landmarks", "landmarks_preset": "landmarks", "load_landmarks_json": "landmarks",
     "Parcellation": "parcellation", "parcellate": "parcellation",

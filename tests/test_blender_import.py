@@ -280,9 +280,10 @@ def test_open_two_patch_obj_folder_imports_repaired_and_parcellates_as_the_comma
     rows = {r["frame"]: r for r in csv.DictReader(open(tmp_path / "out" / "volumes.csv"))}
     stored = obj["rv_volumes_ml"].to_dict()
     for region in ("inlet", "outflow", "apical"):
-        # on the same replayed tetrahedra the two differ by 3e-6 to 1.4e-5 from run to run since the mesh's
-        # boundary points are put on the surface (cause not found yet: see the session's note); 1e-4 of 28 ml
-        # is 3 microlitres
+        # the same replayed tetrahedra, but not the same surface: Blender holds the repaired vertices (the cap
+        # centres) in single precision (the basis is checked above to 1e-6 mm), and since the mesh's boundary
+        # points are put on the surface the regions follow by 3e-6 to 1.4e-5, depending on the run's mesh;
+        # 1e-4 of 28 ml is 3 microlitres
         assert relative(stored[region], float(rows["ed"][f"{region}_ml"])) < 1e-4, region
     assert len(meshes) == 1
 

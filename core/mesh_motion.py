@@ -61,8 +61,13 @@ class MeshAnchors:
 
     def on_surface(self, vertex_values: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """Per-vertex values (n, c) of the surface, interpolated at the anchors: (b, c)."""
-        corners = np.asarray(vertex_values, dtype=np.float64)[np.asarray(faces)[self.face]]  # (b, 3, c)
-        return np.einsum("bj,bjc->bc", self.barycentric, corners)
+        return _interpolated(vertex_values, faces, self.face, self.barycentric)
+
+
+def _interpolated(vertex_values: np.ndarray, faces: np.ndarray, face: np.ndarray, barycentric: np.ndarray):
+    """Per-vertex values (n, c) at points given by a face (b,) and barycentric weights (b, 3): (b, c)."""
+    corners = np.asarray(vertex_values, dtype=np.float64)[np.asarray(faces)[face]]  # (b, 3, c)
+    return np.einsum("bj,bjc->bc", barycentric, corners)
 
 
 @dataclass(frozen=True)
@@ -164,8 +169,7 @@ class SurfaceAnchors:
 
     def positions(self, frame_vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """Where the points are on a frame's surface (b, 3), in mm."""
-        corners = np.asarray(frame_vertices_mm, dtype=np.float64)[np.asarray(faces)[self.face]]  # (b, 3, 3)
-        return np.einsum("bj,bjc->bc", self.barycentric, corners)
+        return _interpolated(frame_vertices_mm, faces, self.face, self.barycentric)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .clipping import REGIONS
 from .cycle import parcellate_ed_es
-from .errors import OptionError
+from .errors import LandmarkError, OptionError
 from .io import require_file
 from .parcellation import Parcellation, parcellate
 from .results import json_finite
@@ -75,6 +75,20 @@ def _remeshed_subject(mesh, landmarks, edge_mm: float) -> Subject:
                    report=report + list(p.report))
 
 
+def _check_shared_landmarks(landmarks, a: Subject, b: Subject, remesh_mm: float | None) -> None:
+    """LandmarkError when one file of vertex numbers was given for two surfaces of different topologies."""
+    from .landmarks import names_vertices
+
+    if remesh_mm is not None or not isinstance(landmarks, (str, Path)) or not str(landmarks).lower().endswith(".json"):
+        return
+    counts = [len(s.repair.vertex_map) if s.repair is not None else len(s.ed_vertices_mm) for s in (a, b)]
+    if counts[0] != counts[1] and names_vertices(landmarks):
+        raise LandmarkError(
+            f"--landmarks {Path(landmarks).name} numbers vertices, but A ({counts[0]} vertices) and B "
+            f"({counts[1]} vertices) are meshed differently, so its numbers name other places on B: "
+            "give the sets as points (\"points_mm\") or use --landmarks auto")
+
+
 def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
                 progress: Callable[[str], None] | None = None, align: bool = False,
                 remesh_mm: float | None = None, es_a=None, es_b=None) -> CompareJob:
@@ -113,6 +127,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
             say(f"{subject.name}: {line}")
         subjects.append(subject)
     a, b = subjects
+    _check_shared_landmarks(landmarks, a, b, remesh_mm)
     if align:
         b = replace(b, ed_vertices_mm=align_by_landmarks(b.ed_vertices_mm, b.landmarks, a.ed_vertices_mm, a.landmarks))
         subjects = [a, b]

@@ -340,7 +340,7 @@ def load_landmarks_json(
     return read_landmarks_json(path, vertices_mm, n_vertices, max_snap_mm).landmarks
 
 
-def save_landmarks_json(path: str | Path, landmarks: Landmarks) -> Path:
+def save_landmarks_json(path: str | Path, landmarks: Landmarks, n_vertices: int | None = None) -> Path:
     """Write the three sets as 0-based vertex index lists (the format :func:`load_landmarks_json` reads).
 
     Parameters
@@ -349,6 +349,9 @@ def save_landmarks_json(path: str | Path, landmarks: Landmarks) -> Path:
         The JSON file to write (UTF-8; replaced if it exists).
     landmarks : Landmarks
         The sets to write.
+    n_vertices : int, optional
+        The mesh's vertex count, written as ``"n_vertices"`` so that the file is refused on a mesh of another
+        topology (where its vertex numbers would name other places).
 
     Returns
     -------
@@ -360,11 +363,25 @@ def save_landmarks_json(path: str | Path, landmarks: Landmarks) -> Path:
     LandmarkError
         Landmarks that :func:`validate_landmarks` refuses (with no vertex count).
     """
-    validate_landmarks(landmarks, None)
+    validate_landmarks(landmarks, n_vertices)
     path = Path(path)
     data = {name: [int(i) for i in np.asarray(getattr(landmarks, name))] for name in LANDMARK_NAMES}
+    if n_vertices is not None:
+        data["n_vertices"] = int(n_vertices)
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     return path
+
+
+def names_vertices(path: str | Path) -> bool:
+    """Whether a landmarks file gives any set as vertex numbers (not as points), so it fits one topology only.
+
+    A file that cannot be read counts as not naming vertices: reading it later says what is wrong.
+    """
+    try:
+        data = _read_json_object(Path(path))
+    except (LandmarkError, OSError):
+        return False
+    return any(name in data and not isinstance(data[name], dict) for name in LANDMARK_NAMES)
 
 
 def available_presets() -> list[str]:

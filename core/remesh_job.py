@@ -231,7 +231,7 @@ def _write(folder: Path, mesh: Path, document: dict, remeshed_surfaces: dict) ->
             v, landmarks = v[used], remap_landmarks(landmarks, new_index)
         for ext in {suffix, ".vtk"}:
             write_surface(folder / (stem + ext), v, f)
-        save_landmarks_json(folder / f"{stem}_landmarks.json", landmarks)
+        save_landmarks_json(folder / f"{stem}_landmarks.json", landmarks, len(v))
     (folder / "remesh.json").write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     _write_csv(folder / "remesh.csv", document)
     (folder / "remesh.md").write_text(remesh_markdown(document))

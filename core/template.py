@@ -29,10 +29,12 @@ from .landmark_detection import volume_centroid_mm
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
 from .shape_difference import best_fit_transform, landmark_points
+from .volume import enclosed_volume_ml
 
 __all__ = ["Template", "TemplateSurface", "Registration", "similarity_align", "generalised_procrustes",
-           "build_template", "register_to_template", "template_partition", "write_template", "read_template",
-           "read_template_distances", "TEMPLATE_FIELDS"]
+           "build_template", "register_to_template",
+           "check_template_distances", "check_orientations", "template_partition", "write_template",
+           "read_template", "read_template_distances", "TEMPLATE_FIELDS"]
 
 TEMPLATE_FIELDS = ("d_t_mm", "d_p_mm", "d_a_mm")
 """The point-data arrays of a template file: its surface distances (mm)."""
@@ -113,6 +115,36 @@ class Registration:
             + self.template_centre_mm
 
 
+def check_template_distances(distances: SurfaceDistances, source: str = "the template") -> None:
+    """LandmarkError unless each of d_t, d_p, d_a is finite, at least 0 and 0 somewhere (on its landmark).
+
+    A field that is nowhere 0 has lost its landmark (an edited or foreign file): the regions it would give
+    are not the method's.
+    """
+    for name, d in zip(TEMPLATE_FIELDS, (distances.tricuspid_mm, distances.pulmonary_mm, distances.apex_mm)):
+        d = np.asarray(d, dtype=np.float64)
+        if not np.all(np.isfinite(d)) or d.size == 0 or d.min() < -1e-9:
+            raise LandmarkError(f"{source}'s {name} has values that are not distances (not finite or below 0): make "
+                                "the template with rvparc template")
+        if not np.any(np.abs(d) <= 1e-9):
+            raise LandmarkError(f"{source}'s {name} is nowhere 0, so its landmark is unknown (the smallest value is "
+                                f"{d.min():.3g} mm): make the template with rvparc template")
+
+
+def check_orientations(shapes_mm: np.ndarray, faces: np.ndarray) -> None:
+    """FrameError unless every shape encloses a positive volume with the shared faces (none mirrored).
+
+    A mirror image cannot be brought onto the others by a rotation, so a Procrustes mean with it is a
+    flattened average of two chiralities, not a shape of the cohort.
+    """
+    volumes = np.array([enclosed_volume_ml(s, faces) for s in shapes_mm])
+    bad = np.flatnonzero(~(volumes > 0))
+    if bad.size:
+        raise FrameError(f"surface {int(bad[0])} encloses {volumes[bad[0]]:.3g} ml with the shared faces: it is "
+                         "mirrored or turned inside out against the first; a template needs surfaces of one "
+                         "chirality (remove it or mirror it back)")
+
+
 def similarity_align(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """``source`` (n, 3) moved by the rotation, scale and translation that best fit it to ``target`` (Umeyama)."""
     scale, rotation, c_source, c_target = best_fit_transform(source, target, True)
@@ -147,7 +179,14 @@ def generalised_procrustes(shapes_mm: np.ndarray, tolerance: float = 1e-12,
 
 
 def build_template(shapes_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks) -> Template:
-    """The template of surfaces in correspondence: their Procrustes mean and its surface distances."""
+    """The template of surfaces in correspondence: their Procrustes mean and its surface distances.
+
+    Raises
+    ------
+    FrameError
+        A surface mirrored against the others (:func:`check_orientations`).
+    """
+    check_orientations(np.asarray(shapes_mm, dtype=np.float64), np.asarray(faces, dtype=np.int64))
     mean, iterations = generalised_procrustes(shapes_mm)
     return Template(mean, np.asarray(faces, dtype=np.int64), landmarks, landmark_distances(mean, faces, landmarks),
                     iterations)
@@ -180,11 +219,7 @@ def register_to_template(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: 
         A template whose distances have no zero (not written by ``rvparc template``).
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
-    zeros = [np.abs(d) <= 1e-9 for d in (template.distances.apex_mm, template.distances.tricuspid_mm,
-                                         template.distances.pulmonary_mm)]
-    if not all(z.any() for z in zeros):
-        raise LandmarkError("the template's distances are nowhere 0, so its landmarks are unknown: make the "
-                            "template with rvparc template")
+    check_template_distances(template.distances)
     source = np.vstack([landmark_points(v, landmarks), volume_centroid_mm(v, faces)])
     target = np.vstack([template.landmark_points(), volume_centroid_mm(template.vertices_mm, template.faces)])
     scale, rotation, c_source, c_target = best_fit_transform(source, target, True)
@@ -233,6 +268,7 @@ def template_partition(vertices_mm: np.ndarray, faces: np.ndarray, template: Sur
         A registration without the subject's landmarks.
     """
     distances = template.distances if isinstance(template, TemplateSurface) else template
+    check_template_distances(distances)
     same = len(distances.apex_mm) == len(vertices_mm) and (
         not isinstance(template, TemplateSurface) or np.array_equal(template.faces, np.asarray(faces)))
     if not same:
@@ -270,8 +306,10 @@ def read_template(path) -> TemplateSurface:
         raise SurfaceError(f"{Path(path).name} is not a template: it has no {', '.join(missing)} point data (make one "
                            "with rvparc template)")
     t, p, a = (np.asarray(mesh.point_data[name], dtype=np.float64).ravel() for name in TEMPLATE_FIELDS)
+    distances = SurfaceDistances(tricuspid_mm=t, pulmonary_mm=p, apex_mm=a)
+    check_template_distances(distances, Path(path).name)
     return TemplateSurface(np.asarray(mesh.vertices_mm, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64),
-                           SurfaceDistances(tricuspid_mm=t, pulmonary_mm=p, apex_mm=a))
+                           distances)
 
 
 def read_template_distances(path) -> SurfaceDistances:

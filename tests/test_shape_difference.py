@@ -125,3 +125,32 @@ def test_compare_with_es_frames_gives_the_regional_ef_of_both_and_their_differen
     assert main(["compare", str(a_ed), str(b_ed), "--es-a", str(a_es), "--es-b", str(b_es), "--landmarks",
                  str(lm)]) == 0
     assert "EF" in capsys.readouterr().out
+
+
+def test_compare_refuses_one_file_of_vertex_numbers_for_two_topologies(tmp_path, capsys):
+    """A's landmark numbers name other places on a B meshed differently: refused, not a confident figure."""
+    a_phantom, b_phantom = make_phantom(resolution=20), make_phantom(resolution=24)
+    a, _, lm = write_phantom_pair(tmp_path, a_phantom)
+    b = tmp_path / "b.vtk"
+    write_vtk_polydata(b, b_phantom.ed_vertices_mm, b_phantom.faces)
+    assert max(max(getattr(a_phantom.landmarks, k)) for k in ("apex", "tricuspid", "pulmonary")) < len(
+        b_phantom.ed_vertices_mm)  # every number is a vertex of B too: only the topology tells
+    assert main(["compare", str(a), str(b), "--landmarks", str(lm)]) == 2
+    assert "meshed differently" in capsys.readouterr().err
+    # given as points, the same sets fit both meshes
+    points = {k: {"points_mm": a_phantom.ed_vertices_mm[getattr(a_phantom.landmarks, k)].tolist()}
+              for k in ("apex", "tricuspid", "pulmonary")}
+    (tmp_path / "points.json").write_text(json.dumps(points))
+    assert main(["compare", str(a), str(b), "--landmarks", str(tmp_path / "points.json")]) == 0, capsys.readouterr().err
+
+
+def test_a_saved_landmarks_file_with_its_vertex_count_is_refused_on_another_mesh(tmp_path):
+    from rv_parcellation.core.errors import LandmarkError
+    from rv_parcellation.core.landmarks import load_landmarks_json
+
+    phantom = make_phantom(resolution=20)
+    path = save_landmarks_json(tmp_path / "lm.json", phantom.landmarks, len(phantom.ed_vertices_mm))
+    assert json.loads(path.read_text())["n_vertices"] == len(phantom.ed_vertices_mm)
+    load_landmarks_json(path, n_vertices=len(phantom.ed_vertices_mm))
+    with pytest.raises(LandmarkError, match="topology"):
+        load_landmarks_json(path, n_vertices=len(phantom.ed_vertices_mm) + 1)

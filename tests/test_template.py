@@ -1,6 +1,8 @@
 """The template ("registration") partition: Procrustes mean shape, distances carried by correspondence."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from test_anatomical_frame import rotation
@@ -147,3 +149,30 @@ def test_rvparc_template_and_parcellate_with_it(phantom, tmp_path, capsys):
     api = template_partition(other.ed_vertices_mm, other.faces, read_template(template_file), other.landmarks)
     for region in REGIONS:  # the command line registers as the API does (fTetWild's spread apart)
         assert frame[f"{region}_ml"] == pytest.approx(api.volumes_ml[region], rel=5e-3), region
+
+
+def test_a_template_of_a_surface_and_its_mirror_image_is_refused(phantom):
+    from rv_parcellation.core.errors import FrameError
+
+    v = phantom.ed_vertices_mm
+    mirrored = v * [-1.0, 1.0, 1.0]  # same faces: encloses a negative volume
+    with pytest.raises(FrameError, match="mirrored"):
+        build_template(np.stack([v, mirrored]), phantom.faces, phantom.landmarks)
+
+
+def test_a_template_whose_apex_distance_is_nowhere_zero_is_refused(phantom, tmp_path, capsys):
+    from shapes import write_phantom_pair
+
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.io import write_vtk_polydata
+
+    template = build_template(np.stack([phantom.ed_vertices_mm]), phantom.faces, phantom.landmarks)
+    d = template.distances
+    edited = tmp_path / "edited.vtk"
+    write_vtk_polydata(edited, template.vertices_mm, template.faces,
+                       point_data={"d_t_mm": d.tricuspid_mm, "d_p_mm": d.pulmonary_mm, "d_a_mm": d.apex_mm + 5.0})
+    ed, _, lm = write_phantom_pair(tmp_path, phantom)
+    assert main(["parcellate", str(ed), "--template", str(edited), "--landmarks", str(lm)]) == 2  # same topology
+    assert "d_a_mm is nowhere 0" in capsys.readouterr().err
+    with pytest.raises(LandmarkError, match="nowhere 0"):
+        template_partition(phantom.ed_vertices_mm, phantom.faces, replace(d, apex_mm=d.apex_mm + 5.0))

@@ -21,6 +21,7 @@ import json
 import os
 import re
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -31,7 +32,9 @@ from pathlib import Path
 from . import __version__ as TOOL_VERSION
 from .clipping import REGIONS
 from .errors import OptionError, RVParcellationError, quoted
+from .folder_lock import FolderLock, sweep
 from .io import READERS
+from .output_folder import OutputFolder
 from .tetrahedralise import BEAT_MESH, MeshSettings
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
@@ -217,7 +220,6 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         'done', or 'failed' with a one-line message (a bug says so).
     """
     from .cycle_job import CYCLE_OUTPUTS, run_cycle
-    from .output_folder import OutputFolder
 
     start = time.perf_counter()
     folder = Path(out_root) / SUBJECTS / _safe_name(task.subject)
@@ -225,7 +227,7 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         digest = task_hash(task, settings)
         if not force and _previous_hash(folder) == digest:
             return TaskOutcome(task.subject, "skipped", "unchanged since the last run", 0.0)
-        with OutputFolder(folder, CYCLE_OUTPUTS, overwrite=True) as output:
+        with OutputFolder(folder, CYCLE_OUTPUTS, overwrite=True, root=out_root) as output:
             inputs = list(task.inputs) if len(task.inputs) > 1 else task.inputs[0]
             run_cycle(inputs, output.staging, task.landmarks, task.ed, task.es, settings,
                       extra={"subject": task.subject, "input_hash": digest, "inputs": list(task.inputs)})
@@ -239,8 +241,7 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
     except Exception as error:  # a bug in rv-parcellation: this subject fails, the cohort goes on  # noqa: BLE001
         log = Path(out_root) / "errors" / f"{_safe_name(task.subject)}.log"
         with contextlib.suppress(OSError):
-            log.parent.mkdir(parents=True, exist_ok=True)
-            log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
+            _replace_file(log, "".join(traceback.format_exception(error)))
         return TaskOutcome(task.subject, "failed", f"internal error (a bug in rv-parcellation; please report it): "
                            f"{type(error).__name__}: {' '.join(str(error).split())}; traceback in {log}",
                            time.perf_counter() - start)
@@ -268,16 +269,62 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     # Linux: a fork server, started clean (no threads: forking this process after fTetWild has run could
     # deadlock); the workers import what they need in parallel. Elsewhere: spawn.
     context = multiprocessing.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-    with _one_thread_each(), ProcessPoolExecutor(jobs, mp_context=context) as pool:
-        futures = [pool.submit(run_task, task, str(out), settings, force) for task in tasks]
+    with _one_thread_each():
+        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_ctrl_c)
+    try:
+        futures = {pool.submit(run_task, task, str(out), settings, force): task for task in tasks}
         # while the workers run, this process (idle) imports what the cohort plot at the end needs
         threading.Thread(target=_import_plotting, daemon=True).start()
+        reported = set()
         for future in as_completed(futures):
-            done(future.result())
+            try:
+                outcome = future.result()
+            except BrokenProcessPool:  # a worker was killed (out of memory, kill -9): the rest are lost with it
+                for other in futures:
+                    if other not in reported:
+                        done(_lost(other, futures[other]))
+                break
+            reported.add(future)
+            done(outcome)
+    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now, not after the cohort
+        _stop_workers(pool)
+        raise
+    pool.shutdown()
+
+
+def _lost(future, task: SubjectTask) -> TaskOutcome:
+    """A subject's outcome after the pool broke: its result if it had one, else failed."""
+    if future.done() and not future.cancelled() and future.exception() is None:
+        return future.result()
+    return TaskOutcome(task.subject, "failed", "its worker process ended abruptly (killed, or out of memory): run the "
+                       "batch again to retry it, with fewer --jobs if memory is short")
+
+
+def _ignore_ctrl_c() -> None:
+    """Workers leave Ctrl-C to the batch process, which stops them (a terminal sends it to all)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(pool) -> None:
+    """Cancel what has not started, end the workers (terminate, then kill after 5 s), wait for them."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            process.terminate()
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            process.join(5)
+            if process.is_alive():
+                process.kill()
+                process.join(5)
 
 
 def _import_plotting() -> None:
@@ -300,13 +347,17 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
     with client:
         futures = client.map(run_task, tasks, out_root=str(Path(out).resolve()), settings=settings, force=force,
                              pure=False)
-        for future in as_completed(futures):
-            done(future.result())
+        try:
+            for future in as_completed(futures):
+                done(future.result())
+        except BaseException:  # Ctrl-C, SIGTERM: nothing more is started on the cluster
+            client.cancel(futures)
+            raise
 
 
 def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: str | None = None, force: bool = False,
-              settings: MeshSettings = BEAT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None
-              ) -> BatchResult:
+              settings: MeshSettings = BEAT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None,
+              say: Callable[[str], None] = lambda line: None) -> BatchResult:
     """Run every subject (see the module docstring) and write the cohort tables and plot.
 
     Parameters
@@ -325,10 +376,17 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
         How each ED frame is meshed; in parallel runs fTetWild gets one thread per subject.
     progress : callable, optional
         ``progress(outcome, finished, total)`` as each subject ends.
+    say : callable, optional
+        Told, one line each, what dead runs left in ``out`` and were removed.
 
     Returns
     -------
     BatchResult
+
+    Raises
+    ------
+    OutputError
+        Another batch is writing ``out``.
     """
     tasks = list(tasks)
     names = [_safe_name(t.subject) for t in tasks]
@@ -336,6 +394,33 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
         raise OptionError("two subjects have the same name (after making them safe as folder names): rename one")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out) as lock:  # one batch at a time in a cohort folder
+        removed = _sweep_subjects(out)
+        if removed:
+            lock.notices.append(f"removed {len(removed)} staging folder(s) and lock(s) left by runs that ended "
+                                f"without finishing ({quoted(removed[0])}{' ...' if len(removed) > 1 else ''})")
+        for line in lock.notices:
+            say(f"{out}: {line}")
+        try:
+            return _run_batch(tasks, out, jobs, dask_address, force, settings, progress)
+        except KeyboardInterrupt:
+            _sweep_subjects(out)  # what the stopped workers were writing
+            raise
+
+
+def _sweep_subjects(out: Path) -> list[str]:
+    """What dead runs left in the subjects' folders (this process holds the cohort folder)."""
+    subjects = out / SUBJECTS
+    if not subjects.is_dir() or subjects.is_symlink():
+        return []
+    removed = sweep(subjects)
+    for entry in os.scandir(subjects):
+        if entry.is_dir(follow_symlinks=False):
+            removed += sweep(Path(entry.path))
+    return removed
+
+
+def _run_batch(tasks, out: Path, jobs, dask_address, force, settings, progress) -> BatchResult:
     if jobs > 1 or dask_address:
         settings = replace(settings, threads=1)
     outcomes: dict[str, TaskOutcome] = {}
@@ -353,10 +438,15 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     return BatchResult(ordered, write_cohort_tables(out, tasks, ordered))
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    temporary = path.with_name(f".{path.stem}.partial{path.suffix}")  # keeps the suffix (matplotlib reads it)
-    write(temporary)
-    os.replace(temporary, path)
+def _replace_file(path: Path, text: str) -> None:
+    """Write ``path`` by a new file renamed over it (a link there is replaced, never written through)."""
+    if path.parent.is_symlink():
+        raise OSError(f"{path.parent} is a link")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(handle, "w", encoding="utf-8") as file:
+        file.write(text)
+    os.replace(name, path)
 
 
 def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[TaskOutcome]) -> list[Path]:
@@ -409,13 +499,13 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
                 writer.writerows(rows)
         return write
 
-    _atomic_write(out / "cohort_volumes.csv", table(volume_rows, volume_columns))
-    _atomic_write(out / "cohort_summary.csv", table(summary_rows, summary_columns))
-    files = [out / "cohort_volumes.csv", out / "cohort_summary.csv"]
-    if ef_rows:
-        subjects, ef_values = zip(*ef_rows)
-        _atomic_write(out / "cohort_ef.png", lambda p: plot_cohort_ef(p, list(subjects), ef_values))
-        files.append(out / "cohort_ef.png")
+    names = ["cohort_volumes.csv", "cohort_summary.csv"] + (["cohort_ef.png"] if ef_rows else []) + ["batch.json"]
     record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION}
-    _atomic_write(out / "batch.json", lambda p: p.write_text(json.dumps(record, indent=1) + "\n"))
-    return files + [out / "batch.json"]
+    with OutputFolder(out, names, overwrite=True) as folder:  # links in the cohort folder are replaced, not followed
+        table(volume_rows, volume_columns)(folder.path("cohort_volumes.csv"))
+        table(summary_rows, summary_columns)(folder.path("cohort_summary.csv"))
+        if ef_rows:
+            subjects, ef_values = zip(*ef_rows)
+            plot_cohort_ef(folder.path("cohort_ef.png"), list(subjects), ef_values)
+        folder.path("batch.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        return folder.commit()

@@ -238,7 +238,7 @@ def _output_folder(args, names: list[str]):
 
     if args.out is None:
         return contextlib.nullcontext()
-    return OutputFolder(args.out, names, args.overwrite)
+    return OutputFolder(args.out, names, args.overwrite, progress=_progress)
 
 
 def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder, times_ms: dict | None = None,
@@ -442,7 +442,8 @@ def _batch_command(args) -> str:
             bar.write(f"{outcome.subject}: failed: {outcome.message}", file=sys.stderr)
 
     with bar:
-        result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, _mesh_settings(args), progress)
+        result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, _mesh_settings(args), progress,
+                           lambda line: bar.write(line, file=sys.stderr))
     counts = {s: sum(o.status == s for o in result.outcomes) for s in ("done", "skipped", "failed")}
     args.exit_status = 3 if counts["failed"] else 0
     return (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} failed; "
@@ -498,9 +499,39 @@ def _write_error_log(out: Path | None) -> Path | None:
     return None
 
 
+@contextlib.contextmanager
+def _interrupts_raised():
+    """SIGTERM, and SIGINT unless it is ignored (a background job), raise KeyboardInterrupt while in here.
+
+    So an interrupted run unwinds: its staging folder is removed, its workers stopped, the old results
+    left, and it ends with "interrupted" and exit 130. The previous handlers are put back after.
+    """
+    import signal
+    import threading
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        for kind in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)):
+            if kind is not None and signal.getsignal(kind) is not signal.SIG_IGN:
+                saved[kind] = signal.signal(kind, interrupt)
+    try:
+        yield
+    finally:
+        for kind, handler in saved.items():
+            signal.signal(kind, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
     args = _parser().parse_args(argv)
+    with _interrupts_raised():
+        return _main(args)
+
+
+def _main(args) -> int:
     commands = {"parcellate": _parcellate_command, "cycle": _cycle_command, "strain": _strain_command,
                 "remodel": _remodel_command, "validate": _validate_command, "compare": _compare_command,
                 "remesh": _remesh_command,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import threading
 from contextlib import contextmanager
@@ -94,6 +95,66 @@ class VolumeMesh:
 _CWD_LOCK = threading.Lock()
 MAX_TETRAHEDRA = 3_000_000
 """Uniform refinement stops before the mesh would exceed this many tetrahedra (memory)."""
+
+
+@contextmanager
+def _signal_handlers_kept():
+    """Put this process's SIGINT and SIGTERM handlers back after native code replaced them.
+
+    fTetWild's geometry library installs its own handlers when it starts (once per process); under them
+    Ctrl-C ends the process at once, leaving staging folders behind and no word said.
+    """
+    import signal
+
+    main = threading.current_thread() is threading.main_thread()  # only the main thread may set handlers
+    kinds = [getattr(signal, name) for name in ("SIGINT", "SIGTERM") if hasattr(signal, name)]
+    saved = {kind: signal.getsignal(kind) for kind in kinds} if main else {}
+    try:
+        yield
+    finally:
+        for kind, handler in saved.items():
+            if handler is not None:
+                signal.signal(kind, handler)
+
+
+@contextmanager
+def _quiet_stdout():
+    """Native code's prints to file descriptor 1 go nowhere."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no standard output to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+_STARTED = []
+
+
+def _ftetwild():
+    """pytetwild, its library started once with this process's signal handlers kept (3 ms).
+
+    Starting it on a CSG file that does not exist makes it install its handlers and fail at once; the
+    handlers are then put back, and later calls do not install them again (measured with pytetwild
+    0.2.3), so Ctrl-C during a meshing is taken when the meshing returns.
+    """
+    import pytetwild
+
+    if not _STARTED:
+        with _signal_handlers_kept(), _quiet_stdout():
+            try:
+                pytetwild.tetrahedralize_csg(os.path.join(tempfile.gettempdir(), f"rvparc-none-{os.getpid()}.json"))
+            except (RuntimeError, TypeError, ValueError, AttributeError):
+                pass
+        _STARTED.append(True)
+    return pytetwild
 
 
 @contextmanager
@@ -221,12 +282,11 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
     MeshingError
         fTetWild fails on the surface, or makes no tetrahedra.
     """
-    import pytetwild
-
+    pytetwild = _ftetwild()
     optimize = settings.optimize
     if optimize is None:
         optimize = median_triangle_aspect(vertices_mm, faces) > POOR_TRIANGLES
-    with _in_scratch_folder():
+    with _in_scratch_folder(), _signal_handlers_kept():
         try:
             points, tets = pytetwild.tetrahedralize(
                 np.ascontiguousarray(vertices_mm, dtype=np.float64),

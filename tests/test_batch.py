@@ -97,10 +97,15 @@ def test_a_killed_run_finishes_the_rest_when_started_again(cohort, tmp_path):
     assert "s1" in finished and len(finished) < 3  # killed halfway
     for name in finished:  # what is there is complete
         assert (out / "subjects" / name / "result.json").is_file()
-    result = run_batch(read_manifest(cohort / "manifest.csv"), out)
+    left = [p for p in out.rglob(".rvparc*")]
+    assert left  # the killed run's lock (and staging of the subject it was on)
+    said = []
+    result = run_batch(read_manifest(cohort / "manifest.csv"), out, say=said.append)
     status = {o.subject: o.status for o in result.outcomes}
     assert all(status[name] == "skipped" for name in finished)
     assert {status[s] for s in SCALES if s not in finished} == {"done"}
+    assert not list(out.rglob(".rvparc*"))  # removed by the next run, which said so
+    assert any("ended without finishing" in line for line in said), said
 
 
 def _total_edv(out) -> dict:

@@ -162,3 +162,97 @@ def test_negative_ef_is_warned_and_recorded(files, tmp_path, capsys):
     assert len(warnings) == 1 and "may be swapped" in warnings[0]
     ef = json.loads((out / "result.json").read_text())["ejection_fraction_percent"]
     assert all(np.asarray(list(ef.values())) < 0)
+
+
+def _ended_process_pid() -> int:
+    import subprocess
+    import sys
+
+    process = subprocess.Popen([sys.executable, "-c", "pass"])
+    process.wait()
+    return process.pid
+
+
+def test_a_second_run_into_a_folder_being_written_is_refused(files, tmp_path, capsys):
+    import socket
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    out.mkdir()
+    alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".rvparc-lock").write_text(json.dumps({"pid": alive.pid, "host": socket.gethostname()}))
+        status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)
+        assert status == 2 and f"another rvparc run (process {alive.pid}" in err
+        assert listing(out) == [".rvparc-lock"]
+    finally:
+        alive.kill()
+        alive.wait()
+    (out / ".rvparc-lock").write_text(json.dumps({"pid": _ended_process_pid(), "host": socket.gethostname()}))
+    stale = out / f".rvparc-staging-{_ended_process_pid()}-abcd"
+    stale.mkdir()
+    (stale / "ed_inlet.vtk").write_text("half written")
+    status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)
+    assert status == 0, err
+    assert "removed the lock of a run that ended" in err and "removed 1 staging folder" in err
+    assert not [n for n in listing(out) if n.startswith(".")]
+
+
+def test_a_lock_beside_a_new_folder_refuses_a_second_run(tmp_path):
+    first = OutputFolder(tmp_path / "new", ["a.txt"])
+    assert (tmp_path / ".new.rvparc-lock").is_file()
+    first.path("a.txt").write_text("1")
+    import subprocess
+    import sys
+
+    code = ("import sys; from rv_parcellation.core.output_folder import OutputFolder\n"
+            "from rv_parcellation.core.errors import OutputError\n"
+            f"try: OutputFolder({str(tmp_path / 'new')!r}, ['a.txt'])\n"
+            "except OutputError as e: print(e); sys.exit(2)")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert other.returncode == 2 and "another rvparc run" in other.stdout
+    first.commit()
+    assert listing(tmp_path) == ["new"] and listing(tmp_path / "new") == ["a.txt"]
+
+
+def test_a_move_into_place_that_fails_half_way_puts_the_old_files_back(tmp_path, monkeypatch):
+    target = tmp_path / "out"
+    first = OutputFolder(target, ["a.txt", "b.txt", "result.json"])
+    for name in first.names:
+        first.path(name).write_text(f"old {name}")
+    first.commit()
+    second = OutputFolder(target, ["a.txt", "b.txt", "result.json"], overwrite=True)
+    for name in second.names:
+        second.path(name).write_text(f"new {name}")
+    real, calls = os.replace, []
+
+    def failing(source, destination):
+        calls.append(destination)
+        if str(source) == str(second.staging / "b.txt"):  # the second new file
+            raise OSError(28, "No space left on device", str(destination))
+        return real(source, destination)
+
+    monkeypatch.setattr(os, "replace", failing)
+    with pytest.raises(OSError, match="No space"), second:
+        second.commit()
+    monkeypatch.setattr(os, "replace", real)
+    assert {n: (target / n).read_text() for n in listing(target)} == {n: f"old {n}" for n in first.names}
+
+
+def test_batch_never_writes_through_a_link_in_its_folder(files, tmp_path):
+    from rv_parcellation.core.batch import SubjectTask, run_batch
+
+    out, mine = tmp_path / "out", tmp_path / "mine"
+    (out / "subjects").mkdir(parents=True)
+    mine.mkdir()
+    (mine / "precious.txt").write_text("mine")
+    os.symlink(mine, out / "subjects" / "s1")
+    elsewhere = tmp_path / "summary_elsewhere.csv"
+    elsewhere.write_text("mine")
+    os.symlink(elsewhere, out / "cohort_summary.csv")
+    tasks = [SubjectTask("s1", (str(files / "ed.vtk"), str(files / "es.vtk")), str(files / "lm.json"))]
+    result = run_batch(tasks, out)
+    assert result.outcomes[0].status == "failed" and "is a link" in result.outcomes[0].message
+    assert listing(mine) == ["precious.txt"] and elsewhere.read_text() == "mine"
+    assert not (out / "cohort_summary.csv").is_symlink() and "failed" in (out / "cohort_summary.csv").read_text()

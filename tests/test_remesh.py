@@ -361,7 +361,8 @@ def test_cli_remesh_and_refusals(tmp_path, phantom, capsys):
                  str(out / "ph_remeshed_3mm_landmarks.json")]) == 0
     printed = capsys.readouterr().out
     inlet = json.loads((out / "remesh.json").read_text())["remeshings"]["3mm"]["volumes_ml"]["inlet"]
-    assert f"{inlet:.2f}" in printed
+    printed_inlet = float(printed.splitlines()[1].split()[2])  # 'ed (ml)  INLET ...'
+    assert printed_inlet == pytest.approx(inlet, rel=5e-4)  # two fTetWild runs (not deterministic), both ±0.03%
 
 
 def test_cli_compare_with_its_remeshed_self(tmp_path, phantom, capsys):

@@ -1,0 +1,86 @@
+"""Ctrl-C and SIGTERM: "interrupted", exit 130, the old results left, no staging, no process left behind."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from shapes import write_phantom_pair
+
+from rv_parcellation.core.cli import main
+from rv_parcellation.core.phantom import make_phantom
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pair")
+    return write_phantom_pair(folder, make_phantom(resolution=28))
+
+
+def _start(args, **options):
+    return subprocess.Popen([sys.executable, "-m", "rv_parcellation.core.cli", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **options)
+
+
+def _wait_for(predicate, seconds=120.0):
+    deadline = time.time() + seconds
+    while not predicate():
+        assert time.time() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def _staging(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob(".rvparc*")] if folder.exists() else []
+
+
+def _session_processes(session: int) -> list[int]:
+    """Processes still alive in a session (Linux /proc)."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == session and fields[0] != "Z":
+            alive.append(int(stat.parent.name))
+    return alive
+
+
+@pytest.mark.parametrize("kind", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_run_says_so_keeps_the_old_results_and_leaves_no_staging(pair, tmp_path, kind):
+    ed, es, lm = pair
+    out = tmp_path / "out"
+    assert main(["parcellate", str(ed), "--landmarks", str(lm), "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    process = _start(["parcellate", ed, es, "--landmarks", lm, "--out", out, "--overwrite"])
+    _wait_for(lambda: any(p.name.startswith(".rvparc-staging-") for p in out.iterdir()))
+    time.sleep(1.5)  # into the meshing (fTetWild's library has started by now)
+    process.send_signal(kind)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "rvparc: interrupted"
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no staging, no lock, nothing new
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_a_parallel_batch_and_its_workers(pair, tmp_path):
+    ed, es, lm = pair
+    rows = [f"s{k},{ed};{es},{lm},," for k in range(4)]
+    manifest = tmp_path / "manifest.csv"
+    manifest.write_text("subject,input,landmarks,ed,es\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "out"
+    process = _start(["batch", manifest, "--out", out, "-j", "2"], start_new_session=True)
+    _wait_for(lambda: len([p for p in _staging(out / "subjects") if p.name.startswith(".rvparc-staging")]) >= 2)
+    time.sleep(1.0)
+    os.killpg(process.pid, signal.SIGINT)  # as a terminal does: to every process of the group
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "rvparc: interrupted"
+    assert not _staging(out)
+    _wait_for(lambda: not _session_processes(process.pid), seconds=10)  # workers and fork server gone

@@ -2,9 +2,9 @@
 
     python benchmarks/bench_size.py [--sizes 2700 10000 20000 40000] [--distances geodesic]
 
-Each size is the phantom meshed finer, parcellated by the command line in a child process (whole process,
-so the peak resident memory is its own). Prints one row per size and the power laws fitted to them: the
-figures behind ``core/cost.py``'s estimate and limit.
+Each size is the phantom meshed finer (split 1 to 4 beyond 10k vertices), parcellated by the command line
+in a child process (whole process, so the peak resident memory is its own). Prints one row per size and
+the power laws fitted to them: the figures behind ``core/cost.py``'s estimate and limit.
 """
 from __future__ import annotations
 
@@ -23,24 +23,43 @@ from rv_parcellation.core.landmarks import save_landmarks_json
 from rv_parcellation.core.phantom import make_phantom
 
 
-def _resolution_for(vertices: int) -> int:
-    return max(12, int(round(np.sqrt(vertices / 1.13))))
+def _split(vertices_mm: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle into four at its edge midpoints (the old vertices keep their numbers)."""
+    edges = np.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    unique, index = np.unique(edges, axis=0, return_inverse=True)
+    middle = len(vertices_mm) + index.reshape(-1, 3)
+    v = np.vstack([vertices_mm, vertices_mm[unique].mean(axis=1)])
+    a, b, c = faces.T
+    ab, bc, ca = middle.T
+    f = np.vstack([np.column_stack(t) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    return v, f
+
+
+def surface_of(vertices: int):
+    """The phantom with about ``vertices`` vertices: meshed up to 10k, then split 1 to 4 (faces of 4x)."""
+    splits = max(0, int(np.ceil(np.log(vertices / 10_000) / np.log(4) - 0.2)))
+    target = vertices / 4 ** splits
+    phantom = make_phantom(resolution=max(12, int(round(np.sqrt(target / 1.13)))))
+    v, f = phantom.ed_vertices_mm, phantom.faces
+    for _ in range(splits):
+        v, f = _split(v, f)
+    return v, f, phantom.landmarks
 
 
 def run_size(vertices: int, distances: str, folder: Path) -> tuple[int, float, float]:
-    phantom = make_phantom(resolution=_resolution_for(vertices))
+    v, f, landmarks = surface_of(vertices)
     mesh, lm = folder / f"s{vertices}.vtk", folder / f"s{vertices}.json"
-    write_vtk_polydata(mesh, phantom.ed_vertices_mm, phantom.faces)
-    save_landmarks_json(lm, phantom.landmarks)
+    write_vtk_polydata(mesh, v, f)
+    save_landmarks_json(lm, landmarks)
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "rv_parcellation.core.cli", "parcellate", str(mesh), "--landmarks",
-                           str(lm), "--distances", distances, "--force"], capture_output=True, text=True)
+                           str(lm), "--distances", distances, "--allow-large"], capture_output=True, text=True)
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(done.stderr)
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return len(phantom.ed_vertices_mm), seconds, max(peak, before) / 1024.0
+    return len(v), seconds, max(peak, before) / 1024.0
 
 
 def main() -> None:

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from . import __version__ as TOOL_VERSION
 from .clipping import REGIONS
+from .cost import allow_large_here, large_allowed
 from .errors import OptionError, RVParcellationError, quoted
 from .folder_lock import FolderLock, sweep
 from .io import READERS
@@ -275,7 +276,7 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
     # deadlock); the workers import what they need in parallel. Elsewhere: spawn.
     context = multiprocessing.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
     with _one_thread_each():
-        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_ctrl_c)
+        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker, initargs=(large_allowed(),))
     try:
         futures = {pool.submit(run_task, task, str(out), settings, force): task for task in tasks}
         # while the workers run, this process (idle) imports what the cohort plot at the end needs
@@ -305,11 +306,13 @@ def _lost(future, task: SubjectTask) -> TaskOutcome:
                        "batch again to retry it, with fewer --jobs if memory is short")
 
 
-def _ignore_ctrl_c() -> None:
-    """Workers leave Ctrl-C to the batch process, which stops them (a terminal sends it to all)."""
+def _start_worker(allow_large: bool) -> None:
+    """Workers leave Ctrl-C to the batch process, which stops them (a terminal sends it to all), and take
+    its size policy (:mod:`.cost`)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    allow_large_here(allow_large)
 
 
 def _stop_workers(pool) -> None:

@@ -205,6 +205,9 @@ def _finite(what: str, low: float, high: float, positive: bool = False):
 def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", required=required, help="write the results here")
     p.add_argument("--overwrite", action="store_true", help="replace result files already in DIR")
+    p.add_argument("--allow-large", action="store_true",
+                   help="work on a surface past the size limit (refused otherwise, with its time and memory estimate: "
+                        "remesh it coarser or use the heat method instead)")
 
 
 def _add_mesh_options(p: argparse.ArgumentParser) -> None:
@@ -526,8 +529,11 @@ def _interrupts_raised():
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
+    from .cost import size_policy
+
     args = _parser().parse_args(argv)
-    with _interrupts_raised():
+    with _interrupts_raised(), size_policy(getattr(args, "allow_large", False), _progress,
+                                           getattr(args, "distances", "geodesic")):
         return _main(args)
 
 

@@ -13,6 +13,7 @@ from typing import Union
 
 import numpy as np
 
+from .cost import check_surface_size
 from .errors import LandmarkError, quoted
 from .landmark_detection import detect_landmarks
 from .landmarks import (
@@ -89,8 +90,10 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
     Raises
     ------
     SurfaceError, LandmarkError
-        What cannot be repaired, or landmarks that are missing or do not fit.
+        What cannot be repaired, landmarks that are missing or do not fit, or a surface past the size limit
+        (:func:`.cost.check_surface_size`).
     """
+    check_surface_size(len(vertices_mm))  # before the repair: its checks also grow with the size
     repaired = repair_surface(vertices_mm, faces, merge_tolerance_mm)
     report = list(repaired.report)
     chosen, preset, valve_vertices = _choose_landmarks(landmarks, repaired, np.asarray(vertices_mm, dtype=np.float64),

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .cost import check_surface_size
 from .errors import LandmarkError, OptionError, SurfaceError
 from .harmonic import SurfaceSearch, closest_points
 from .intersections import find_self_intersections
@@ -593,6 +594,7 @@ def _checked_input(vertices_mm, faces, target_edge_mm):
         largest = np.sqrt(2.0 * area / (np.sqrt(3.0) * MIN_OUTPUT_VERTICES))
         raise RemeshError(f"a target edge of {edge:g} mm would leave about {expected:.0f} vertices on {area:,.0f} mm² "
                           f"of surface: too coarse to keep its shape; give an edge length of at most {largest:.3g} mm")
+    check_surface_size(int(expected), f"the surface remeshed to {edge:g} mm edges")  # before the remeshing's cost
     return edge, v, f, loops, used
 
 

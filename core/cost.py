@@ -2,8 +2,10 @@
 
 The time and memory of one frame grow with the surface's vertex count: the exact geodesics (three
 source sets) faster than linearly, fTetWild about linearly. The laws below are fitted to
-``benchmarks/bench_size.py`` (the phantom from 3k to 86k vertices, whole `rvparc parcellate`, this
-project's 2-core reference machine); they are estimates, good to about a factor of two.
+``benchmarks/bench_size.py`` (the phantom from 10k to 86k vertices, whole `rvparc parcellate`, this
+project's 2-core reference machine); they are estimates, good to about a factor of two. Exact geodesics
+grow about as the 1.85th power of the vertex count, so the limit is where one frame takes about a minute
+and 600 MB.
 
 Past :data:`LARGE_SURFACE_VERTICES` a run is refused unless it is allowed (``--allow-large`` on the
 command line, :func:`size_policy` in Python); the message names the ways forward: the heat method,
@@ -22,17 +24,22 @@ __all__ = ["LARGE_SURFACE_VERTICES", "LARGE_SURFACE_VERTICES_HEAT", "CostEstimat
            "check_surface_size", "size_policy"]
 
 LARGE_SURFACE_VERTICES = 60_000
-"""Surfaces with more vertices are refused unless allowed (about 2 minutes and 1 GB a frame)."""
-LARGE_SURFACE_VERTICES_HEAT = 200_000
-"""The limit with the heat method (its time grows about linearly; fTetWild's memory sets this one)."""
+"""Surfaces with more vertices are refused unless allowed (about 55 s and 600 MB a frame at the limit)."""
+LARGE_SURFACE_VERTICES_HEAT = 100_000
+"""The limit with the heat method (about 60 s and 600 MB a frame there: 54 s and 507 MB measured at 92k)."""
 SAY_ABOVE_S = 20.0
 """An estimate is said when one frame would take longer than this."""
-_GEODESIC = (3.9, 1.45)
-"""Exact geodesics: seconds for one frame at 10k vertices, and the exponent of the vertex count."""
-_HEAT = (2.1, 1.0)
-"""The heat method: the same."""
-_MEMORY_MB = (80.0, 6.0)
-"""Peak memory: a base (MB) and MB per 1000 vertices."""
+_START_S = 2.0
+"""Seconds of a process before the surface's size matters (imports, reading, writing)."""
+_GEODESIC = (25.0, 1.85)
+"""Exact geodesics: seconds for one frame at 40k vertices past the start, and the exponent of the vertex
+count (measured 3.7 s at 10k, 27 s at 40k, 111 s at 86k vertices)."""
+_HEAT = (9.3, 1.9)
+"""The heat method: the same (measured 2.1 s at 10k, 11.3 s at 40k, 54 s at 92k vertices: fTetWild and
+the harmonic solves grow faster than linearly too)."""
+_MEMORY_MB = (100.0, 286.0, 1.4)
+"""Peak memory with exact geodesics: a base (MB), then MB at 40k vertices and the exponent (measured 123 MB at
+10k, 386 MB at 40k, 956 MB at 86k; the heat method takes about 60% of it)."""
 
 
 @dataclass(frozen=True)
@@ -61,11 +68,14 @@ class CostEstimate:
 
 def estimate_cost(n_vertices: int) -> CostEstimate:
     """The estimate for a surface of ``n_vertices`` vertices (module docstring)."""
+    size = max(n_vertices, 1) / 40_000
+
     def law(constants):
         seconds, exponent = constants
-        return seconds * (max(n_vertices, 1) / 10_000) ** exponent
+        return _START_S + seconds * size ** exponent
 
-    return CostEstimate(int(n_vertices), law(_GEODESIC), law(_HEAT), _MEMORY_MB[0] + _MEMORY_MB[1] * n_vertices / 1000)
+    base, at_40k, exponent = _MEMORY_MB
+    return CostEstimate(int(n_vertices), law(_GEODESIC), law(_HEAT), base + at_40k * size ** exponent)
 
 
 @dataclass(frozen=True)

@@ -86,8 +86,25 @@ def check_frame_number(number: int, n_frames: int, what: str) -> int:
     return int(number)
 
 
+PLAUSIBLE_VOLUME_RATIO = 4.0
+"""A frame whose volume is more than this factor from the beat's median is not taken as ED or ES by
+volume (a collapsed, flattened or broken export would be the 'smallest'); the RV's EF is below 75%, so
+its ES volume is well within a factor of 4 of its median."""
+
+
+def plausible_frames(total_volumes_ml) -> np.ndarray:
+    """(F,) bool: frames whose volume is finite and within :data:`PLAUSIBLE_VOLUME_RATIO` of the median."""
+    v = np.asarray(total_volumes_ml, dtype=np.float64)
+    finite = np.isfinite(v) & (v > 0)
+    if not finite.any():
+        return finite
+    median = float(np.median(v[finite]))
+    return finite & (v >= median / PLAUSIBLE_VOLUME_RATIO) & (v <= median * PLAUSIBLE_VOLUME_RATIO)
+
+
 def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
-    """Frames to use when neither the file nor the user names them: ED = largest, ES = smallest volume.
+    """Frames to use when neither the file nor the user names them: ED = largest, ES = smallest volume,
+    among the :func:`plausible_frames` (all frames when none is).
 
     Parameters
     ----------
@@ -95,7 +112,11 @@ def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
         Enclosed volume of each frame (ml).
     """
     v = np.asarray(total_volumes_ml, dtype=np.float64)
-    return int(np.argmax(v)), int(np.argmin(v))
+    ok = plausible_frames(v)
+    if not ok.any():
+        return int(np.argmax(v)), int(np.argmin(v))
+    candidates = np.flatnonzero(ok)
+    return int(candidates[np.argmax(v[ok])]), int(candidates[np.argmin(v[ok])])
 
 
 def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: float | None = None,
@@ -140,6 +161,11 @@ def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: floa
             chosen[what] = pick_ed_es(volumes)[0 if what == "ED" else 1]
             report.append(f"{what} = frame {chosen[what]} ({'largest' if what == 'ED' else 'smallest'} volume, "
                           f"{volumes[chosen[what]]:.2f} ml): no {long} time or frame was given")
+    odd = np.flatnonzero(~plausible_frames(volumes)) if volumes is not None else []
+    if len(odd):
+        frames = ", ".join(f"frame {k} ({volumes[k]:.3g} ml)" for k in odd)
+        report.append(f"warning: not taken as ED or ES by volume: {frames}, more than {PLAUSIBLE_VOLUME_RATIO:g}x "
+                      "from the median volume: check the export")
     if chosen["ED"] == chosen["ES"]:
         raise FrameError(f"ED and ES are both frame {chosen['ED']}: give two different frames (--ed N --es N)")
     return FrameChoice(chosen["ED"], chosen["ES"], report)

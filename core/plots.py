@@ -75,7 +75,8 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
                       textcoords="offset points", fontsize=8, color="0.25")
     axes.set_xlabel("time (ms)" if times_ms is not None else "frame")
     axes.set_ylabel("volume (ml)")
-    axes.set_ylim(0, 1.12 * max(float(total.max()), 1e-9))  # room for the ED label above the curve
+    largest = float(np.nanmax(total)) if np.isfinite(total).any() else 0.0  # a frame left out is NaN
+    axes.set_ylim(0, 1.12 * max(largest, 1e-9))  # room for the ED label above the curve
     axes.set_title(title or "Regional volumes over the beat", fontsize=10)
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)

@@ -22,7 +22,7 @@ def test_a_surface_past_the_limit_is_refused_unless_allowed():
         assert cost.check_surface_size(cost.LARGE_SURFACE_VERTICES + 1).vertices == cost.LARGE_SURFACE_VERTICES + 1
     with cost.size_policy(distances="heat"):  # the heat method goes further
         cost.check_surface_size(cost.LARGE_SURFACE_VERTICES + 1)
-        with pytest.raises(SurfaceError, match="200000-vertex limit"):
+        with pytest.raises(SurfaceError, match="100000-vertex limit"):
             cost.check_surface_size(cost.LARGE_SURFACE_VERTICES_HEAT + 1)
     cost.check_surface_size(cost.LARGE_SURFACE_VERTICES)  # the policy is back to its default outside
 

@@ -170,3 +170,27 @@ def test_collapsed_flat_and_mirrored_frames_are_refused_before_any_native_librar
         beat[2] = broken(beat[2])
         with pytest.raises(SurfaceError, match="the ES frame \\(frame 2\\)"):
             parcellate_cycle(beat, phantom.faces, phantom.landmarks, 0, 2, times)
+
+
+def test_a_collapsed_or_broken_middle_frame_is_not_taken_as_es_and_the_beat_is_written(phantom, tmp_path, capsys):
+    """ES by volume skips a frame that is no ventricle (0 ml when collapsed), and a frame left out (NaN)
+    does not break the volume plot (it stopped the run with exit 1)."""
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.io import write_vtk_polydata
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    frames, _ = phantom_sequence(phantom, 6)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    for kind, where, broken in (("collapsed", 3, lambda x: x * 0 + x.mean(axis=0)),  # frame 3 was ES
+                                ("pushed", 1, lambda x: np.vstack([[[0.0, 0.0, -200.0]], x[1:]]))):
+        beat = tmp_path / kind
+        beat.mkdir()
+        for k, frame in enumerate(frames):
+            write_vtk_polydata(beat / f"f{k:02d}.vtk", broken(frame) if k == where else frame, phantom.faces)
+        out = tmp_path / f"out_{kind}"
+        status = main(["cycle", str(beat), "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
+        err = capsys.readouterr().err
+        assert status == 0, err
+        summary = json.loads((out / "result.json").read_text())
+        assert summary["es_frame"] != where and f"frame {where} is left out" in err
+        assert (out / "volumes.png").read_bytes()[:4] == b"\x89PNG"

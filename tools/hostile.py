@@ -56,8 +56,9 @@ class Case:
     seconds: float = 0.0
 
 
-def make_inputs(folder: Path) -> None:
-    """The inputs every case draws from (a phantom beat and its hostile variants)."""
+def make_inputs(folder: Path, huge: bool = True) -> None:
+    """The inputs every case draws from (a phantom beat and its hostile variants; ``huge``: a 160k-vertex
+    surface too, a few seconds to write)."""
     phantom = make_phantom(resolution=20)
     v, f = phantom.ed_vertices_mm, phantom.faces
     write_vtk_polydata(folder / "ed.vtk", v, f)
@@ -110,6 +111,8 @@ def make_inputs(folder: Path) -> None:
     (folder / "good_manifest.csv").write_text(header + "s1,ed.vtk;es.vtk,lm.json,,\n")
     (folder / "repro_extra.csv").write_text("subject,a,b\ns1,ed.vtk,es.vtk,surplus\n")
     (folder / "repro_missing.csv").write_text("subject,a\ns1,ed.vtk\n")
+    if not huge:
+        return
     big = make_phantom(resolution=96)  # 10k vertices, split once: 40k, and again: 160k
     bv, bf = big.ed_vertices_mm, big.faces
     for _ in range(2):
@@ -239,6 +242,15 @@ def _command(case: Case, inputs: Path, out: Path) -> list[str]:
     return [a.replace("{in}", str(inputs)).replace("{out}", str(out)) for a in case.argv]
 
 
+def clean_after(inputs: Path) -> None:
+    """Remove what a case put among the inputs (the links case's own folder and file)."""
+    for extra in ("mine", "summary_elsewhere.csv"):
+        if (inputs / extra).is_dir():
+            shutil.rmtree(inputs / extra, ignore_errors=True)
+        else:
+            (inputs / extra).unlink(missing_ok=True)
+
+
 def run_case(case: Case, inputs: Path, work: Path, timeout_s: float = 600.0) -> str | None:
     """Run one case in a child process from ``work``; None if it kept the contract, else what it broke."""
     out = work / "out"
@@ -310,9 +322,7 @@ def main() -> int:
             print(f"{'BROKE' if problem else 'ok   '} {case.seconds:6.1f} s  {case.name}"
                   + (f": {problem}" if problem else ""), flush=True)
             shutil.rmtree(work, ignore_errors=True)
-            for extra in ("mine", "summary_elsewhere.csv"):
-                shutil.rmtree(inputs / extra, ignore_errors=True) if (inputs / extra).is_dir() else \
-                    (inputs / extra).unlink(missing_ok=True)
+            clean_after(inputs)
     print(f"{len(chosen) - broken} of {len(chosen)} cases kept the contract")
     return 1 if broken else 0
 

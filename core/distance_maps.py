@@ -18,7 +18,7 @@ from .clipping import REGIONS
 from .errors import OptionError
 from .landmarks import LANDMARK_NAMES, Landmarks
 
-__all__ = ["DistanceMaps", "distance_maps", "to_input_numbering", "landmarks_in_input_numbering", "region_colours"]
+__all__ = ["DistanceMaps", "distance_maps", "landmarks_in_input_numbering", "region_colours"]
 
 ISO_SPACING_MM = 10.0
 """Default spacing of the iso-distance lines (mm)."""
@@ -49,30 +49,6 @@ class DistanceMaps:
     def as_columns(self) -> np.ndarray:
         """(n_in, 3) float64: columns d_t, d_p, d_a (mm), in the order of :data:`.clipping.REGIONS`."""
         return np.column_stack([self.tricuspid_mm, self.pulmonary_mm, self.apex_mm])
-
-
-def to_input_numbering(values: np.ndarray, vertex_map: np.ndarray, fill=np.nan) -> np.ndarray:
-    """Per-vertex values of a repaired surface read at each input vertex.
-
-    Parameters
-    ----------
-    values : (n_out, ...) array
-        One value (or row) per repaired vertex.
-    vertex_map : (n_in,) int array
-        Repaired index of each input vertex, -1 for a dropped one (``RepairedSurface.vertex_map``).
-    fill : float or (n_in, ...) array
-        The value of dropped vertices: one for all, or each input vertex's own.
-
-    Returns
-    -------
-    (n_in, ...) float64 array
-    """
-    vertex_map = np.asarray(vertex_map, dtype=np.int64)
-    values = np.asarray(values, dtype=np.float64)
-    out = np.broadcast_to(np.asarray(fill, dtype=np.float64), (len(vertex_map),) + values.shape[1:]).copy()
-    kept = vertex_map >= 0
-    out[kept] = values[vertex_map[kept]]
-    return out
 
 
 def landmarks_in_input_numbering(landmarks: Landmarks, vertex_map: np.ndarray) -> tuple[Landmarks, list[str]]:
@@ -139,6 +115,7 @@ def distance_maps(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmar
     """
     from .geodesics import surface_distances
     from .prepare import prepare_surface
+    from .repair import to_input_numbering
 
     prepared = prepare_surface(vertices_mm, faces, landmarks, merge_tolerance_mm)
     distances = surface_distances(prepared.vertices_mm, prepared.faces, prepared.landmarks, method)

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.sparse import diags
 from scipy.sparse.linalg import splu
 
-from .anatomical_frame import corner_cotangents, cotangent_laplacian, face_gradients
+from .cotangent import corner_cotangents, cotangent_laplacian, face_gradients
 from .geodesics import SurfaceDistances
 from .landmarks import Landmarks
 

@@ -21,6 +21,7 @@ import numpy as np
 from .errors import LandmarkError
 from .geodesics import geodesic_distance_mm
 from .landmarks import Landmarks, validate_landmarks
+from .volume import volume_centroid_mm
 
 if TYPE_CHECKING:
     from .repair import CappedHole
@@ -38,14 +39,6 @@ class DetectedLandmarks:
 
     landmarks: Landmarks
     report: list[str]
-
-
-def volume_centroid_mm(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Centroid (3,) in mm of the volume a closed, outward surface encloses (signed tetrahedra)."""
-    v = np.asarray(vertices_mm, dtype=np.float64)
-    a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
-    volume = np.einsum("ij,ij->i", a, np.cross(b, c))
-    return (volume[:, None] * (a + b + c)).sum(axis=0) / (4.0 * volume.sum())
 
 
 def _assign_valves(vertices_mm, faces, holes) -> tuple["CappedHole", "CappedHole", list[str]]:

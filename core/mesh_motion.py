@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .harmonic import closest_points, factorise_spd, stiffness_matrix
+from .closest_points import closest_points
+from .harmonic import factorise_spd, stiffness_matrix
 from .tetrahedralise import TetRefinement, VolumeMesh, refinement_of
 from .volume import tetra_volumes_mm3
 

@@ -8,9 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clipping import REGIONS, PartitionedMesh, partition_volume
+from .closest_points import surface_values_at
 from .errors import FrameError, MeshingError, OptionError
 from .geodesics import SurfaceDistances, surface_distances
-from .harmonic import harmonic_extension, surface_values_at
+from .harmonic import harmonic_extension
 from .landmarks import Landmarks, validate_landmarks
 from .surface_checks import check_surface
 from .tetrahedralise import DEFAULT_MESH, MeshSettings, VolumeMesh, tetrahedralise

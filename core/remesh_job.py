@@ -4,7 +4,7 @@ and after (the paper's remeshing table, §3.4).
 The surface is read and prepared as for ``parcellate`` (repaired, landmarks chosen). What is remeshed is
 the surface as the user's pipeline made it: a surface whose valves were open is remeshed open (its rims
 kept where they were) and capped again by the same repair; a closed surface (TomTec's, valves closed by
-faces) is remeshed whole. The landmarks are carried by closest point (:func:`.remesh.transfer_landmarks`);
+faces) is remeshed whole. The landmarks are carried by closest point (:func:`.landmark_transfer.transfer_landmarks`);
 where the original valve sets held their cap centres (automatic detection), the remeshed ones get theirs.
 Both surfaces are parcellated as by ``rvparc parcellate`` (:func:`.cycle.parcellate_surface`) and the regional
 volumes compared.
@@ -27,10 +27,11 @@ from .clipping import REGIONS
 from .cycle import parcellate_surface
 from .errors import OptionError
 from .io import read_mesh, require_file, write_surface, written_suffix
+from .landmark_transfer import transfer_landmarks
 from .landmarks import LANDMARK_NAMES, Landmarks, remap_landmarks
 from .parcellation import Parcellation
 from .prepare import LandmarkSpec, PreparedSurface, prepare_surface
-from .remesh import DEFAULT_ITERATIONS, RemeshError, RemeshResult, remesh, transfer_landmarks
+from .remesh import DEFAULT_ITERATIONS, RemeshError, RemeshResult, remesh
 from .results import json_finite, write_table
 from .topology import compact, first_occurrence_order
 

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from .clipping import REGIONS
-from .distance_maps import to_input_numbering
 from .errors import OptionError
 from .io import read_mesh, written_suffix
 from .remodelling import RemodelResult, remodel
 from .remodelling_presets import PAPER_CASES, RemodellingCase, available_cases, load_case
+from .repair import to_input_numbering
 from .results import json_finite, write_table
 from .subject import Subject, load_subject
 from .validation import CaseOutcome, validate_cases

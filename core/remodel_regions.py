@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import distance_maps
+from . import repair
 from .errors import OptionError, RVParcellationError
 from .prepare import PreparedSurface
 from .remodelling_presets import RemodellingCase, load_case
@@ -89,7 +89,7 @@ def to_input_numbering(prepared: PreparedSurface, input_vertices_mm: np.ndarray,
     -------
     (n_in, 3) float64 array
     """
-    return distance_maps.to_input_numbering(repaired_vertices_mm, prepared.repair.vertex_map, fill=input_vertices_mm)
+    return repair.to_input_numbering(repaired_vertices_mm, prepared.repair.vertex_map, fill=input_vertices_mm)
 
 
 def remodel_with_regions(input_vertices_mm: np.ndarray, prepared: PreparedSurface, case: RemodellingCase,

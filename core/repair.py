@@ -31,7 +31,8 @@ from .surface_checks import (
 )
 from .topology import HalfEdges, boundary_loops, row_keys
 
-__all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", "DEFAULT_MERGE_TOLERANCE"]
+__all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", "to_input_numbering",
+           "DEFAULT_MERGE_TOLERANCE"]
 
 DEFAULT_MERGE_TOLERANCE = 1e-6
 """Default merge tolerance, as a fraction of the bounding-box diagonal."""
@@ -446,3 +447,27 @@ def _cap_holes(v: np.ndarray, f: np.ndarray, edges: HalfEdges, report: list[str]
 def _flipped(hole: CappedHole) -> CappedHole:
     """The same hole with its loop listed in the flipped traversal order."""
     return replace(hole, loop_vertices=hole.loop_vertices[::-1].copy())
+
+
+def to_input_numbering(values: np.ndarray, vertex_map: np.ndarray, fill=np.nan) -> np.ndarray:
+    """Per-vertex values of a repaired surface read at each input vertex.
+
+    Parameters
+    ----------
+    values : (n_out, ...) array
+        One value (or row) per repaired vertex.
+    vertex_map : (n_in,) int array
+        Repaired index of each input vertex, -1 for a dropped one (``RepairedSurface.vertex_map``).
+    fill : float or (n_in, ...) array
+        The value of dropped vertices: one for all, or each input vertex's own.
+
+    Returns
+    -------
+    (n_in, ...) float64 array
+    """
+    vertex_map = np.asarray(vertex_map, dtype=np.int64)
+    values = np.asarray(values, dtype=np.float64)
+    out = np.broadcast_to(np.asarray(fill, dtype=np.float64), (len(vertex_map),) + values.shape[1:]).copy()
+    kept = vertex_map >= 0
+    out[kept] = values[vertex_map[kept]]
+    return out

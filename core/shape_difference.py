@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .closest_points import closest_points
 from .errors import SurfaceError
-from .harmonic import closest_points
 from .volume import enclosed_volume_ml
 
 __all__ = ["ShapeDifference", "dice", "node_to_surface_mm", "meeting_points", "shape_difference", "landmark_points",

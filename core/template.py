@@ -22,14 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .closest_points import SurfaceSearch
 from .errors import FrameError, LandmarkError, SurfaceError
 from .geodesics import SurfaceDistances, landmark_distances
-from .harmonic import SurfaceSearch
-from .landmark_detection import volume_centroid_mm
 from .landmarks import Landmarks
 from .parcellation import Parcellation, parcellate
 from .shape_difference import best_fit_transform, landmark_points
-from .volume import enclosed_volume_ml
+from .volume import enclosed_volume_ml, volume_centroid_mm
 
 __all__ = ["Template", "TemplateSurface", "Registration", "similarity_align", "generalised_procrustes",
            "build_template", "register_to_template",

@@ -32,9 +32,9 @@ import numpy as np
 
 from .anatomical_frame import AnatomicalFrame, anatomical_frame
 from .clipping import REGIONS
+from .closest_points import surface_values_at
 from .errors import RVParcellationError
 from .geodesics import SurfaceDistances
-from .harmonic import surface_values_at
 from .landmarks import Landmarks
 from .parcellation import parcellate
 from .remodelling import RemodelResult, remodel
@@ -117,7 +117,8 @@ def _remodelled_surface(reference_mm, faces, landmarks, distances, remodelled_mm
     """
     if remesh_mm is None:
         return (remodelled_mm, faces, landmarks), distances
-    from .remesh import remesh, transfer_landmarks
+    from .landmark_transfer import transfer_landmarks
+    from .remesh import remesh
 
     new = remesh(remodelled_mm, faces, remesh_mm)
     carried = transfer_landmarks(landmarks, remodelled_mm, new.vertices_mm, faces, new.faces)

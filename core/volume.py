@@ -65,3 +65,11 @@ def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
     return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+
+def volume_centroid_mm(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Centroid (3,) in mm of the volume a closed, outward surface encloses (signed tetrahedra)."""
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
+    volume = np.einsum("ij,ij->i", a, np.cross(b, c))
+    return (volume[:, None] * (a + b + c)).sum(axis=0) / (4.0 * volume.sum())

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from shapes import cap_landmarks, capsule, uv_sphere
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame, cotangent_laplacian, face_gradients
+from rv_parcellation.core.anatomical_frame import anatomical_frame
+from rv_parcellation.core.cotangent import cotangent_laplacian, face_gradients
 from rv_parcellation.core.errors import LandmarkError
 from rv_parcellation.core.phantom import make_phantom
 from rv_parcellation.core.prepare import prepare_surface

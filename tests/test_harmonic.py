@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from shapes import uv_sphere
 
-from rv_parcellation.core.harmonic import closest_points, harmonic_extension, surface_values_at
+from rv_parcellation.core.closest_points import closest_points, surface_values_at
+from rv_parcellation.core.harmonic import harmonic_extension
 from rv_parcellation.core.tetrahedralise import tetrahedralise
 
 
@@ -52,7 +53,7 @@ def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
 
 def test_closest_points_are_exact_on_a_surface_with_long_fan_triangles():
     """Fan-capped valves put 15 mm triangles beside 2 mm ones: the radius classes must stay exact."""
-    from rv_parcellation.core.harmonic import _closest_on_triangles
+    from rv_parcellation.core.closest_points import _closest_on_triangles
     from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
     from rv_parcellation.core.prepare import prepare_surface
 

@@ -73,7 +73,7 @@ def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere)
     vertices, faces, landmarks, result = sphere
     # On the boundary the harmonic field equals the surface distance at the closest point, which for
     # the apex distance on a sphere is close to the great-circle distance (the mesh is polyhedral).
-    from rv_parcellation.core.harmonic import surface_values_at
+    from rv_parcellation.core.closest_points import surface_values_at
 
     nodes = result.volume_mesh.boundary_nodes()
     p = result.volume_mesh.points_mm[nodes]

@@ -6,9 +6,10 @@ import pytest
 from shapes import uv_sphere
 
 from rv_parcellation.core.cli import main
+from rv_parcellation.core.closest_points import closest_points
 from rv_parcellation.core.errors import LandmarkError, RVParcellationError, SurfaceError
-from rv_parcellation.core.harmonic import closest_points
 from rv_parcellation.core.io import write_vtk_polydata
+from rv_parcellation.core.landmark_transfer import transfer_landmarks
 from rv_parcellation.core.landmarks import LANDMARK_NAMES, Landmarks, load_landmarks_json, save_landmarks_json
 from rv_parcellation.core.parcellation import parcellate
 from rv_parcellation.core.phantom import irregular_variants, make_phantom
@@ -19,7 +20,6 @@ from rv_parcellation.core.remesh import (
     edge_lengths_mm,
     min_angles_deg,
     remesh,
-    transfer_landmarks,
 )
 from rv_parcellation.core.remesh_job import PAPER_REMESHING, run_remesh
 from rv_parcellation.core.surface_checks import check_manifold_edges, check_surface

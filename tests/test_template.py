@@ -87,7 +87,8 @@ def test_a_moved_scaled_copy_in_another_face_order_is_registered_exactly(templat
 
 
 def test_a_remeshed_subject_is_registered_within_the_remeshing(template):
-    from rv_parcellation.core.remesh import remesh, transfer_landmarks
+    from rv_parcellation.core.landmark_transfer import transfer_landmarks
+    from rv_parcellation.core.remesh import remesh
     from rv_parcellation.core.volume import enclosed_volume_ml
 
     surface = TemplateSurface(template.vertices_mm, template.faces, template.distances)

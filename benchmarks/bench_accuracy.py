@@ -20,12 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-from rv_parcellation.core.clipping import REGIONS
+from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import irregular_variants, make_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.tetrahedralise import CONVERGED_MESH, DEFAULT_MESH, REFINED_REFERENCE_MESH, MeshSettings
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import (
+    CONVERGED_MESH,
+    DEFAULT_MESH,
+    REFINED_REFERENCE_MESH,
+    MeshSettings,
+)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 TARGET_PERCENT = 0.3

@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shapes import write_tomtec_zip  # noqa: E402
 
+from rv_parcellation.core.inputs.phantom import PhantomShape, make_phantom, phantom_sequence  # noqa: E402
 from rv_parcellation.core.io import write_vtk_polydata  # noqa: E402
 from rv_parcellation.core.landmarks import save_landmarks_json  # noqa: E402
-from rv_parcellation.core.phantom import PhantomShape, make_phantom, phantom_sequence  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 RVPARC = [sys.executable, "-m", "rv_parcellation.core.cli"]
@@ -79,9 +79,9 @@ def cohort_figures(folder: Path, repeats: int) -> None:
 
 
 def large_figures(repeats: int) -> None:
-    from rv_parcellation.core.figure import render_regions
-    from rv_parcellation.core.parcellation import parcellate
-    from rv_parcellation.core.phantom import subdivide_phantom
+    from rv_parcellation.core.inputs.phantom import subdivide_phantom
+    from rv_parcellation.core.outputs.figure import render_regions
+    from rv_parcellation.core.parcellation.single_frame import parcellate
 
     phantom = subdivide_phantom(make_phantom(resolution=46), levels=2)
     v, f = phantom.ed_vertices_mm, phantom.faces

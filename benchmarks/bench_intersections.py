@@ -1,4 +1,4 @@
-"""Speed and memory of the self-intersection search (core/intersections.py), printed as medians.
+"""Speed and memory of the self-intersection search (core/mesh/intersections.py), printed as medians.
 
     python benchmarks/bench_intersections.py [--repeats 15] [--skip-large]
 
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rv_parcellation.core.intersections import find_self_intersections
+from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_phantom
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
-from rv_parcellation.core.repair import repair_surface
+from rv_parcellation.core.mesh.intersections import find_self_intersections
+from rv_parcellation.core.mesh.repair import repair_surface
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 

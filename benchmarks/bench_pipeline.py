@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.landmarks import landmarks_preset
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.tetrahedralise import CONVERGED_MESH, REFINED_REFERENCE_MESH, tetrahedralise
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.cycle import parcellate_ed_es
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import CONVERGED_MESH, REFINED_REFERENCE_MESH, tetrahedralise
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
@@ -73,7 +73,7 @@ def tomtec_figures(repeats: int) -> None:
 
 def large_case() -> dict:
     """Run in a child process: the 40k-vertex subdivided phantom, wall time and peak memory."""
-    from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
+    from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_phantom
 
     phantom = subdivide_phantom(make_phantom(resolution=46), levels=2)  # 40,738 vertices
     vertices, faces = phantom.ed_vertices_mm, phantom.faces

@@ -26,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.cycle import parcellate_cycle
 from rv_parcellation.core.errors import RVParcellationError
-from rv_parcellation.core.mesh_motion import carry_mesh
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.sequence import load_sequence
-from rv_parcellation.core.tetrahedralise import BEAT_MESH, tetrahedralise
+from rv_parcellation.core.inputs.sequence import load_sequence
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.cycle import parcellate_cycle
+from rv_parcellation.core.parcellation.mesh_motion import carry_mesh
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import BEAT_MESH, tetrahedralise
 
 CACHE = Path.home() / ".cache" / "rv_parcellation" / "references"
 REFERENCE_REFINEMENTS = 2
@@ -70,8 +70,8 @@ def synthetic_beats() -> list[tuple[str, object]]:
     patches), each variant's vertex moved as its nearest phantom vertex."""
     from scipy.spatial import cKDTree
 
-    from rv_parcellation.core.phantom import hard_beat, irregular_variants, make_phantom, phantom_sequence
-    from rv_parcellation.core.sequence import prepare_frames
+    from rv_parcellation.core.inputs.phantom import hard_beat, irregular_variants, make_phantom, phantom_sequence
+    from rv_parcellation.core.inputs.sequence import prepare_frames
 
     frames, faces, times, es = hard_beat()
     beats = [("hard beat", frames, faces, times, es, "auto")]

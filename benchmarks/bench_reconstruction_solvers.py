@@ -20,17 +20,17 @@ import numpy as np
 from scipy.optimize import minimize
 from timing import median_s
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
-from rv_parcellation.core.geodesics import landmark_distances
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.local_description import describe, face_frames, with_strain
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.reconstruction import _edge_vectors, _log_energy_and_gradient, reconstruct_log
-from rv_parcellation.core.remodelling import imposed_strain, remodel, strain_weight
-from rv_parcellation.core.remodelling_presets import load_case
-from rv_parcellation.core.strain import strain_between
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation.geodesics import landmark_distances
+from rv_parcellation.core.remodelling.cases import load_case
+from rv_parcellation.core.remodelling.growth import imposed_strain, remodel, strain_weight
+from rv_parcellation.core.remodelling.local_description import describe, face_frames, with_strain
+from rv_parcellation.core.remodelling.reconstruction import _edge_vectors, _log_energy_and_gradient, reconstruct_log
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+from rv_parcellation.core.strain.surface_strain import strain_between
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 CASE = "inlet_circumferential"

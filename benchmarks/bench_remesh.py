@@ -1,4 +1,4 @@
-"""Figures of the isotropic remesher (core/remesh.py), in this process.
+"""Figures of the isotropic remesher (core/mesh/remesh.py), in this process.
 
     python benchmarks/bench_remesh.py [--repeats 3] [--skip-large]
 
@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 from timing import median_s
 
+from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_phantom
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
-from rv_parcellation.core.remesh import estimated_vertices, remesh
-from rv_parcellation.core.volume import surface_area_mm2
+from rv_parcellation.core.mesh.remesh import estimated_vertices, remesh
+from rv_parcellation.core.mesh.volume import surface_area_mm2
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 

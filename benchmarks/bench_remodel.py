@@ -21,18 +21,18 @@ from pathlib import Path
 import numpy as np
 from timing import median_s
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
 from rv_parcellation.core.errors import RVParcellationError
-from rv_parcellation.core.geodesics import landmark_distances
+from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.local_description import describe, face_frames, with_strain
-from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.reconstruction import reconstruct_linear, reconstruct_log
-from rv_parcellation.core.remodelling import imposed_strain, remodel, strain_weight
-from rv_parcellation.core.remodelling_presets import PAPER_CASES, load_case
-from rv_parcellation.core.validation import validate_cases
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation.geodesics import landmark_distances
+from rv_parcellation.core.remodelling.cases import PAPER_CASES, load_case
+from rv_parcellation.core.remodelling.growth import imposed_strain, remodel, strain_weight
+from rv_parcellation.core.remodelling.local_description import describe, face_frames, with_strain
+from rv_parcellation.core.remodelling.reconstruction import reconstruct_linear, reconstruct_log
+from rv_parcellation.core.remodelling.validation import validate_cases
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 
@@ -99,7 +99,7 @@ def memory_large() -> None:
     at 40k (beyond the limit)."""
     import resource
 
-    from rv_parcellation.core.reconstruction import VERTEX_LIMIT
+    from rv_parcellation.core.remodelling.reconstruction import VERTEX_LIMIT
 
     for resolution, levels in ((36, 1), (50, 1), (46, 2)):
         p = subdivide_phantom(make_phantom(resolution=resolution), levels)

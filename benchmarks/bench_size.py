@@ -4,7 +4,7 @@
 
 Each size is the phantom meshed finer (split 1 to 4 beyond 10k vertices), parcellated by the command line
 in a child process (whole process, so the peak resident memory is its own). Prints one row per size and
-the power laws fitted to them: the figures behind ``core/cost.py``'s estimate and limit.
+the power laws fitted to them: the figures behind ``core/mesh/cost.py``'s estimate and limit.
 """
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom
 
 
 def _split(vertices_mm: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

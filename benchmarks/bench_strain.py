@@ -14,12 +14,12 @@ import argparse
 
 from timing import median_s
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
-from rv_parcellation.core.beat_strain import strain_over_beat
-from rv_parcellation.core.geodesics import landmark_distances
-from rv_parcellation.core.phantom import make_phantom, phantom_sequence, subdivide_phantom
-from rv_parcellation.core.strain import mean_strain, strain_between
-from rv_parcellation.core.triangle_split import region_area_fractions
+from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence, subdivide_phantom
+from rv_parcellation.core.parcellation.geodesics import landmark_distances
+from rv_parcellation.core.parcellation.triangle_split import region_area_fractions
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+from rv_parcellation.core.strain.beat_strain import strain_over_beat
+from rv_parcellation.core.strain.surface_strain import mean_strain, strain_between
 
 
 def figures(phantom, repeats: int) -> None:

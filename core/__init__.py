@@ -1,12 +1,11 @@
 """Core numerics of rv-parcellation (numpy in, small dataclasses out; never imports Blender).
 
-One module per step of the method (Bernardino, Hodzic et al., Medical Image Analysis 2021):
-``geodesics`` (eq. 1) → ``tetrahedralise`` → ``harmonic`` (eq. 2) → ``clipping`` (eq. 3) →
-``parcellation`` (one frame) → ``ejection`` (ED/ES, regional EF); ``anatomical_frame`` (eq. 4–6) →
-``strain`` → ``beat_strain`` (strain over the beat); ``local_description`` → ``reconstruction`` →
-``remodelling`` → ``validation`` (synthetic remodelling, §2.4). Input: ``io`` (files),
-``surface_checks`` and ``repair``, ``landmarks``; ``prepare`` joins repair and landmarks for every front
-end and ``subject`` adds the files; ``phantom`` makes a test ventricle. Every input error is an
+Built in floors, each importing only lower ones (README: "Where things are"): the shared vocabulary
+(``errors``, ``landmarks``, ``frames``); ``mesh`` (geometry with no anatomy) and ``io`` (files);
+``parcellation`` (the paper's §2.1: geodesics eq. 1 → tetrahedralise → harmonic eq. 2 → clipping eq. 3 →
+one frame → ejection, and the beat); ``strain`` (eq. 4–6); ``reproducibility``; ``remodelling`` (§2.4);
+``inputs`` (files or arrays to a ready surface or sequence); ``outputs``; ``jobs`` (one per ``rvparc``
+command); ``sidebar`` (the bpy-free half of the Blender panels); ``cli``. Every input error is an
 :class:`~.errors.RVParcellationError`.
 """
 from importlib import import_module
@@ -17,27 +16,30 @@ __version__ = "0.3.0"
 # Public names and the module each comes from; imported on first use, so that importing one step
 # (as the Blender add-on does) does not load them all (scipy and the mesh libraries).
 _EXPORTS = {
-    "REGIONS": "clipping", "REGION_LABELS": "clipping",
-    "EjectionResult": "ejection", "parcellate_ed_es": "cycle",
-    "parcellate_cycle": "cycle", "CycleResult": "cycle", "parcellate_surface": "cycle",
+    "REGIONS": "parcellation.clipping", "REGION_LABELS": "parcellation.clipping",
+    "EjectionResult": "parcellation.ejection", "parcellate_ed_es": "parcellation.cycle",
+    "parcellate_cycle": "parcellation.cycle", "CycleResult": "parcellation.cycle",
+    "parcellate_surface": "parcellation.cycle",
     "read_mesh": "io", "read_tomtec_zip": "io",
     "Landmarks": "landmarks", "landmarks_preset": "landmarks", "load_landmarks_json": "landmarks",
-    "Parcellation": "parcellation", "parcellate": "parcellation",
-    "repair_surface": "repair", "check_surface": "surface_checks",
-    "prepare_surface": "prepare", "PreparedSurface": "prepare",
-    "load_subject": "subject", "Subject": "subject",
-    "load_sequence": "sequence", "read_sequence": "sequence", "PreparedSequence": "sequence",
-    "run_cycle": "cycle_job", "run_batch": "batch", "MeshSettings": "tetrahedralise",
+    "Parcellation": "parcellation.single_frame", "parcellate": "parcellation.single_frame",
+    "repair_surface": "mesh.repair", "check_surface": "mesh.surface_checks",
+    "prepare_surface": "inputs.prepare", "PreparedSurface": "inputs.prepare",
+    "load_subject": "inputs.subject", "Subject": "inputs.subject",
+    "load_sequence": "inputs.sequence", "read_sequence": "inputs.sequence", "PreparedSequence": "inputs.sequence",
+    "run_cycle": "jobs.cycle_job", "run_batch": "jobs.batch", "MeshSettings": "parcellation.tetrahedralise",
     "RVParcellationError": "errors",
-    "AnatomicalFrame": "anatomical_frame",  # not the function: its module has the same name
-    "StrainField": "strain", "RegionalStrain": "strain", "strain_between": "strain", "regional_strain": "strain",
-    "region_area_fractions": "triangle_split", "BeatStrain": "beat_strain", "strain_over_beat": "beat_strain",
-    "run_strain": "strain_job",
-    "describe": "local_description", "LocalDescription": "local_description",
-    "reconstruct_linear": "reconstruction", "reconstruct_log": "reconstruction",
-    "remodel": "remodelling", "RemodelResult": "remodelling",
-    "load_case": "remodelling_presets", "RemodellingCase": "remodelling_presets",
-    "validate_cases": "validation",
+    "AnatomicalFrame": "strain.anatomical_frame",  # not the function: its module has the same name
+    "StrainField": "strain.surface_strain", "RegionalStrain": "strain.surface_strain",
+    "strain_between": "strain.surface_strain", "regional_strain": "strain.surface_strain",
+    "region_area_fractions": "parcellation.triangle_split", "BeatStrain": "strain.beat_strain",
+    "strain_over_beat": "strain.beat_strain",
+    "run_strain": "jobs.strain_job",
+    "describe": "remodelling.local_description", "LocalDescription": "remodelling.local_description",
+    "reconstruct_linear": "remodelling.reconstruction", "reconstruct_log": "remodelling.reconstruction",
+    "remodel": "remodelling.growth", "RemodelResult": "remodelling.growth",
+    "load_case": "remodelling.cases", "RemodellingCase": "remodelling.cases",
+    "validate_cases": "remodelling.validation",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -20,7 +20,6 @@ from pathlib import Path
 from .errors import RVParcellationError
 
 ERROR_LOG = "rvparc_error.log"
-REGIONS_NOTE = "pictures: *_regions.png, inlet blue, RVOT orange, apical green, valves grey"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -30,6 +29,21 @@ def _parser() -> argparse.ArgumentParser:
                     "regions: regional volumes (ml) and ejection fractions (%).")
     parser.add_argument("--debug", action="store_true", help="on an internal error, print the traceback")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_parcellate(commands)
+    _add_template(commands)
+    _add_cycle(commands)
+    _add_strain(commands)
+    _add_remodel(commands)
+    _add_validate(commands)
+    _add_compare(commands)
+    _add_remesh(commands)
+    _add_reproducibility(commands)
+    _add_batch(commands)
+    _add_demo(commands)
+    return parser
+
+
+def _add_parcellate(commands) -> None:
     p = commands.add_parser(
         "parcellate", help="parcellate a surface (VTK, OBJ, PLY, STL, UCD), an ED/ES pair or a TomTec zip",
         description="Parcellate an RV endocardial surface in mm. With ES_MESH (same mesh tracked to end-systole) "
@@ -50,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
                         "correspondence to a surface of the template's topology, or to any other surface after a "
                         "registration (rotation, translation and scale by its landmarks, refined by closest points)")
     _add_output_options(p)
+
+
+def _add_template(commands) -> None:
     t = commands.add_parser(
         "template", help="a template of surfaces in correspondence: Procrustes mean shape with its distances",
         description="Build the template of the registration approach: the generalised Procrustes mean (rotation, "
@@ -59,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("inputs", nargs="+", metavar="INPUT")
     t.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
     _add_output_options(t, required=True)
+
+
+def _add_cycle(commands) -> None:
     c = commands.add_parser(
         "cycle", help="parcellate every frame of a beat: regional volume curves and EF",
         description="Parcellate every frame of a tracked sequence on the ED volume mesh carried to each frame: "
@@ -74,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="also parcellate the ED frame on a mesh of half the edge length and report the change")
     _add_mesh_options(c)
     _add_output_options(c, required=True)
+
+
+def _add_strain(commands) -> None:
     s = commands.add_parser(
         "strain", help="strain of one frame against another: regional means, per-face maps, the anatomical frame",
         description="Strain of DEFORMED against REFERENCE (two surfaces in vertex correspondence), or of two frames "
@@ -91,6 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--deformed", type=int, metavar="N",
                    help="deformed frame (0-based; default: the second of two files, else ES)")
     _add_output_options(s)
+
+
+def _add_remodel(commands) -> None:
     r = commands.add_parser(
         "remodel", help="a synthetic remodelled ventricle: prescribed strain until the volume grows by a target",
         description="Remodel a closed RV surface by one of the paper's nine cases (or a case file): a local "
@@ -111,6 +137,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="reconstruction: log-domain frames (rotations, default) or linear (can shrink)")
     r.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
     _add_output_options(r, required=True)
+
+
+def _add_validate(commands) -> None:
     v = commands.add_parser(
         "validate", help="the paper's validation: nine remodelling cases, strain reconstruction and accuracy tables",
         description="Remodel each mesh by each case, parcellate the result on its own and write the paper's two "
@@ -128,6 +157,9 @@ def _parser() -> argparse.ArgumentParser:
                         "main table (landmarks and, for the registration column, the reference's distances carried "
                         "by closest point)")
     _add_output_options(v, required=True)
+
+
+def _add_compare(commands) -> None:
     k = commands.add_parser(
         "compare", help="shape differences of two surfaces of one RV: volume, Dice, distances, regions",
         description="Compare surface B against surface A (two acquisitions, readings or meshings of one RV): "
@@ -146,6 +178,9 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument("--es-a", type=Path, metavar="ES_A", help="A's ES surface, to compare the regional EF too")
     k.add_argument("--es-b", type=Path, metavar="ES_B", help="B's ES surface (a TomTec zip brings its own ES frame)")
     _add_output_options(k)
+
+
+def _add_remesh(commands) -> None:
     m = commands.add_parser(
         "remesh", help="remesh a surface isotropically and compare its regional volumes (the paper's remeshing test)",
         description="Remesh a surface (open valve rims kept) to edges of each EDGE_MM, carry its landmarks by closest "
@@ -158,6 +193,9 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--iterations", type=int, default=8, metavar="N", help="remeshing iterations (default 8)")
     m.add_argument("--landmarks", default="auto", metavar="FILE|auto|tomtec", help="as for parcellate")
     _add_output_options(m, required=True)
+
+
+def _add_reproducibility(commands) -> None:
     q = commands.add_parser(
         "reproducibility", help="pairs of readings of the same subjects: the paper's reproducibility tables",
         description="Compare the two readings of each subject of a manifest (CSV: subject, a, b, and optionally "
@@ -168,6 +206,9 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--align", action="store_true",
                    help="move reading B rigidly onto A by the apex and valve centres first (test/retest acquisitions)")
     _add_output_options(q)
+
+
+def _add_batch(commands) -> None:
     b = commands.add_parser(
         "batch", help="run the whole beat for every subject of a cohort (resumable, parallel)",
         description="Run 'cycle' for every subject of a manifest (CSV: subject, input, landmarks, ed, es) or a "
@@ -183,10 +224,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="redo subjects whose results are up to date")
     b.add_argument("--out", type=Path, metavar="DIR", required=True, help="the cohort's output folder")
     _add_mesh_options(b)
+
+
+def _add_demo(commands) -> None:
     d = commands.add_parser("demo", help="run the whole method on a generated phantom ventricle (no data needed)",
                             description="Parcellate the built-in phantom RV at ED and ES and print the table.")
     _add_output_options(d)
-    return parser
 
 
 def _finite(what: str, low: float, high: float, positive: bool = False):
@@ -211,7 +254,7 @@ def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> N
 
 
 def _add_mesh_options(p: argparse.ArgumentParser) -> None:
-    from .tetrahedralise import BEAT_MESH  # light: numpy only
+    from .parcellation.tetrahedralise import BEAT_MESH  # light: numpy only
 
     p.add_argument("--edge-length", type=float, metavar="F", default=BEAT_MESH.edge_length_fraction,
                    help="fTetWild's edge length for the ED volume mesh, as a fraction of the surface's bounding-box "
@@ -223,7 +266,7 @@ def _mesh_settings(args):
     from dataclasses import replace
 
     from .errors import OptionError
-    from .tetrahedralise import BEAT_MESH
+    from .parcellation.tetrahedralise import BEAT_MESH
 
     if not 0.002 <= args.edge_length <= 0.5:
         raise OptionError(f"--edge-length {args.edge_length:g} is not a fraction of the diagonal between 0.002 and 0.5")
@@ -237,101 +280,41 @@ def _progress(message: str) -> None:
 def _output_folder(args, names: list[str]):
     """The output folder of a run, checked before any work: a context that discards it on failure (it
     gives None without --out)."""
-    from .output_folder import OutputFolder
+    from .outputs.output_folder import OutputFolder
 
     if args.out is None:
         return contextlib.nullcontext()
     return OutputFolder(args.out, names, args.overwrite, progress=_progress)
 
 
-def _run(frames_mm: dict, faces, landmarks, name: str, report: list[str], folder, times_ms: dict | None = None,
-         valve_faces=None, distance_method: str = "geodesic", template=None) -> str:
-    """Parcellate ED (and ES), write the outputs into ``folder`` (an OutputFolder or None), return the table."""
-    from .clipping import REGIONS
-    from .cycle import parcellate_ed_es, parcellate_surface
-    from .results import format_table, write_outputs
-
-    times_ms = times_ms or {}
-    _progress(f"{name}: parcellating {' and '.join(frames_mm)} ({len(frames_mm['ed'])} vertices)")
-
-    def done(frame, result):
-        stages = ", ".join(f"{stage} {s:.2f}" for stage, s in result.timings_s.items())
-        _progress(f"{name}: {frame} done in {sum(result.timings_s.values()):.1f} s ({stages})")
-
-    if template is not None:  # the template's distances on every frame, each meshed on its own
-        from .ejection import EjectionResult
-        from .template import template_partition
-
-        results = {frame: template_partition(v, faces, template, landmarks, name=f"{name} {frame}")
-                   for frame, v in frames_mm.items()}
-        for frame, result in results.items():
-            done(frame, result)
-        beat = EjectionResult(results["ed"], results["es"]) if "es" in results else None
-    elif "es" in frames_mm:
-        beat = parcellate_ed_es(frames_mm["ed"], frames_mm["es"], faces, landmarks, progress=done,
-                                distance_method=distance_method)
-        results = {"ed": beat.ed, "es": beat.es}
-    else:
-        beat, results = None, {"ed": parcellate_surface(frames_mm["ed"], faces, landmarks,
-                                                        distance_method=distance_method)}
-        done("ed", results["ed"])
-    for line in beat.warnings if beat else []:
-        _progress(f"{name}: {line}")
-    table = format_table(results, beat)
-    if folder is None:
-        return table
-    warnings = [line for line in report if line.startswith("warning:")] + (beat.warnings if beat else [])
-    summary = {"subject": name, "regions": list(REGIONS),
-               "distances": "template" if template is not None else distance_method, "report": report,
-               "warnings": warnings,
-               "landmarks": {k: getattr(landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
-               "ejection_fraction_percent": beat.ejection_fraction_percent if beat else None,
-               "timings_s": {f: r.timings_s for f, r in results.items()}}
-    write_outputs(folder.staging, results, frames_mm, faces, summary, times_ms, valve_faces)
-    written = folder.commit()
-    return table + f"\nwrote {len(written)} files to {folder.target} ({REGIONS_NOTE})"
-
-
 def _parcellate_command(args) -> str:
-    from .results import output_names
-    from .subject import load_subject
+    from .jobs.parcellate_job import REGIONS_NOTE, run_parcellate_files
+    from .outputs.results import output_names
 
     pair = args.es_mesh is not None or args.mesh.name.lower().endswith(".zip")
     with _output_folder(args, output_names(["ed", "es"] if pair else ["ed"])) as folder:
-        subject = load_subject(args.mesh, args.es_mesh, args.landmarks, ed=args.ed, es=args.es)
-        for line in subject.report:
-            _progress(f"{subject.name}: {line}")
-        frames = {"ed": subject.ed_vertices_mm}
-        if subject.es_vertices_mm is not None:
-            frames["es"] = subject.es_vertices_mm
-        times = {"ed": subject.ed_time_ms, "es": subject.es_time_ms}
-        template = None
-        if args.template is not None:
-            from .template import read_template
-
-            template = read_template(args.template)
-            _progress(f"{subject.name}: the template partition of {args.template.name}")
-        elif args.distances != "geodesic":
-            _progress(f"{subject.name}: surface distances by the {args.distances} method")
-        return _run(frames, subject.faces, subject.landmarks, subject.name, subject.report, folder, times,
-                    subject.valve_faces, args.distances, template)
+        job = run_parcellate_files(args.mesh, args.es_mesh, folder.staging if folder else None, args.landmarks,
+                                   args.ed, args.es, args.distances, args.template, _progress)
+        if folder is None:
+            return job.table
+        written = folder.commit()
+    return job.table + f"\nwrote {len(written)} files to {folder.target} ({REGIONS_NOTE})"
 
 
 def _demo_command(args) -> str:
-    from .phantom import make_phantom
-    from .results import output_names
+    from .jobs.parcellate_job import REGIONS_NOTE, run_demo
+    from .outputs.results import output_names
 
     with _output_folder(args, output_names(["ed", "es"])) as folder:
-        phantom = make_phantom()
-        frames = {"ed": phantom.ed_vertices_mm, "es": phantom.es_vertices_mm}
-        report = [f"phantom RV: {len(phantom.ed_vertices_mm)} vertices, {len(phantom.faces)} faces"]
-        _progress(report[0])
-        return _run(frames, phantom.faces, phantom.landmarks, "phantom", report, folder,
-                    valve_faces=phantom.valve_faces)
+        job = run_demo(folder.staging if folder else None, _progress)
+        if folder is None:
+            return job.table
+        written = folder.commit()
+    return job.table + f"\nwrote {len(written)} files to {folder.target} ({REGIONS_NOTE})"
 
 
 def _cycle_command(args) -> str:
-    from .cycle_job import CYCLE_OUTPUTS, format_cycle_table, run_cycle
+    from .jobs.cycle_job import CYCLE_OUTPUTS, format_cycle_table, run_cycle
 
     settings = _mesh_settings(args)
     with _output_folder(args, CYCLE_OUTPUTS) as folder:
@@ -342,7 +325,7 @@ def _cycle_command(args) -> str:
 
 
 def _strain_command(args) -> str:
-    from .strain_job import STRAIN_OUTPUTS, format_strain_table, run_strain
+    from .jobs.strain_job import STRAIN_OUTPUTS, format_strain_table, run_strain
 
     with _output_folder(args, STRAIN_OUTPUTS) as folder:
         job = run_strain(args.inputs if len(args.inputs) > 1 else args.inputs[0],
@@ -355,7 +338,7 @@ def _strain_command(args) -> str:
 
 
 def _remodel_command(args) -> str:
-    from .remodel_job import REMODEL_OUTPUTS, _surface_name, run_remodel
+    from .jobs.remodel_job import REMODEL_OUTPUTS, _surface_name, run_remodel
 
     with _output_folder(args, REMODEL_OUTPUTS + [_surface_name(args.mesh)]) as folder:
         job = run_remodel(args.mesh, args.preset, folder.staging, args.landmarks, args.target_ml, args.target_percent,
@@ -368,33 +351,28 @@ def _remodel_command(args) -> str:
 
 
 def _validate_command(args) -> str:
-    from .remodel_job import VALIDATION_OUTPUTS, run_validation
+    from .jobs.remodel_job import VALIDATION_OUTPUTS, run_validation
 
     with _output_folder(args, VALIDATION_OUTPUTS) as folder:
-        run_validation(args.meshes, folder.staging, args.landmarks, args.cases, args.method, args.local_target_ml,
-                       _progress, args.remesh)
-        text = (folder.staging / "validation.md").read_text()
+        job = run_validation(args.meshes, folder.staging, args.landmarks, args.cases, args.method,
+                             args.local_target_ml, _progress, args.remesh)
         written = folder.commit()
-    return text + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
 
 
 def _template_command(args) -> str:
-    from .sequence import load_sequence
-    from .template import build_template, write_template
+    from .jobs.parcellate_job import run_template
 
     with _output_folder(args, ["template.vtk"]) as folder:
-        sequence = load_sequence(args.inputs if len(args.inputs) > 1 else args.inputs[0], args.landmarks)
-        for line in sequence.report:
-            _progress(f"{sequence.name}: {line}")
-        template = build_template(sequence.frames_mm, sequence.faces, sequence.landmarks)
-        write_template(folder.staging / "template.vtk", template)
+        job = run_template(args.inputs if len(args.inputs) > 1 else args.inputs[0], folder.staging, args.landmarks,
+                           _progress)
         written = folder.commit()
-    return (f"template of {len(sequence.frames_mm)} surfaces ({len(template.vertices_mm)} vertices, Procrustes "
-            f"mean in {template.iterations} iterations)\nwrote {len(written)} files to {folder.target}")
+    return (f"template of {len(job.sequence.frames_mm)} surfaces ({len(job.template.vertices_mm)} vertices, "
+            f"Procrustes mean in {job.template.iterations} iterations)\nwrote {len(written)} files to {folder.target}")
 
 
 def _compare_command(args) -> str:
-    from .compare_job import COMPARE_OUTPUTS, format_compare, run_compare
+    from .jobs.compare_job import COMPARE_OUTPUTS, format_compare, run_compare
 
     with _output_folder(args, COMPARE_OUTPUTS) as folder:
         job = run_compare(args.mesh_a, args.mesh_b, folder.staging if folder else None, args.landmarks, _progress,
@@ -406,28 +384,28 @@ def _compare_command(args) -> str:
 
 
 def _remesh_command(args) -> str:
-    from .remesh_job import remesh_markdown, remesh_outputs, run_remesh
+    from .jobs.remesh_job import remesh_outputs, run_remesh
 
     with _output_folder(args, remesh_outputs(args.mesh, args.edge_mm)) as folder:
-        document = run_remesh(args.mesh, args.edge_mm, folder.staging, args.landmarks, args.iterations, _progress)
+        job = run_remesh(args.mesh, args.edge_mm, folder.staging, args.landmarks, args.iterations, _progress)
         written = folder.commit()
-    return remesh_markdown(document) + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
 
 
 def _reproducibility_command(args) -> str:
-    from .reproducibility import REPRODUCIBILITY_OUTPUTS, run_reproducibility
+    from .jobs.reproducibility_job import REPRODUCIBILITY_OUTPUTS, run_reproducibility
 
     with _output_folder(args, REPRODUCIBILITY_OUTPUTS) as folder:
-        result = run_reproducibility(args.manifest, folder.staging if folder else None, _progress, args.align)
+        job = run_reproducibility(args.manifest, folder.staging if folder else None, _progress, args.align)
         if folder is None:
-            return result["markdown"]
+            return job.markdown
         written = folder.commit()
-    return result["markdown"] + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
 
 
 def _batch_command(args) -> str:
-    from .batch import read_manifest, run_batch, tasks_from_folder
     from .errors import OptionError
+    from .jobs.batch import read_manifest, run_batch, tasks_from_folder
 
     if args.jobs < 1:
         raise OptionError(f"-j {args.jobs}: give 1 or more worker processes")
@@ -448,9 +426,9 @@ def _batch_command(args) -> str:
         result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, _mesh_settings(args), progress,
                            lambda line: bar.write(line, file=sys.stderr))
     counts = {s: sum(o.status == s for o in result.outcomes) for s in ("done", "skipped", "failed")}
-    args.exit_status = 3 if counts["failed"] else 0
-    return (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} failed; "
-            f"cohort tables in {args.out} (cohort_summary.csv, cohort_volumes.csv, cohort_ef.png)")
+    text = (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} "
+            f"failed; cohort tables in {args.out} (cohort_summary.csv, cohort_volumes.csv, cohort_ef.png)")
+    return text, 3 if counts["failed"] else 0  # 3: some subjects failed
 
 
 def _progress_bar(total: int):
@@ -529,7 +507,7 @@ def _interrupts_raised():
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rvparc``; returns the exit status (module docstring)."""
-    from .cost import size_policy
+    from .mesh.cost import size_policy
 
     args = _parser().parse_args(argv)
     with _interrupts_raised(), size_policy(getattr(args, "allow_large", False), _progress,
@@ -544,7 +522,9 @@ def _main(args) -> int:
                 "reproducibility": _reproducibility_command, "template": _template_command, "batch": _batch_command,
                 "demo": _demo_command}
     try:
-        print(commands[args.command](args))
+        finished = commands[args.command](args)
+        text, status = finished if isinstance(finished, tuple) else (finished, 0)
+        print(text)
     except RVParcellationError as error:  # the user's input: one line, no traceback
         print(f"rvparc: error: {_one_line(error)}", file=sys.stderr)
         return 2
@@ -564,7 +544,7 @@ def _main(args) -> int:
         kind = "ran out of memory" if isinstance(error, MemoryError) else f"{type(error).__name__}: {_one_line(error)}"
         print(f"rvparc: internal error (a bug in rv-parcellation; please report it): {kind}; {where}", file=sys.stderr)
         return 1
-    return getattr(args, "exit_status", 0)
+    return status
 
 
 if __name__ == "__main__":

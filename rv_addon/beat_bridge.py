@@ -69,7 +69,7 @@ def triangle_polygons(obj: bpy.types.Object) -> np.ndarray:
 
 def polygon_face_map(obj: bpy.types.Object, face_map: np.ndarray, vertices_mm: np.ndarray) -> np.ndarray:
     """(polygons,) the prepared face standing for each polygon (core.face_transfer.polygon_faces)."""
-    from ..core.face_transfer import polygon_faces
+    from ..core.sidebar.face_transfer import polygon_faces
 
     _, triangles = mesh_bridge.surface_from_object(obj)
     return polygon_faces(face_map, triangle_polygons(obj), vertices_mm, triangles, len(obj.data.polygons))

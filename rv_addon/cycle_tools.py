@@ -60,9 +60,9 @@ def compute_cycle(obj: bpy.types.Object, step=lambda k: None) -> CycleOutcome:
     step : callable
         ``step(k)`` after each of the frames is done (progress).
     """
-    from ..core.beat_preparation import prepare_beat
-    from ..core.cycle import parcellate_cycle
-    from ..core.cycle_job import cycle_rows, cycle_strain
+    from ..core.jobs.cycle_job import cycle_rows, cycle_strain
+    from ..core.parcellation.cycle import parcellate_cycle
+    from ..core.sidebar.beat_preparation import prepare_beat
 
     start = time.perf_counter()
     frames_mm = beat_bridge.beat_frames(obj)
@@ -88,8 +88,8 @@ def compute_cycle(obj: bpy.types.Object, step=lambda k: None) -> CycleOutcome:
 
 def _polygon_regions(obj: bpy.types.Object, beat, ed_parcellation, ed_input_mm: np.ndarray):
     """(region of each polygon, its sRGBA colour; valves grey) of the ED frame's surface split."""
-    from ..core.face_transfer import NO_FACE, face_regions, region_rgba, take_faces
-    from ..core.triangle_split import region_area_fractions
+    from ..core.parcellation.triangle_split import region_area_fractions
+    from ..core.sidebar.face_transfer import NO_FACE, face_regions, region_rgba, take_faces
 
     sequence = beat.sequence
     regions = face_regions(region_area_fractions(ed_parcellation.distances.as_columns(), sequence.faces))

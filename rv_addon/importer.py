@@ -1,11 +1,11 @@
 """Import a beat (File > Import > RV Beat, or drop files on the viewport): one object, its frames as shape keys.
 
-Core's :func:`~rv_parcellation.core.sequence.load_sequence` reads a TomTec ``*.UCD.data.zip``, a folder or a
+Core's :func:`~rv_parcellation.core.inputs.sequence.load_sequence` reads a TomTec ``*.UCD.data.zip``, a folder or a
 selection of frame files in vertex correspondence, or one file; it repairs the ED surface once (seams
 merged, windings fixed, open valves capped) and carries every frame onto that repaired topology, chooses ED
 and ES and finds the landmarks. The object made here is that repaired topology: its basis is the ED frame,
 then one relative shape key per frame, each keyed 1 at its scene frame and 0 at its neighbours'
-(:func:`~rv_parcellation.core.beat_timeline.beat_timeline`), so the timeline plays the beat. The valve faces
+(:func:`~rv_parcellation.core.sidebar.beat_timeline.beat_timeline`), so the timeline plays the beat. The valve faces
 are the face attribute ``rv_valve`` (and face set 2), the landmarks the vertex groups rv_apex, rv_tricuspid
 and rv_pulmonary, the frames ``Object.rv_beat``. An existing object is never replaced: the new one gets a
 name of its own.
@@ -147,8 +147,8 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
         return run_reported(self, lambda: self.import_beat(context))
 
     def import_beat(self, context):
-        from ..core.beat_timeline import beat_timeline, frame_key_names
-        from ..core.sequence import load_sequence
+        from ..core.inputs.sequence import load_sequence
+        from ..core.sidebar.beat_timeline import beat_timeline, frame_key_names
 
         scene = context.scene
         inputs = self.inputs()

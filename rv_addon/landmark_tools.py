@@ -1,7 +1,7 @@
 """Landmark vertex groups rv_apex, rv_tricuspid, rv_pulmonary: assign the selection, detect, clear; their sub-panel.
 
 Assigning (Edit Mode) replaces that one group's members with the selected vertices; the other groups are
-not touched. Detecting (core's :func:`~rv_parcellation.core.mesh_landmarks.find_landmarks`: two open valve
+not touched. Detecting (core's :func:`~rv_parcellation.core.sidebar.mesh_landmarks.find_landmarks`: two open valve
 holes, the valve caps of an imported beat, or a preset's topology; the apex farthest from both valves)
 replaces the three groups, after asking when they hold vertices. Clearing removes the groups.
 """
@@ -125,7 +125,7 @@ class RV_PARCELLATION_OT_detect_landmarks(bpy.types.Operator):
         return run_reported(self, lambda: self.detect(context.active_object))
 
     def detect(self, obj):
-        from ..core.mesh_landmarks import find_landmarks
+        from ..core.sidebar.mesh_landmarks import find_landmarks
 
         vertices_mm, faces = mesh_bridge.surface_from_object(obj)
         found = find_landmarks(vertices_mm, faces, mesh_bridge.valve_triangles(obj))

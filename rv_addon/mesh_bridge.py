@@ -210,7 +210,7 @@ def landmark_spec(obj: bpy.types.Object):
 
 
 def prepared_surface(obj: bpy.types.Object, vertices_mm: np.ndarray, faces: np.ndarray):
-    """core's :func:`~rv_parcellation.core.prepare.prepare_surface` of one of the object's surfaces.
+    """core's :func:`~rv_parcellation.core.inputs.prepare.prepare_surface` of one of the object's surfaces.
 
     Landmarks from the vertex groups (else found automatically); the valve faces are the repair's and
     the preset's plus the faces the mesh marks :data:`VALVE_ATTRIBUTE` (the caps of an earlier import or
@@ -227,7 +227,7 @@ def prepared_surface(obj: bpy.types.Object, vertices_mm: np.ndarray, faces: np.n
     """
     from dataclasses import replace
 
-    from ..core.prepare import prepare_surface, valve_faces_after_repair
+    from ..core.inputs.prepare import prepare_surface, valve_faces_after_repair
 
     prepared = prepare_surface(vertices_mm, faces, landmark_spec(obj))
     valve = valve_faces_after_repair(prepared.valve_faces, valve_triangles(obj), prepared.repair.face_map)

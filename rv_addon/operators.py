@@ -51,7 +51,7 @@ def parcellate_object(operator, source: bpy.types.Object, scene: bpy.types.Scene
     geometry, key_name : str
         See :mod:`.geometry_source`.
     """
-    from ..core.cycle import parcellate_surface
+    from ..core.parcellation.cycle import parcellate_surface
 
     used = geometry_source.describe(source, geometry, key_name)
     vertices_mm, faces = geometry_source.surface(source, geometry, key_name)

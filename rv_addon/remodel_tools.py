@@ -2,7 +2,7 @@
 
 The chosen shape of the object (its basis by default, a shape key, or the current mix; modifiers never
 applied: :mod:`.geometry_source`) is prepared as the command line prepares a file,
-remodelled by :func:`rv_parcellation.core.remodel_regions.remodel_with_regions` (the validation's steps:
+remodelled by :func:`rv_parcellation.core.sidebar.remodel_regions.remodel_with_regions` (the validation's steps:
 parcellate, remodel, parcellate again) and written as a NEW shape key (an existing key is never
 overwritten; relative to the shape key it was made from, so its value 0 -> 1 grows the remodelling out of
 that shape), its value keyed 0 -> 1 over a few seconds by default. What it changed per region is kept in
@@ -14,7 +14,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
 
-from ..core.remodelling_presets import PAPER_CASES
+from ..core.remodelling.cases import PAPER_CASES
 from . import geometry_source, mesh_bridge, results, shape_keys
 from .panel import SubPanel
 from .running import progress, report_lines, run_reported, ui
@@ -136,7 +136,7 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
 
     def _case(self):
         from ..core.errors import OptionError
-        from ..core.remodel_regions import case_with_target
+        from ..core.sidebar.remodel_regions import case_with_target
 
         if self.preset == CASE_FILE and not self.case_file:
             raise OptionError("choose a case file (.json) or one of the paper's cases")
@@ -145,7 +145,7 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         return case_with_target(source, **value.get(self.target, {}))
 
     def _remodel(self, context, step):
-        from ..core.remodel_regions import remodel_with_regions
+        from ..core.sidebar.remodel_regions import remodel_with_regions
 
         obj = context.active_object
         case = self._case()

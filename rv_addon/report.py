@@ -4,7 +4,7 @@
 The tables are the whole beat's (``rvparc cycle``'s columns, from :func:`.cycle_properties.cycle_rows`)
 when the Cycle operator has run on the object, else the frame Parcellate stored (``rvparc parcellate``'s).
 
-The folder follows the command line's policy (:class:`rv_parcellation.core.output_folder.OutputFolder`):
+The folder follows the command line's policy (:class:`rv_parcellation.core.outputs.output_folder.OutputFolder`):
 files are written into a staging folder and moved in only when all are written, and a folder that already
 holds this tool's results is refused unless Overwrite is ticked (the file browser asks first).
 """
@@ -44,8 +44,8 @@ def _summary(source, report: list[str]) -> dict:
 
 def _frame_tables(source) -> dict:
     """The volumes stored by Parcellate (one frame, 'ed'), as ``rvparc parcellate`` writes them."""
-    from ..core.report_tables import StoredFrame
-    from ..core.results import frame_rows
+    from ..core.outputs.results import frame_rows
+    from ..core.sidebar.report_tables import StoredFrame
 
     volumes, summary = results.stored_volumes(source)
     frame = StoredFrame(volumes, summary["enclosed_volume_ml"], summary["relative_volume_difference"],
@@ -57,7 +57,7 @@ def _frame_tables(source) -> dict:
 
 def _cycle_tables(source) -> dict:
     """The cycle stored by the Cycle operator (``Object.rv_cycle``), as ``rvparc cycle`` writes it."""
-    from ..core.cycle_job import CYCLE_COLUMNS
+    from ..core.jobs.cycle_job import CYCLE_COLUMNS
 
     cycle = source.rv_cycle
     document = dict(_summary(source, cycle.report.splitlines()), ed_frame=cycle.ed, es_frame=cycle.es,
@@ -105,8 +105,8 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
 
     def _export(self, context, step):
         from ..core.errors import OutputError
-        from ..core.output_folder import OutputFolder
-        from ..core.report_tables import REPORT_FIGURE, report_names, write_report_tables
+        from ..core.outputs.output_folder import OutputFolder
+        from ..core.sidebar.report_tables import REPORT_FIGURE, report_names, write_report_tables
 
         if not self.directory:
             raise OutputError("choose a folder for the report")

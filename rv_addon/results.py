@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.clipping import REGION_LABELS, REGIONS
+from ..core.parcellation.clipping import REGION_LABELS, REGIONS
 
 REGION_COLOURS = {
     "inlet": (0.10, 0.30, 0.90, 1.0),    # blue

@@ -67,8 +67,8 @@ def compute_strain(obj: bpy.types.Object, deformed: int, component: str, limit: 
     limit : float
         ± this strain is full blue / red; 0: the 98th percentile of |strain| on the myocardium.
     """
-    from ..core.face_transfer import diverging_rgba, symmetric_limit, take_faces
-    from ..core.strain import regional_strain
+    from ..core.sidebar.face_transfer import diverging_rgba, symmetric_limit, take_faces
+    from ..core.strain.surface_strain import regional_strain
 
     reference = reference_frame(obj)
     reference_mm = beat_bridge.frame_vertices(obj, reference)

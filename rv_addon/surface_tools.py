@@ -1,11 +1,11 @@
 """Repair the active surface as the command line does, and show its distance maps; their sub-panels.
 
-Repair: core's :func:`~rv_parcellation.core.prepare.prepare_surface` (the command line's preparation, with its
+Repair: core's :func:`~rv_parcellation.core.inputs.prepare.prepare_surface` (the command line's preparation, with its
 report): seams welded, windings made consistent and outward, open valves capped into faces marked
 ``rv_valve`` (and face set 2). As a new object (default) or in place (undoable); shape keys are carried
 through the repair (cap centres recomputed per key), landmark groups follow the repair's vertex map.
 
-Distance maps: core's :func:`~rv_parcellation.core.distance_maps.distance_maps` (the surface prepared as for
+Distance maps: core's :func:`~rv_parcellation.core.sidebar.distance_maps.distance_maps` (the surface prepared as for
 parcellating, distances carried back to the mesh's vertices) as float point attributes ``d_t``, ``d_p``,
 ``d_a`` (mm), the nearest region as int point attribute ``rv_region`` (0 inlet, 1 RVOT, 2 apical) and the
 colour attribute ``rv_regions`` (region colours, darkened on iso-distance lines and region borders), made
@@ -40,8 +40,8 @@ def prepare_object(obj):
     (``landmarks`` None) and a warning says why there are none.
     """
     from ..core.errors import LandmarkError
-    from ..core.prepare import prepare_surface
-    from ..core.repair import repair_surface
+    from ..core.inputs.prepare import prepare_surface
+    from ..core.mesh.repair import repair_surface
 
     vertices_mm, faces = mesh_bridge.surface_from_object(obj)
     landmarks = mesh_bridge.landmarks_from_vertex_groups(obj)
@@ -63,7 +63,7 @@ def _shape_key_state(obj) -> list[tuple[str, dict]]:
 
 def _carried_keys(obj, repair) -> list[tuple[str, dict, object]]:
     """Each non-basis shape key's (name, settings, world vertices carried through ``repair``)."""
-    from ..core.repair import carry_frame_mm
+    from ..core.mesh.repair import carry_frame_mm
 
     return [(name, settings, carry_frame_mm(repair, shape_keys.key_vertices(obj, name), f"shape key {name}"))
             for name, settings in _shape_key_state(obj)]
@@ -115,7 +115,7 @@ def apply_repair(operator, context, obj, in_place: bool) -> bpy.types.Object:
 
     The result's valve faces are the repair's (caps, a preset's) and those the object marked already.
     """
-    from ..core.prepare import valve_faces_after_repair
+    from ..core.inputs.prepare import valve_faces_after_repair
 
     prepared, extra = prepare_object(obj)
     repair = getattr(prepared, "repair", prepared)
@@ -237,7 +237,7 @@ class RV_PARCELLATION_OT_distance_maps(bpy.types.Operator):
         return run_reported(self, lambda: self.compute(context))
 
     def compute(self, context):
-        from ..core.distance_maps import distance_maps, region_colours
+        from ..core.sidebar.distance_maps import distance_maps, region_colours
 
         obj = context.active_object
         with progress(context, 2) as step:

@@ -40,7 +40,7 @@ class VolumeMeshReplay:
 
     def __init__(self, monkeypatch):
         self.made, self.replayed = [], 0
-        for module in ("parcellation", "cycle"):  # one frame meshes in parcellation, a beat's in cycle
+        for module in ("parcellation.single_frame", "parcellation.cycle"):  # one frame meshes, and a beat
             extension = importlib.import_module(f"{DEV_MODULE}.core.{module}")
             reference = importlib.import_module(f"rv_parcellation.core.{module}")
             real = extension.tetrahedralise
@@ -49,7 +49,7 @@ class VolumeMeshReplay:
             monkeypatch.setattr(reference, "tetrahedralise", self._replay)
 
     def _replay(self, *args, **kwargs):
-        from rv_parcellation.core.tetrahedralise import VolumeMesh
+        from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh
 
         mesh = self.made[self.replayed]
         self.replayed += 1

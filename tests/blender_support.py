@@ -102,9 +102,9 @@ def rv_surface(kind: str):
     """(vertices_mm, faces, {landmark name: vertex indices}) of the UV sphere or core's phantom RV."""
     if kind == "sphere":
         return uv_sphere_with_sets()
-    if importlib.util.find_spec("rv_parcellation.core.phantom") is None:
-        pytest.skip("rv_parcellation.core.phantom does not exist yet")
-    from rv_parcellation.core.phantom import make_phantom
+    if importlib.util.find_spec("rv_parcellation.core.inputs.phantom") is None:
+        pytest.skip("rv_parcellation.core.inputs.phantom does not exist yet")
+    from rv_parcellation.core.inputs.phantom import make_phantom
 
     try:
         phantom = make_phantom()
@@ -190,13 +190,14 @@ def draw_panel(bpy, panel_class, context=None) -> list[tuple[str, str, str]]:
 def replay_first_volume_mesh(monkeypatch) -> list:
     """Make every tetrahedralisation after the first return the first's volume mesh.
 
-    Both the extension's core (``bl_ext...core.parcellation`` and ``.cycle``) and the pip-installed one are patched, so
+    Both the extension's core (``bl_ext...core.parcellation.single_frame`` and ``.cycle``) and the pip-installed
+    one are patched, so
     an operator and the command line it is compared with parcellate the same tetrahedra (fTetWild is not
     deterministic). Returns the list that holds the first volume mesh once it is made.
     """
     meshes = []
     for module in (importlib.import_module(f"{root}.core.{name}") for root in (DEV_MODULE, "rv_parcellation")
-                   for name in ("parcellation", "cycle")):  # one frame's meshing, and a beat's (and Parcellate's)
+                   for name in ("parcellation.single_frame", "parcellation.cycle")):  # one frame, and a beat
         real = module.tetrahedralise
         monkeypatch.setattr(module, "tetrahedralise", lambda *a, real=real, **k: meshes[0] if meshes else
                             meshes.append(real(*a, **k)) or meshes[0])

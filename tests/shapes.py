@@ -107,7 +107,7 @@ def write_tomtec_obj_export(folder, frames_mm, faces, times_ms, ed_ms, es_ms, st
     from pathlib import Path
 
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -10,12 +10,12 @@ import json
 import numpy as np
 import pytest
 
-from rv_parcellation.core.clipping import REGIONS
+from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import irregular_variants, make_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.tetrahedralise import DEFAULT_MESH, REFINED_REFERENCE_MESH
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import DEFAULT_MESH, REFINED_REFERENCE_MESH
 
 TARGET = 0.003
 PHANTOM_CASES = ["phantom", "phantom, anisotropic", "phantom, jittered", "phantom, open two patches"]

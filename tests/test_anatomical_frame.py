@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from shapes import cap_landmarks, capsule, uv_sphere
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
-from rv_parcellation.core.cotangent import cotangent_laplacian, face_gradients
 from rv_parcellation.core.errors import LandmarkError
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.surface_meshing import jitter_tangentially
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
+from rv_parcellation.core.mesh.cotangent import cotangent_laplacian, face_gradients
+from rv_parcellation.core.mesh.surface_meshing import jitter_tangentially
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
 
 
 def rotation(angles_rad) -> np.ndarray:

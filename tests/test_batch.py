@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from shapes import write_tomtec_zip
 
-from rv_parcellation.core.batch import SubjectTask, read_manifest, run_batch, tasks_from_folder
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError
+from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+from rv_parcellation.core.jobs.batch import SubjectTask, read_manifest, run_batch, tasks_from_folder
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom, phantom_sequence
 
 SCALES = {"s1": 0.9, "s2": 1.0, "s3": 1.1}
 
@@ -151,7 +151,7 @@ def test_manifest_and_folder_cohorts(cohort, tmp_path):
 
 
 def test_a_bug_in_one_subject_is_reported_as_one_with_its_traceback(cohort, tmp_path, monkeypatch):
-    import rv_parcellation.core.cycle_job as cycle_job
+    import rv_parcellation.core.jobs.cycle_job as cycle_job
 
     def broken(*args, **kwargs):
         raise TypeError("a programming error")

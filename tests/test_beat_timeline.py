@@ -1,11 +1,11 @@
-"""Tests of core/beat_timeline.py: frames placed on a timeline, hat-function keyframes, shape key names."""
+"""Tests of core/sidebar/beat_timeline.py: frames placed on a timeline, hat-function keyframes, shape key names."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rv_parcellation.core.beat_timeline import beat_timeline, frame_key_names
 from rv_parcellation.core.errors import OptionError
+from rv_parcellation.core.sidebar.beat_timeline import beat_timeline, frame_key_names
 
 
 def weights_at(timeline, scene_frame: float) -> np.ndarray:

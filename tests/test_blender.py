@@ -62,10 +62,10 @@ def test_extension_enables_from_the_source_folder(blender, dev_addon):
 
 @pytest.mark.parametrize("kind", ["sphere", "phantom"])
 def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_addon, monkeypatch, kind):
-    from rv_parcellation.core.clipping import REGION_LABELS, REGIONS
     from rv_parcellation.core.landmarks import Landmarks
-    from rv_parcellation.core.tetrahedralise import VolumeMesh
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+    from rv_parcellation.core.parcellation.clipping import REGION_LABELS, REGIONS
+    from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh
 
     bpy = blender.bpy
     vertices, faces, sets = rv_surface(kind)
@@ -78,7 +78,7 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
 
     # fTetWild is not deterministic between runs: record the volume mesh the operator's core call
     # makes, so that core can be run again on the very same tetrahedra.
-    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.cycle")
+    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.parcellation.cycle")
     made = []
     tetrahedralise = ext_cycle.tetrahedralise
     monkeypatch.setattr(ext_cycle, "tetrahedralise",
@@ -98,7 +98,7 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
     for landmark, indices in sets.items():
         np.testing.assert_array_equal(np.sort(getattr(landmarks, landmark)), np.sort(indices))
 
-    import rv_parcellation.core.cycle as core_cycle
+    import rv_parcellation.core.parcellation.cycle as core_cycle
 
     monkeypatch.setattr(core_cycle, "tetrahedralise",
                         lambda *args, **kwargs: VolumeMesh(made[0].points_mm, made[0].tets))
@@ -145,7 +145,7 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
 
 
 def test_mirrored_object_keeps_the_surface_outward(blender, dev_addon):
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
     bpy = blender.bpy
     vertices, faces, _ = uv_sphere_with_sets(n_lon=12, n_lat=6)
@@ -263,7 +263,7 @@ def test_a_bug_is_reported_as_one_and_leaves_the_scene_unchanged(blender, dev_ad
     vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
     obj = mesh_object(bpy, "bug", vertices, faces, landmark_groups(sets))
     make_active(bpy, obj)
-    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.cycle")
+    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.parcellation.cycle")
 
     def broken(*args, **kwargs):
         raise TypeError("a programming error")
@@ -303,8 +303,8 @@ def test_a_failure_while_writing_regions_keeps_the_previous_ones(blender, dev_ad
 def test_open_two_patch_surface_gets_the_command_lines_repair_and_volumes(blender, dev_addon, monkeypatch, tmp_path,
                                                                        capsys):
     from rv_parcellation.core.cli import main
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
 
     bpy = blender.bpy
     vertices, faces = open_two_patch_export(make_phantom())
@@ -488,7 +488,8 @@ def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path, pac
             wheel = tool.Wheel.parse("./" + name)
             assert wheel.serves(py) and not any(wheel.serves(o) for o in tool.BLENDER_PYTHONS if o != py), name
         assert not any(n.lower().startswith("wheels/numpy") for n in names)
-        for required in ("__init__.py", "rv_addon/__init__.py", "rv_addon/operators.py", "core/parcellation.py"):
+        for required in ("__init__.py", "rv_addon/__init__.py", "rv_addon/operators.py",
+                         "core/parcellation/single_frame.py"):
             assert required in names
         assert any(n.startswith("presets/") and n.endswith(".json") for n in names)
         for top in ("tests/", "tools/", "benchmarks/", ".git/", ".ci/", "dist/"):
@@ -518,7 +519,7 @@ def test_built_zip_validates_and_installs_with_its_wheels(blender, tmp_path, pac
     installed = enable(bpy, INSTALLED_MODULE)
     assert Path(installed.__file__).resolve() == (package_dir / "__init__.py").resolve()
     assert hasattr(bpy.types, OPERATOR_CLASS) and hasattr(bpy.ops.rv_parcellation, "parcellate")
-    importlib.import_module(f"{INSTALLED_MODULE}.core.parcellation")
+    importlib.import_module(f"{INSTALLED_MODULE}.core.parcellation.single_frame")
     vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
     obj = mesh_object(bpy, "installed", vertices, faces, landmark_groups(sets))
     make_active(bpy, obj)
@@ -537,7 +538,7 @@ import json, sys
 sys.path[:0] = [{str(site)!r}, {str(package_dir.parent)!r}]
 import numpy, scipy, pygeodesic, pytetwild
 import rv_parcellation
-from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.parcellation.single_frame import parcellate
 from rv_parcellation.core.landmarks import Landmarks
 import numpy as np
 n_lon, n_lat = 12, 6

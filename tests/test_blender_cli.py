@@ -55,8 +55,8 @@ def registered(blender, dev_addon, monkeypatch):
 
 def _open_phantom_file(path):
     """The phantom RV exported as two open patches (valves found automatically), written as OBJ."""
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
 
     write_obj(path, *open_two_patch_export(make_phantom(resolution=20)))
     return path

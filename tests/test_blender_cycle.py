@@ -65,8 +65,8 @@ def _keyed_sphere(bpy):
 
 
 def test_parcellate_uses_the_chosen_shape_key_and_says_what_it_left_out(blender, dev_addon, monkeypatch):
-    from rv_parcellation.core.cycle import parcellate_surface
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.prepare import prepare_surface
+    from rv_parcellation.core.parcellation.cycle import parcellate_surface
 
     bpy = blender.bpy
     obj, world_basis = _keyed_sphere(bpy)
@@ -122,9 +122,9 @@ def test_a_missing_shape_key_is_refused_and_nothing_changes(blender, dev_addon):
 
 def _reference_cycle(obj, sequence_faces, landmarks, ed, es, times):
     """core's parcellate_cycle and cycle_strain on the frames the object holds (pip-installed core)."""
-    from rv_parcellation.core.beat_preparation import prepare_beat
-    from rv_parcellation.core.cycle import parcellate_cycle
-    from rv_parcellation.core.cycle_job import cycle_rows, cycle_strain
+    from rv_parcellation.core.jobs.cycle_job import cycle_rows, cycle_strain
+    from rv_parcellation.core.parcellation.cycle import parcellate_cycle
+    from rv_parcellation.core.sidebar.beat_preparation import prepare_beat
 
     frames = _addon("beat_bridge").beat_frames(obj)
     _, faces = _addon("mesh_bridge").surface_from_object(obj)
@@ -171,9 +171,9 @@ def _assert_ejection_fractions(stored):
 
 
 def test_cycle_of_the_tomtec_beat_equals_core_on_the_same_frames(blender, dev_addon, monkeypatch, shared_data):
-    from rv_parcellation.core.face_transfer import face_regions
-    from rv_parcellation.core.sequence import load_sequence
-    from rv_parcellation.core.triangle_split import region_area_fractions
+    from rv_parcellation.core.inputs.sequence import load_sequence
+    from rv_parcellation.core.parcellation.triangle_split import region_area_fractions
+    from rv_parcellation.core.sidebar.face_transfer import face_regions
 
     bpy = blender.bpy
     sequence = load_sequence(shared_data / "tomtec_synthetic" / "synthetic.UCD.data.zip")
@@ -225,7 +225,7 @@ def test_cycle_of_the_tomtec_beat_equals_core_on_the_same_frames(blender, dev_ad
 
 
 def test_cycle_of_a_moving_phantom_in_world_space_chooses_ed_and_es_by_volume(blender, dev_addon, monkeypatch):
-    from rv_parcellation.core.phantom import make_phantom, phantom_sequence
+    from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
 
     bpy = blender.bpy
     phantom = make_phantom(resolution=16)

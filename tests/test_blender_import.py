@@ -94,8 +94,8 @@ def state(bpy):
 # --- a TomTec zip ------------------------------------------------------------------------------------------
 
 def test_tomtec_zip_imports_as_one_object_with_its_frames_as_keyed_shape_keys(blender, dev_addon, shared_data):
+    from rv_parcellation.core.inputs.sequence import load_sequence
     from rv_parcellation.core.landmarks import landmarks_preset
-    from rv_parcellation.core.sequence import load_sequence
 
     bpy = blender.bpy
     path = shared_data.joinpath(*TOMTEC_ZIP)
@@ -170,7 +170,7 @@ def test_importing_again_never_replaces_an_object_and_keeps_user_units(blender, 
 
 
 def test_two_selected_files_are_one_beat_with_ed_and_es_by_volume(blender, dev_addon, shared_data):
-    from rv_parcellation.core.sequence import load_sequence
+    from rv_parcellation.core.inputs.sequence import load_sequence
 
     bpy = blender.bpy
     folder = shared_data / "tomtec_synthetic"
@@ -236,9 +236,9 @@ def test_a_failure_while_building_the_object_leaves_nothing_behind(blender, dev_
 def test_open_two_patch_obj_folder_imports_repaired_and_parcellates_as_the_command_line(
         blender, dev_addon, tmp_path, monkeypatch):
     from rv_parcellation.core.cli import main
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+    from rv_parcellation.core.inputs.prepare import prepare_surface
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-    from rv_parcellation.core.prepare import prepare_surface
 
     bpy = blender.bpy
     phantom = make_phantom()
@@ -291,10 +291,10 @@ def test_open_two_patch_obj_folder_imports_repaired_and_parcellates_as_the_comma
 def test_a_tomtec_obj_export_imports_with_its_times_and_tomtecs_ed_and_es(blender, dev_addon, tmp_path):
     from shapes import write_tomtec_obj_export
 
+    from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    from rv_parcellation.core.inputs.sequence import load_sequence
     from rv_parcellation.core.landmarks import save_landmarks_json
-    from rv_parcellation.core.phantom import make_phantom, phantom_sequence
-    from rv_parcellation.core.sequence import load_sequence
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
     bpy = blender.bpy
     phantom = make_phantom(resolution=16)

@@ -45,10 +45,10 @@ def tomtec(blender, dev_addon, shared_data):
 
 def _core_remodel(obj, preset: str, target_ml: float):
     """What core's remodel gives for the object's world-space basis, landmarks and this case and target."""
+    from rv_parcellation.core.inputs.prepare import prepare_surface
     from rv_parcellation.core.landmarks import Landmarks
-    from rv_parcellation.core.prepare import prepare_surface
-    from rv_parcellation.core.remodelling import remodel
-    from rv_parcellation.core.remodelling_presets import load_case
+    from rv_parcellation.core.remodelling.cases import load_case
+    from rv_parcellation.core.remodelling.growth import remodel
 
     bridge = importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge")
     vertices, faces = bridge.surface_from_object(obj)
@@ -66,7 +66,7 @@ def _key_vertices(obj, name):
 
 @pytest.mark.parametrize("preset", ["global_scaling", "rvot_circumferential"])
 def test_remodel_adds_a_key_whose_volume_rises_by_the_target(blender, tomtec, preset):
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
     bpy = blender.bpy
     assert bpy.ops.rv_parcellation.remodel(preset=preset, target="ML", target_value=1.0) == {"FINISHED"}
@@ -165,7 +165,7 @@ def test_remodel_polls_for_a_surface_in_object_mode_and_unregisters(blender, dev
 
 
 def test_remodel_of_a_shape_key_grows_out_of_that_key(blender, tomtec):
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
     bpy = blender.bpy
     keys = importlib.import_module(f"{DEV_MODULE}.rv_addon.shape_keys")

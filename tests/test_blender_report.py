@@ -35,8 +35,8 @@ def parcellated(blender, dev_addon, monkeypatch, tmp_path):
     Every later tetrahedralisation (the command line's) replays that volume mesh: fTetWild is not
     deterministic between runs.
     """
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
 
     bpy = blender.bpy
     vertices, faces = open_two_patch_export(make_phantom(resolution=20))
@@ -112,7 +112,7 @@ def test_report_writes_the_command_lines_tables_and_a_figure_with_every_colour(b
 
 
 def test_after_the_cycle_the_report_has_the_cycle_commands_columns(blender, parcellated, tmp_path):
-    from rv_parcellation.core.cycle_job import CYCLE_COLUMNS, STRAIN_COLUMNS
+    from rv_parcellation.core.jobs.cycle_job import CYCLE_COLUMNS, STRAIN_COLUMNS
 
     bpy = blender.bpy
     obj, _ = parcellated

@@ -49,10 +49,10 @@ def _assert_single_precision_of(stored, expected):
 
 
 def test_strain_attributes_are_cores_per_face_strain(blender, dev_addon, shared_data):
-    from rv_parcellation.core.face_transfer import diverging_rgba
-    from rv_parcellation.core.prepare import prepare_surface
-    from rv_parcellation.core.sequence import load_sequence
-    from rv_parcellation.core.strain import regional_strain
+    from rv_parcellation.core.inputs.prepare import prepare_surface
+    from rv_parcellation.core.inputs.sequence import load_sequence
+    from rv_parcellation.core.sidebar.face_transfer import diverging_rgba
+    from rv_parcellation.core.strain.surface_strain import regional_strain
 
     bpy = blender.bpy
     sequence = load_sequence(shared_data / "tomtec_synthetic" / "synthetic.UCD.data.zip")
@@ -109,7 +109,7 @@ def test_strain_attributes_are_cores_per_face_strain(blender, dev_addon, shared_
 
 
 def test_a_uniformly_scaled_frame_has_equal_directional_strain(blender, dev_addon):
-    from rv_parcellation.core.phantom import make_phantom
+    from rv_parcellation.core.inputs.phantom import make_phantom
 
     bpy = blender.bpy
     phantom = make_phantom(resolution=16)
@@ -156,7 +156,7 @@ def test_a_uniformly_scaled_frame_has_equal_directional_strain(blender, dev_addo
 
 
 def test_strain_polls_for_a_beat_with_ed_and_refuses_a_frame_it_does_not_have(blender, dev_addon):
-    from rv_parcellation.core.phantom import make_phantom
+    from rv_parcellation.core.inputs.phantom import make_phantom
 
     bpy = blender.bpy
     phantom = make_phantom(resolution=12)

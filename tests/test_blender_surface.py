@@ -56,8 +56,8 @@ def select_in_edit_mode(obj, indices) -> None:
 
 
 def open_two_patch_file(tmp_path, frame="ed"):
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
 
     vertices, faces = open_two_patch_export(make_phantom(), frame)
     path = tmp_path / f"open_{frame}.obj"
@@ -100,7 +100,7 @@ def test_assigning_the_selection_replaces_only_that_group(blender, dev_addon):
 
 def test_detect_finds_the_valves_from_the_caps_of_an_imported_open_surface_and_clear_removes_them(
         blender, dev_addon, tmp_path):
-    from rv_parcellation.core.subject import load_subject
+    from rv_parcellation.core.inputs.subject import load_subject
 
     bpy = blender.bpy
     path, _, _ = open_two_patch_file(tmp_path)
@@ -154,7 +154,7 @@ def test_detect_on_a_closed_surface_without_valves_is_an_error(blender, dev_addo
 
 def test_repair_as_a_new_object_gives_the_command_lines_surface_report_and_carried_shape_keys(
         blender, dev_addon, tmp_path):
-    from rv_parcellation.core.subject import load_subject
+    from rv_parcellation.core.inputs.subject import load_subject
 
     bpy = blender.bpy
     path, vertices, faces = open_two_patch_file(tmp_path)
@@ -178,7 +178,7 @@ def test_repair_as_a_new_object_gives_the_command_lines_surface_report_and_carri
     np.testing.assert_array_equal(bridge().read_attribute(repaired.data, "rv_valve"), cli.valve_faces)
     for name in LANDMARKS:
         np.testing.assert_array_equal(group_indices(repaired, f"rv_{name}"), np.sort(getattr(cli.landmarks, name)))
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.prepare import prepare_surface
 
     carried = prepare_surface(vertices, faces).carry_frame(es_vertices)
     np.testing.assert_allclose(key_coordinates(repaired, "ES"), as_float32(carried), rtol=0, atol=1e-6)
@@ -189,7 +189,7 @@ def test_repair_as_a_new_object_gives_the_command_lines_surface_report_and_carri
 
 
 def test_repair_in_place_keeps_the_object_and_its_transform(blender, dev_addon, tmp_path):
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.prepare import prepare_surface
 
     bpy = blender.bpy
     _, vertices, faces = open_two_patch_file(tmp_path)
@@ -237,9 +237,9 @@ def test_repairing_an_imported_beat_keeps_its_keys_animation_and_frames(blender,
 
 def test_distance_maps_are_cores_surface_distances_with_the_nearest_region_as_active_colours(
         blender, dev_addon, shared_data):
-    from rv_parcellation.core.distance_maps import region_colours
-    from rv_parcellation.core.geodesics import surface_distances
     from rv_parcellation.core.landmarks import landmarks_preset
+    from rv_parcellation.core.parcellation.geodesics import surface_distances
+    from rv_parcellation.core.sidebar.distance_maps import region_colours
 
     bpy = blender.bpy
     assert bpy.ops.rv_parcellation.import_beat(filepath=str(shared_data.joinpath(*TOMTEC_ZIP))) == {"FINISHED"}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rv_parcellation.core.cli import main
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
-from rv_parcellation.core.phantom import make_phantom
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +124,7 @@ def test_numbers_that_are_no_targets_are_refused_before_any_work(argv, message, 
 
 def test_edge_lengths_that_would_name_the_same_files_are_refused(tmp_path, capsys):
     from rv_parcellation.core.errors import OptionError
-    from rv_parcellation.core.remesh_job import _check_edges
+    from rv_parcellation.core.jobs.remesh_job import _check_edges
 
     with pytest.raises(OptionError, match="the edge lengths repeat"):
         _check_edges([3.0, 3.0000001])
@@ -147,8 +147,8 @@ def test_a_manifest_row_with_more_fields_than_its_header_or_a_bad_dask_address(t
 
 
 def test_validate_keeps_two_meshes_of_one_name_apart(tmp_path, capsys):
+    from rv_parcellation.core.jobs.remodel_job import _distinct_names
     from rv_parcellation.core.landmarks import save_landmarks_json
-    from rv_parcellation.core.remodel_job import _distinct_names
 
     assert _distinct_names(["a/ed.vtk", "b/ed.vtk", "c/es.vtk", "a/ed.vtk"]) == ["a/ed (1)", "b/ed", "es", "a/ed (2)"]
     phantom = make_phantom(resolution=14)

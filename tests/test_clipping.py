@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from shapes import uv_sphere
 
-from rv_parcellation.core.clipping import REGIONS, partition_volume
-from rv_parcellation.core.tetrahedralise import VolumeMesh, tetrahedralise
-from rv_parcellation.core.volume import enclosed_volume_ml, tetra_volumes_mm3
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml, tetra_volumes_mm3
+from rv_parcellation.core.parcellation.clipping import REGIONS, partition_volume
+from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh, tetrahedralise
 
 
 def random_tet(rng):

@@ -4,10 +4,10 @@ from __future__ import annotations
 import pytest
 from shapes import write_phantom_pair
 
-from rv_parcellation.core import cost
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import SurfaceError
-from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.mesh import cost
 
 
 @pytest.fixture(scope="module")

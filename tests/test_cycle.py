@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.cycle import parcellate_cycle
 from rv_parcellation.core.errors import FrameError, SurfaceError
+from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export, phantom_sequence
+from rv_parcellation.core.inputs.sequence import load_sequence, natural_key, read_sequence
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import make_phantom, open_two_patch_export, phantom_sequence
-from rv_parcellation.core.sequence import load_sequence, natural_key, read_sequence
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.cycle import parcellate_cycle
+from rv_parcellation.core.parcellation.single_frame import parcellate
 
 N_FRAMES = 20
 
@@ -112,7 +112,7 @@ def test_an_open_two_patch_sequence_is_repaired_once_into_one_topology(phantom, 
     assert any(line.startswith("capped an open boundary loop") for line in sequence.report)
     assert sequence.ed == 0 and sequence.es in (2, 3)  # frames 2 and 3 are equally contracted
     # every frame is closed with the ED faces, and each cap centre follows its own frame's annulus
-    from rv_parcellation.core.surface_checks import check_surface
+    from rv_parcellation.core.mesh.surface_checks import check_surface
 
     for x in sequence.frames_mm:
         check_surface(x, sequence.faces, carried=True)

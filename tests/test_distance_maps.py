@@ -1,22 +1,22 @@
-"""Tests of core/distance_maps.py: distances on the input numbering, nearest regions, colours."""
+"""Tests of core/sidebar/distance_maps.py: distances on the input numbering, nearest regions, colours."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from shapes import equator_landmarks, uv_sphere
 
-from rv_parcellation.core.distance_maps import (
+from rv_parcellation.core.errors import LandmarkError, OptionError
+from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+from rv_parcellation.core.inputs.prepare import prepare_surface, valve_faces_after_repair
+from rv_parcellation.core.landmarks import Landmarks
+from rv_parcellation.core.mesh.repair import to_input_numbering
+from rv_parcellation.core.parcellation.geodesics import surface_distances
+from rv_parcellation.core.sidebar.distance_maps import (
     LINE_SHADE,
     distance_maps,
     landmarks_in_input_numbering,
     region_colours,
 )
-from rv_parcellation.core.errors import LandmarkError, OptionError
-from rv_parcellation.core.geodesics import surface_distances
-from rv_parcellation.core.landmarks import Landmarks
-from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-from rv_parcellation.core.prepare import prepare_surface, valve_faces_after_repair
-from rv_parcellation.core.repair import to_input_numbering
 
 PALETTE = {"inlet": (0.0, 0.0, 1.0, 1.0), "outflow": (1.0, 0.5, 0.0, 1.0), "apical": (0.0, 1.0, 0.0, 1.0)}
 

@@ -4,9 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rv_parcellation.core.beat_preparation import prepare_beat
 from rv_parcellation.core.errors import FrameError
-from rv_parcellation.core.face_transfer import (
+from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+from rv_parcellation.core.inputs.prepare import prepare_surface
+from rv_parcellation.core.inputs.sequence import load_sequence
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.outputs.figure import REGION_RGB, VALVE_RGB
+from rv_parcellation.core.sidebar.beat_preparation import prepare_beat
+from rv_parcellation.core.sidebar.face_transfer import (
     NO_FACE,
     diverging_rgba,
     face_regions,
@@ -15,11 +20,6 @@ from rv_parcellation.core.face_transfer import (
     symmetric_limit,
     take_faces,
 )
-from rv_parcellation.core.figure import REGION_RGB, VALVE_RGB
-from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.sequence import load_sequence
-from rv_parcellation.core.volume import enclosed_volume_ml
 
 
 def test_each_polygon_takes_the_prepared_face_of_its_largest_kept_triangle():

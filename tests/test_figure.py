@@ -4,9 +4,9 @@ import zlib
 
 import numpy as np
 
-from rv_parcellation.core.figure import REGION_RGB, VALVE_RGB, render_regions, write_png
-from rv_parcellation.core.geodesics import landmark_distances
-from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.outputs.figure import REGION_RGB, VALVE_RGB, render_regions, write_png
+from rv_parcellation.core.parcellation.geodesics import landmark_distances
 
 
 def read_png(path):

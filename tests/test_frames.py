@@ -10,9 +10,9 @@ from shapes import write_tomtec_zip
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import FrameError
 from rv_parcellation.core.frames import choose_ed_es, frame_at_time
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.inputs.subject import load_subject
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.subject import load_subject
 
 TIMES = np.arange(8) * 50.0  # 0..350 ms
 

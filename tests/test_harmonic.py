@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from shapes import uv_sphere
 
-from rv_parcellation.core.closest_points import closest_points, surface_values_at
-from rv_parcellation.core.harmonic import harmonic_extension
-from rv_parcellation.core.tetrahedralise import tetrahedralise
+from rv_parcellation.core.mesh.closest_points import closest_points, surface_values_at
+from rv_parcellation.core.parcellation.harmonic import harmonic_extension
+from rv_parcellation.core.parcellation.tetrahedralise import tetrahedralise
 
 
 def test_linear_boundary_values_are_reproduced_inside_despite_flat_slivers():
@@ -36,8 +36,8 @@ def test_boundary_values_come_from_the_closest_surface_point_not_the_nearest_ver
 def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
     """fTetWild (unoptimised) can leave the highest-numbered point on flat slivers only; scikit-fem sized
     the matrix one short then (one run in about 400 failed with 'inconsistent shapes')."""
-    from rv_parcellation.core.harmonic import harmonic_extension, stiffness_matrix
-    from rv_parcellation.core.tetrahedralise import VolumeMesh
+    from rv_parcellation.core.parcellation.harmonic import harmonic_extension, stiffness_matrix
+    from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh
 
     points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.3, 0.3, 0.0]], dtype=float)
     tets = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])  # the second is flat (point 4 in the plane z = 0)
@@ -53,9 +53,9 @@ def test_the_last_point_used_only_by_a_flat_tetrahedron_keeps_the_matrix_size():
 
 def test_closest_points_are_exact_on_a_surface_with_long_fan_triangles():
     """Fan-capped valves put 15 mm triangles beside 2 mm ones: the radius classes must stay exact."""
-    from rv_parcellation.core.closest_points import _closest_on_triangles
-    from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+    from rv_parcellation.core.inputs.prepare import prepare_surface
+    from rv_parcellation.core.mesh.closest_points import _closest_on_triangles
 
     surface = prepare_surface(*open_two_patch_export(make_phantom()), "auto")
     v, f = surface.vertices_mm, surface.faces
@@ -75,8 +75,8 @@ def test_p1_stiffness_equals_scikit_fems_on_a_real_mesh():
     from skfem import Basis, ElementTetP1, MeshTet
     from skfem.models.poisson import laplace
 
-    from rv_parcellation.core.harmonic import P1Stiffness
-    from rv_parcellation.core.tetrahedralise import MeshSettings
+    from rv_parcellation.core.parcellation.harmonic import P1Stiffness
+    from rv_parcellation.core.parcellation.tetrahedralise import MeshSettings
 
     vertices, faces = uv_sphere(20.0, 24, 12)
     mesh = tetrahedralise(vertices, faces, MeshSettings(optimize=True))  # no flat tetrahedra

@@ -9,11 +9,11 @@ from shapes import uv_sphere
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError
-from rv_parcellation.core.geodesics import landmark_distances, surface_distances
-from rv_parcellation.core.heat_distances import heat_distance_mm
+from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_phantom
 from rv_parcellation.core.io import write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom, subdivide_phantom
+from rv_parcellation.core.parcellation.geodesics import landmark_distances, surface_distances
+from rv_parcellation.core.parcellation.heat_distances import heat_distance_mm
 
 
 def test_heat_distance_on_a_sphere_is_the_great_circle_distance():

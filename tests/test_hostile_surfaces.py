@@ -12,15 +12,15 @@ import pytest
 from shapes import equator_landmarks, uv_sphere
 
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.errors import MeshingError, RVParcellationError, SurfaceError
-from rv_parcellation.core.geodesics import SurfaceDistances
 from rv_parcellation.core.io import write_vtk_polydata
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.repair import repair_surface
-from rv_parcellation.core.surface_checks import check_surface
-from rv_parcellation.core.tetrahedralise import VolumeMesh
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.repair import repair_surface
+from rv_parcellation.core.mesh.surface_checks import check_surface
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation.cycle import parcellate_ed_es
+from rv_parcellation.core.parcellation.geodesics import SurfaceDistances
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh
 
 R = 30.0
 

@@ -12,7 +12,7 @@ import pytest
 from shapes import write_phantom_pair
 
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.inputs.phantom import make_phantom
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 

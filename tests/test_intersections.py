@@ -1,4 +1,4 @@
-"""Tests of core/intersections.py: no false positives on valid surfaces, the crossings of surfaces that
+"""Tests of core/mesh/intersections.py: no false positives on valid surfaces, the crossings of surfaces that
 pass through themselves (counts and locations), invariance, and hostile inputs."""
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from scipy.spatial.transform import Rotation
 from shapes import uv_sphere
 
 from rv_parcellation.core.errors import SurfaceError
-from rv_parcellation.core.intersections import SelfIntersections, find_self_intersections
+from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_midpoint, subdivide_phantom
 from rv_parcellation.core.io import read_mesh
-from rv_parcellation.core.phantom import make_phantom, subdivide_midpoint, subdivide_phantom
-from rv_parcellation.core.repair import repair_surface
+from rv_parcellation.core.mesh.intersections import SelfIntersections, find_self_intersections
+from rv_parcellation.core.mesh.repair import repair_surface
 
 RADIUS_MM = 30.0
 N_LON, N_LAT = 48, 24
@@ -313,7 +313,7 @@ def crumpled_sphere(seed: int = 5, noise_mm: float = 4.0):
 
 
 def test_grid_finds_what_testing_all_pairs_finds(monkeypatch):
-    from rv_parcellation.core import intersections
+    from rv_parcellation.core.mesh import intersections
 
     v, f = crumpled_sphere()
     reference = find_self_intersections(v, f)

@@ -21,7 +21,7 @@ from rv_parcellation.core.io import (
     written_suffix,
 )
 from rv_parcellation.core.io.vtk import read_vtk_cells
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
 # A 10 mm cube (1 ml) as 6 outward quads, and its 12 triangles (each quad fanned from its first corner).
 CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]) * 10.0 + 0.1

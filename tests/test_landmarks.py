@@ -6,8 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from rv_parcellation.core.geodesics import geodesic_distance_mm
-from rv_parcellation.core.landmark_detection import detect_landmarks
+from rv_parcellation.core.inputs.landmark_detection import detect_landmarks
 from rv_parcellation.core.landmarks import (
     LANDMARK_NAMES,
     PRESET_DIR,
@@ -20,7 +19,8 @@ from rv_parcellation.core.landmarks import (
     save_landmarks_json,
     validate_landmarks,
 )
-from rv_parcellation.core.repair import repair_surface
+from rv_parcellation.core.mesh.repair import repair_surface
+from rv_parcellation.core.parcellation.geodesics import geodesic_distance_mm
 
 try:  # the surface builders live in the sibling test module
     from .test_repair import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
@@ -88,8 +88,8 @@ def test_extra_keys_ignored_and_scalar_apex(tmp_path):
 
 def test_valve_vertices_mark_the_faces_they_close(tmp_path):
     """A file's valve_vertices make the faces they close valve faces, through the repair's renumbering."""
-    from rv_parcellation.core.phantom import make_phantom
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.phantom import make_phantom
+    from rv_parcellation.core.inputs.prepare import prepare_surface
 
     p = make_phantom(resolution=20)
     lm = p.landmarks
@@ -266,7 +266,7 @@ def test_similar_holes_told_apart_by_the_centroid_on_the_shared_tomtec_frames(sh
 
 @pytest.mark.parametrize("tricuspid_mm, pulmonary_mm", [(30.0, 30.0), (26.0, 30.0)])
 def test_phantom_with_equal_or_inverted_valve_sizes(tricuspid_mm, pulmonary_mm):
-    from rv_parcellation.core.phantom import PhantomShape, make_phantom
+    from rv_parcellation.core.inputs.phantom import PhantomShape, make_phantom
 
     phantom = make_phantom(shape=PhantomShape(tricuspid_diameter_mm=tricuspid_mm, pulmonary_diameter_mm=pulmonary_mm))
     surface = open_valves(phantom.ed_vertices_mm, phantom.faces, np.flatnonzero(phantom.valve_faces))

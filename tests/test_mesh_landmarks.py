@@ -1,4 +1,4 @@
-"""Tests of core/mesh_landmarks.py: landmarks found on a mesh as the user has it, in its own numbering."""
+"""Tests of core/sidebar/mesh_landmarks.py: landmarks found on a mesh as the user has it, in its own numbering."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,11 +6,11 @@ import pytest
 from shapes import uv_sphere
 
 from rv_parcellation.core.errors import LandmarkError
+from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.landmarks import LANDMARK_NAMES, landmarks_preset
-from rv_parcellation.core.mesh_landmarks import find_landmarks
-from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-from rv_parcellation.core.prepare import prepare_surface
+from rv_parcellation.core.sidebar.mesh_landmarks import find_landmarks
 
 
 def test_a_closed_repaired_beat_is_opened_along_its_valve_caps_and_gets_the_detection_of_the_open_surface():

@@ -9,10 +9,10 @@ import pytest
 
 from rv_parcellation.core import cli
 from rv_parcellation.core.errors import OutputError
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.output_folder import OutputFolder
-from rv_parcellation.core.phantom import make_phantom
+from rv_parcellation.core.outputs.output_folder import OutputFolder
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_a_folder_where_a_result_goes_is_refused_before_any_work(files, tmp_path
     (out / "ed_inlet.vtk").unlink()
     (out / "ed_inlet.vtk").mkdir()
     before.pop("ed_inlet.vtk")
-    monkeypatch.setattr("rv_parcellation.core.parcellation.tetrahedralise",
+    monkeypatch.setattr("rv_parcellation.core.parcellation.single_frame.tetrahedralise",
                         lambda *a, **k: pytest.fail("computed before refusing"))
     status, _, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out,
                          "--overwrite")
@@ -81,7 +81,7 @@ def test_a_failure_while_writing_leaves_the_old_results(files, tmp_path, capsys,
             raise OSError(28, "No space left on device", str(path))
         return real(path, *args, **kwargs)
 
-    import rv_parcellation.core.results as results
+    import rv_parcellation.core.outputs.results as results
 
     real = results.write_vtk_tetra
     monkeypatch.setattr(results, "write_vtk_tetra", fail_on_third)
@@ -133,7 +133,7 @@ def test_a_bug_exits_1_with_a_log_and_one_line(files, tmp_path, capsys, monkeypa
     def broken(*args, **kwargs):
         raise TypeError("unsupported operand type(s)")
 
-    monkeypatch.setattr("rv_parcellation.core.parcellation.harmonic_extension", broken)
+    monkeypatch.setattr("rv_parcellation.core.parcellation.single_frame.harmonic_extension", broken)
     out = tmp_path / "out"
     status, stdout, err = run(capsys, "parcellate", files / "ed.vtk", "--landmarks", files / "lm.json", "--out", out)
     assert status == 1 and stdout == ""
@@ -206,7 +206,7 @@ def test_a_lock_beside_a_new_folder_refuses_a_second_run(tmp_path):
     import subprocess
     import sys
 
-    code = ("import sys; from rv_parcellation.core.output_folder import OutputFolder\n"
+    code = ("import sys; from rv_parcellation.core.outputs.output_folder import OutputFolder\n"
             "from rv_parcellation.core.errors import OutputError\n"
             f"try: OutputFolder({str(tmp_path / 'new')!r}, ['a.txt'])\n"
             "except OutputError as e: print(e); sys.exit(2)")
@@ -241,7 +241,7 @@ def test_a_move_into_place_that_fails_half_way_puts_the_old_files_back(tmp_path,
 
 
 def test_batch_never_writes_through_a_link_in_its_folder(files, tmp_path):
-    from rv_parcellation.core.batch import SubjectTask, run_batch
+    from rv_parcellation.core.jobs.batch import SubjectTask, run_batch
 
     out, mine = tmp_path / "out", tmp_path / "mine"
     (out / "subjects").mkdir(parents=True)

@@ -19,7 +19,7 @@ def test_core_never_imports_bpy():
 
 def test_every_core_module_imports_with_bpy_unavailable():
     modules = [m.name for m in pkgutil.walk_packages(rv_parcellation.core.__path__, "rv_parcellation.core.")]
-    assert "rv_parcellation.core.parcellation" in modules and "rv_parcellation.core.cli" in modules
+    assert "rv_parcellation.core.parcellation.single_frame" in modules and "rv_parcellation.core.cli" in modules
     code = "import sys; sys.modules['bpy'] = None\n" + "".join(f"import {m}\n" for m in modules)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
@@ -46,7 +46,7 @@ def test_console_command_runs():
 
 
 def test_public_names_resolve_and_load_lazily():
-    code = ("import sys, rv_parcellation.core as core, rv_parcellation.core.clipping\n"
+    code = ("import sys, rv_parcellation.core as core, rv_parcellation.core.parcellation.clipping\n"
             "assert 'scipy' not in sys.modules, 'importing one step loaded scipy'\n"
             "missing = [n for n in core.__all__ if getattr(core, n, None) is None]\n"
             "assert not missing, missing\n")
@@ -105,3 +105,47 @@ def test_one_version_everywhere():
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["version"]
     assert rv_parcellation.core.__version__ == pyproject == manifest
+
+
+LAYERS = {"errors": -1, "landmarks": 0, "frames": 0, "mesh": 1, "io": 2, "parcellation": 3, "strain": 4,
+          "reproducibility": 5, "remodelling": 6, "inputs": 7, "outputs": 8, "jobs": 9, "sidebar": 10, "cli": 11}
+"""core's floors: a module imports only its own sub-package and lower floors (two sub-packages on one floor
+not each other). The package's ``__init__`` (the public API, lazily) stands above them all."""
+
+
+def _all_core_imports() -> list[tuple[str, str, int]]:
+    """(importing module, imported module, line) for every relative import in core, lazy ones included."""
+    import ast
+
+    arrows = []
+    for path in (ROOT / "core").rglob("*.py"):
+        module = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                if node.module:
+                    arrows.append((module, ".".join(base + [node.module]), node.lineno))
+                else:
+                    arrows += [(module, ".".join(base + [a.name]), node.lineno) for a in node.names]
+    return arrows
+
+
+def _floor(module: str) -> tuple[str, int] | None:
+    parts = module.split(".")
+    if len(parts) < 2 or parts[1] not in LAYERS:
+        return None  # the package itself (its __init__ and its __version__)
+    return parts[1], LAYERS[parts[1]]
+
+
+def test_core_is_built_in_floors_each_importing_only_lower_ones():
+    upward = []
+    for source, target, line in _all_core_imports():
+        a, b = _floor(source), _floor(target)
+        if a is None or b is None or a[0] == b[0]:
+            continue
+        if not b[1] < a[1]:
+            upward.append(f"{source}:{line} imports {target}")
+    assert not upward, "\n".join(upward)
+    mesh = {t for s, t, _ in _all_core_imports() if s.startswith("core.mesh.") and not t.startswith("core.mesh")}
+    assert mesh <= {"core.errors"}, mesh  # geometry with no anatomy

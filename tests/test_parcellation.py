@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from shapes import equator_landmarks, uv_sphere
 
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.tetrahedralise import tetrahedralise
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import tetrahedralise
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere)
     vertices, faces, landmarks, result = sphere
     # On the boundary the harmonic field equals the surface distance at the closest point, which for
     # the apex distance on a sphere is close to the great-circle distance (the mesh is polyhedral).
-    from rv_parcellation.core.closest_points import surface_values_at
+    from rv_parcellation.core.mesh.closest_points import surface_values_at
 
     nodes = result.volume_mesh.boundary_nodes()
     p = result.volume_mesh.points_mm[nodes]
@@ -112,7 +112,7 @@ def test_bad_landmarks_and_mismatched_distances_are_refused(sphere):
 
 
 def test_open_or_inward_surfaces_are_refused_with_the_fix(sphere):
-    from rv_parcellation.core.repair import SurfaceError
+    from rv_parcellation.core.mesh.repair import SurfaceError
 
     vertices, faces, landmarks, _ = sphere
     with pytest.raises(SurfaceError, match=r"not a closed.*\(4 edges.*repair it first"):
@@ -122,7 +122,7 @@ def test_open_or_inward_surfaces_are_refused_with_the_fix(sphere):
 
 
 def test_a_subdivided_copy_changes_regional_volumes_by_less_than_half_a_percent():
-    from rv_parcellation.core.phantom import make_phantom, subdivide_midpoint
+    from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_midpoint
 
     phantom = make_phantom(resolution=24)
     fine = subdivide_midpoint(phantom.ed_vertices_mm, phantom.faces)  # same geometry, old vertices keep their index

@@ -7,9 +7,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from rv_parcellation.core.geodesics import geodesic_distance_mm
-from rv_parcellation.core.phantom import Phantom, make_phantom, subdivide_midpoint, subdivide_phantom
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.inputs.phantom import Phantom, make_phantom, subdivide_midpoint, subdivide_phantom
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation.geodesics import geodesic_distance_mm
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,22 @@ import numpy as np
 import pytest
 from shapes import write_tomtec_obj_export
 
-from rv_parcellation.core import cycle as cycle_module
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.cycle import ACCURACY_TARGET, discretisation_error_ml, parcellate_cycle
+from rv_parcellation.core.inputs.phantom import hard_beat, make_phantom, phantom_sequence
+from rv_parcellation.core.inputs.sequence import load_sequence, prepare_frames, read_sequence
 from rv_parcellation.core.io import MeshFileError
-from rv_parcellation.core.mesh_motion import anchor_volume_mesh, carry_mesh, move_volume_mesh
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import hard_beat, make_phantom, phantom_sequence
-from rv_parcellation.core.sequence import load_sequence, prepare_frames, read_sequence
-from rv_parcellation.core.tetrahedralise import BEAT_MESH, DEFAULT_MESH, median_triangle_aspect, tetrahedralise
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation import cycle as cycle_module
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.cycle import ACCURACY_TARGET, discretisation_error_ml, parcellate_cycle
+from rv_parcellation.core.parcellation.mesh_motion import anchor_volume_mesh, carry_mesh, move_volume_mesh
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import (
+    BEAT_MESH,
+    DEFAULT_MESH,
+    median_triangle_aspect,
+    tetrahedralise,
+)
 
 
 @pytest.fixture(scope="module")

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from rv_parcellation.core.clipping import REGIONS
-from rv_parcellation.core.cycle import parcellate_ed_es
 from rv_parcellation.core.io import read_mesh, read_tomtec_zip
 from rv_parcellation.core.landmarks import landmarks_preset
-from rv_parcellation.core.parcellation import parcellate
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.parcellation.cycle import parcellate_ed_es
+from rv_parcellation.core.parcellation.single_frame import parcellate
 
 REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
 
@@ -61,8 +61,8 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
 def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
     from conftest import SHARED_DATA
 
+    from rv_parcellation.core.inputs.subject import load_subject
     from rv_parcellation.core.landmarks import preset_valve_vertices, valve_faces_from_vertices
-    from rv_parcellation.core.subject import load_subject
 
     subject = load_subject(SHARED_DATA / "tomtec_synthetic" / "synthetic.UCD.data.zip")
     assert (subject.ed_time_ms, subject.es_time_ms) == (0.0, 350.0)
@@ -85,7 +85,7 @@ def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(
 
 @pytest.mark.parametrize("spec", ["tomtec", "auto"])
 def test_the_preset_still_fits_after_the_repair_drops_an_extra_degenerate_face(tomtec, spec):
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.prepare import prepare_surface
 
     ed, *_ = tomtec
     v, f = ed.vertices_mm, ed.faces

@@ -1,4 +1,4 @@
-"""Isotropic remeshing (core/remesh.py), landmark transfer, ``rvparc remesh`` and ``compare --remesh``."""
+"""Isotropic remeshing (core/mesh/remesh.py), landmark transfer, ``rvparc remesh`` and ``compare --remesh``."""
 import json
 
 import numpy as np
@@ -6,25 +6,25 @@ import pytest
 from shapes import uv_sphere
 
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.closest_points import closest_points
 from rv_parcellation.core.errors import LandmarkError, RVParcellationError, SurfaceError
+from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import write_vtk_polydata
-from rv_parcellation.core.landmark_transfer import transfer_landmarks
+from rv_parcellation.core.jobs.remesh_job import PAPER_REMESHING, run_remesh
 from rv_parcellation.core.landmarks import LANDMARK_NAMES, Landmarks, load_landmarks_json, save_landmarks_json
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import irregular_variants, make_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.remesh import (
+from rv_parcellation.core.mesh.closest_points import closest_points
+from rv_parcellation.core.mesh.remesh import (
     MAX_OUTPUT_VERTICES,
     RemeshError,
     edge_lengths_mm,
     min_angles_deg,
     remesh,
 )
-from rv_parcellation.core.remesh_job import PAPER_REMESHING, run_remesh
-from rv_parcellation.core.surface_checks import check_manifold_edges, check_surface
-from rv_parcellation.core.topology import HalfEdges, boundary_loops, row_keys
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.surface_checks import check_manifold_edges, check_surface
+from rv_parcellation.core.mesh.topology import HalfEdges, boundary_loops, row_keys
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.reproducibility.landmark_transfer import transfer_landmarks
 
 
 @pytest.fixture(scope="module")
@@ -273,7 +273,7 @@ def test_phantom_regional_volumes_survive_remeshing(tmp_path, phantom):
     mesh, lm = tmp_path / "ph.vtk", tmp_path / "ph.json"
     write_vtk_polydata(mesh, phantom.ed_vertices_mm, phantom.faces)
     save_landmarks_json(lm, phantom.landmarks)
-    document = run_remesh(mesh, [2.0, 3.0], tmp_path, lm)
+    document = run_remesh(mesh, [2.0, 3.0], tmp_path, lm).document
     _assert_below_the_paper(document)
     for tag in ("2mm", "3mm"):
         assert (tmp_path / f"ph_remeshed_{tag}.vtk").is_file()
@@ -290,7 +290,7 @@ def test_open_phantom_is_remeshed_open_and_capped_again(tmp_path, variants):
     from rv_parcellation.core.io import write_obj
 
     write_obj(mesh, v, f)
-    document = run_remesh(mesh, [2.5], tmp_path, "auto")
+    document = run_remesh(mesh, [2.5], tmp_path, "auto").document
     _assert_below_the_paper(document)
     from rv_parcellation.core.io import read_mesh
 
@@ -305,7 +305,7 @@ def test_a_remeshed_stl_is_numbered_as_its_reader_rebuilds_it(tmp_path, phantom)
 
     mesh = tmp_path / "ph.stl"
     write_stl(mesh, phantom.ed_vertices_mm, phantom.faces)
-    document = run_remesh(mesh, [3.0], tmp_path, _landmarks_file(tmp_path, mesh, phantom))
+    document = run_remesh(mesh, [3.0], tmp_path, _landmarks_file(tmp_path, mesh, phantom)).document
     stl, vtk = read_mesh(tmp_path / "ph_remeshed_3mm.stl"), read_mesh(tmp_path / "ph_remeshed_3mm.vtk")
     np.testing.assert_array_equal(stl.faces, vtk.faces)
     np.testing.assert_allclose(stl.vertices_mm, vtk.vertices_mm, atol=1e-4)  # float32
@@ -330,7 +330,7 @@ def _landmarks_file(folder, stl_path, p):
 
 def test_tomtec_regional_volumes_survive_remeshing(tmp_path, shared_data):
     folder = shared_data / "tomtec_synthetic"
-    document = run_remesh(folder / "synthetic_ed.vtk", [2.0, 3.0], None, folder / "landmarks.json")
+    document = run_remesh(folder / "synthetic_ed.vtk", [2.0, 3.0], None, folder / "landmarks.json").document
     _assert_below_the_paper(document)
     assert document["original"]["vertices"] == 938
 
@@ -397,8 +397,8 @@ def test_borders_between_face_groups_are_kept(fan_capped):
 
 
 def test_validation_on_remeshed_remodelled_surfaces(phantom):
-    from rv_parcellation.core.remodelling_presets import load_case
-    from rv_parcellation.core.validation import validate_cases
+    from rv_parcellation.core.remodelling.cases import load_case
+    from rv_parcellation.core.remodelling.validation import validate_cases
 
     reference_ml, (outcome,) = validate_cases(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks,
                                               [load_case("global_scaling")], phantom.valve_faces, remesh_mm=2.5)

@@ -1,15 +1,15 @@
-"""core/remodel_regions.py: one case remodelled with its regional change, back in the input's numbering."""
+"""core/sidebar/remodel_regions.py: one case remodelled with its regional change, back in the input's numbering."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from rv_parcellation.core.errors import OptionError
-from rv_parcellation.core.phantom import make_phantom, open_two_patch_export
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.remodel_regions import case_with_target, remodel_with_regions, to_input_numbering
-from rv_parcellation.core.remodelling_presets import load_case
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export
+from rv_parcellation.core.inputs.prepare import prepare_surface
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.remodelling.cases import load_case
+from rv_parcellation.core.sidebar.remodel_regions import case_with_target, remodel_with_regions, to_input_numbering
 
 
 def test_case_with_target_replaces_only_the_target():

@@ -9,14 +9,17 @@ import pytest
 from shapes import cap_landmarks, capsule
 from test_anatomical_frame import rotation
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError, SurfaceError
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import read_mesh, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.local_description import describe, face_frames, with_strain
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.reconstruction import (
+from rv_parcellation.core.mesh.surface_meshing import jitter_tangentially
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+from rv_parcellation.core.remodelling.cases import PAPER_CASES, available_cases, case_from_dict, load_case
+from rv_parcellation.core.remodelling.growth import imposed_strain, remodel
+from rv_parcellation.core.remodelling.local_description import describe, face_frames, with_strain
+from rv_parcellation.core.remodelling.reconstruction import (
     _edge_vectors,
     _log_energy_and_gradient,
     reconstruct_linear,
@@ -24,13 +27,10 @@ from rv_parcellation.core.reconstruction import (
     rotation_exp,
     rotation_log,
 )
-from rv_parcellation.core.remodelling import imposed_strain, remodel
-from rv_parcellation.core.remodelling_presets import PAPER_CASES, available_cases, case_from_dict, load_case
-from rv_parcellation.core.shape_difference import best_fit_transform
-from rv_parcellation.core.strain import strain_between
-from rv_parcellation.core.surface_meshing import jitter_tangentially
-from rv_parcellation.core.validation import parcellation_accuracy, validate_cases
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.remodelling.validation import parcellation_accuracy, validate_cases
+from rv_parcellation.core.reproducibility.shape_difference import best_fit_transform
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+from rv_parcellation.core.strain.surface_strain import strain_between
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +211,7 @@ def test_accuracy_formula():
 
 
 def test_global_scaling_is_assigned_in_proportion_on_the_phantom_and_the_tomtec_mesh(phantom, shared_data):
-    from rv_parcellation.core.prepare import prepare_surface
+    from rv_parcellation.core.inputs.prepare import prepare_surface
 
     mesh = read_mesh(shared_data / "tomtec_synthetic" / "synthetic_ed.vtk")
     tomtec = prepare_surface(mesh.vertices_mm, mesh.faces, str(shared_data / "tomtec_synthetic" / "landmarks.json"))
@@ -266,9 +266,9 @@ def test_rvparc_remodel_and_validate_write_their_files(phantom, tmp_path, capsys
 def test_rvparc_remodel_writes_an_open_patched_input_back_in_its_own_numbering(phantom, tmp_path, capsys):
     """A CMR-style export (open valves, two patches with duplicated seam vertices, mixed windings) comes back
     as the same file layout: its own vertices moved, its own faces; remodelled.vtk is the capped surface."""
+    from rv_parcellation.core.inputs.phantom import open_two_patch_export
+    from rv_parcellation.core.inputs.subject import load_subject
     from rv_parcellation.core.io import write_obj
-    from rv_parcellation.core.phantom import open_two_patch_export
-    from rv_parcellation.core.subject import load_subject
 
     vertices, faces = open_two_patch_export(phantom)
     mesh = tmp_path / "open.obj"
@@ -300,7 +300,7 @@ def test_rvparc_remodel_of_a_tomtec_export_writes_its_ed_frame_as_ucd(tmp_path, 
 
 
 def test_validation_markdown_keeps_a_refusal_whole_and_the_table_intact():
-    from rv_parcellation.core.remodel_job import validation_markdown
+    from rv_parcellation.core.jobs.remodel_job import validation_markdown
 
     case = load_case("apex_circumferential")
     reason = ("the target volume cannot be reached: at the largest plausible strain (λ g h = +1.00) the volume "
@@ -314,7 +314,7 @@ def test_validation_markdown_keeps_a_refusal_whole_and_the_table_intact():
 
 
 def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
-    from rv_parcellation.core import reconstruction
+    from rv_parcellation.core.remodelling import reconstruction
 
     monkeypatch.setattr(reconstruction, "VERTEX_LIMIT", 100)
     v, f = phantom.ed_vertices_mm, phantom.faces
@@ -323,7 +323,7 @@ def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):
 
 
 def test_a_turned_over_triangle_is_counted(phantom):
-    from rv_parcellation.core.remodelling import _folded_faces
+    from rv_parcellation.core.remodelling.growth import _folded_faces
 
     v, f = phantom.ed_vertices_mm, phantom.faces
     frames = face_frames(v, f)

@@ -1,4 +1,4 @@
-"""Tests of core/repair.py on surfaces built here (spheres, a cube of patches, a Moebius strip)."""
+"""Tests of core/mesh/repair.py on surfaces built here (spheres, a cube of patches, a Moebius strip)."""
 from __future__ import annotations
 
 import time
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from rv_parcellation.core.repair import (
+from rv_parcellation.core.mesh.repair import (
     SurfaceError,
     carry_frame_mm,
     check_frame_correspondence,
     repair_surface,
 )
-from rv_parcellation.core.volume import enclosed_volume_ml
+from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 RADIUS_MM = 30.0

@@ -1,17 +1,17 @@
-"""core/report_tables.py: a report's tables from stored figures are the command line's tables."""
+"""core/sidebar/report_tables.py: a report's tables from stored figures are the command line's tables."""
 from __future__ import annotations
 
 import json
 
-from rv_parcellation.core.parcellation import parcellate
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.report_tables import (
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.outputs.results import frame_rows, write_outputs
+from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.sidebar.report_tables import (
     REPORT_FIGURE,
     StoredFrame,
     report_names,
     write_report_tables,
 )
-from rv_parcellation.core.results import frame_rows, write_outputs
 
 
 def test_stored_figures_give_the_command_lines_volumes_csv(tmp_path):

@@ -8,10 +8,10 @@ from test_anatomical_frame import rotation
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import write_vtk_polydata
+from rv_parcellation.core.jobs.reproducibility_job import read_pairs, run_reproducibility
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.reproducibility import read_pairs, run_reproducibility
 
 
 @pytest.fixture(scope="module")
@@ -34,17 +34,17 @@ def cohort(tmp_path_factory):
 
 def test_pairs_are_compared_and_summarised(cohort, tmp_path):
     result = run_reproducibility(cohort / "pairs.csv", tmp_path, align=True)
-    rows = {r["subject"]: r for r in result["rows"]}
+    rows = {r["subject"]: r for r in result.rows}
     assert rows["s1"]["dice"] == pytest.approx(1.0, abs=2e-3)  # a rigid motion: the same volume
     assert rows["s1"]["total_volume_error_ml"] == pytest.approx(0.0, abs=1e-9)
     assert rows["s1"]["node_to_node_mm"] < 1e-9  # aligned by the landmarks: the same vertices
-    unaligned = run_reproducibility(cohort / "pairs.csv")["rows"][0]
+    unaligned = run_reproducibility(cohort / "pairs.csv").rows[0]
     assert unaligned["dice"] < 0.9 and unaligned["total_volume_error_ml"] == pytest.approx(0.0, abs=1e-9)
     assert rows["s2"]["total_volume_error_ml"] == pytest.approx((1.02**3 - 1) * rows["s2"]["total_edv_a_ml"],
                                                                 rel=1e-3)
     assert abs(rows["s2"]["total_ef_a_percent"] - rows["s2"]["total_ef_b_percent"]) < 0.3  # EF has no size
     assert "missing.vtk" in rows["s3"]["error"]
-    summary = result["summary"]
+    summary = result.summary
     assert (summary["pairs"], summary["compared"]) == (3, 2)
     assert summary["total_edv_rel_error_percent"] == pytest.approx(
         (abs(rows["s1"]["total_edv_b_ml"] - rows["s1"]["total_edv_a_ml"]) * 200

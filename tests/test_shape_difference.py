@@ -8,12 +8,17 @@ import pytest
 from shapes import equator_landmarks, uv_sphere, write_phantom_pair
 
 from rv_parcellation.core.cli import main
-from rv_parcellation.core.geodesics import landmark_distances
+from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import read_mesh, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.shape_difference import dice, meeting_points, node_to_surface_mm, shape_difference
-from rv_parcellation.core.surface_meshing import jitter_tangentially
+from rv_parcellation.core.mesh.surface_meshing import jitter_tangentially
+from rv_parcellation.core.parcellation.geodesics import landmark_distances
+from rv_parcellation.core.reproducibility.shape_difference import (
+    dice,
+    meeting_points,
+    node_to_surface_mm,
+    shape_difference,
+)
 
 
 def test_dice_of_a_surface_with_itself_is_one():
@@ -85,7 +90,7 @@ def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys
 def test_compare_align_undoes_a_rigid_motion_by_the_landmarks(tmp_path):
     from test_anatomical_frame import rotation
 
-    from rv_parcellation.core.compare_job import run_compare
+    from rv_parcellation.core.jobs.compare_job import run_compare
 
     phantom = make_phantom(resolution=20)
     a, b = tmp_path / "a.vtk", tmp_path / "b.vtk"
@@ -99,9 +104,9 @@ def test_compare_align_undoes_a_rigid_motion_by_the_landmarks(tmp_path):
 
 
 def test_compare_with_es_frames_gives_the_regional_ef_of_both_and_their_difference(tmp_path, capsys):
-    from rv_parcellation.core.compare_job import run_compare
-    from rv_parcellation.core.cycle import parcellate_ed_es
     from rv_parcellation.core.errors import OptionError
+    from rv_parcellation.core.jobs.compare_job import run_compare
+    from rv_parcellation.core.parcellation.cycle import parcellate_ed_es
 
     phantom = make_phantom(resolution=20)
     a_ed, a_es, lm = write_phantom_pair(tmp_path, phantom)

@@ -9,18 +9,18 @@ import pytest
 from shapes import cap_landmarks, capsule, write_phantom_pair
 from test_anatomical_frame import rotation, sphere_with_polar_landmarks
 
-from rv_parcellation.core.anatomical_frame import anatomical_frame
-from rv_parcellation.core.beat_strain import strain_over_beat
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import FrameError
+from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom, phantom_sequence, subdivide_phantom
+from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.io import read_mesh, write_vtk_polydata
 from rv_parcellation.core.landmarks import Landmarks
-from rv_parcellation.core.phantom import irregular_variants, make_phantom, phantom_sequence, subdivide_phantom
-from rv_parcellation.core.prepare import prepare_surface
-from rv_parcellation.core.results import json_finite
-from rv_parcellation.core.strain import COMPONENTS, MEASURES, regional_strain, strain_between
-from rv_parcellation.core.surface_meshing import jitter_tangentially
-from rv_parcellation.core.triangle_split import region_area_fractions
+from rv_parcellation.core.mesh.surface_meshing import jitter_tangentially
+from rv_parcellation.core.outputs.results import json_finite
+from rv_parcellation.core.parcellation.triangle_split import region_area_fractions
+from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+from rv_parcellation.core.strain.beat_strain import strain_over_beat
+from rv_parcellation.core.strain.surface_strain import COMPONENTS, MEASURES, regional_strain, strain_between
 
 
 @pytest.fixture(scope="module")

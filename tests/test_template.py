@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from test_anatomical_frame import rotation
 
-from rv_parcellation.core.clipping import REGIONS
 from rv_parcellation.core.errors import LandmarkError, SurfaceError
-from rv_parcellation.core.phantom import make_phantom
-from rv_parcellation.core.template import (
+from rv_parcellation.core.inputs.phantom import make_phantom
+from rv_parcellation.core.parcellation.clipping import REGIONS
+from rv_parcellation.core.reproducibility.template import (
     TemplateSurface,
     build_template,
     generalised_procrustes,
@@ -87,9 +87,9 @@ def test_a_moved_scaled_copy_in_another_face_order_is_registered_exactly(templat
 
 
 def test_a_remeshed_subject_is_registered_within_the_remeshing(template):
-    from rv_parcellation.core.landmark_transfer import transfer_landmarks
-    from rv_parcellation.core.remesh import remesh
-    from rv_parcellation.core.volume import enclosed_volume_ml
+    from rv_parcellation.core.mesh.remesh import remesh
+    from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+    from rv_parcellation.core.reproducibility.landmark_transfer import transfer_landmarks
 
     surface = TemplateSurface(template.vertices_mm, template.faces, template.distances)
     remeshed = remesh(template.vertices_mm, template.faces, 3.0)
@@ -117,7 +117,7 @@ def test_rvparc_template_and_parcellate_with_it(phantom, tmp_path, capsys):
     from shapes import write_phantom_pair
 
     from rv_parcellation.core.cli import main
-    from rv_parcellation.core.template import read_template_distances
+    from rv_parcellation.core.reproducibility.template import read_template_distances
 
     ed, es, lm = write_phantom_pair(tmp_path, phantom)
     assert main(["template", str(ed), str(es), "--landmarks", str(lm), "--out", str(tmp_path / "t")]) == 0
@@ -145,7 +145,7 @@ def test_rvparc_template_and_parcellate_with_it(phantom, tmp_path, capsys):
                  "--out", str(registered)]) == 0
     frame = json.loads((registered / "result.json").read_text())["frames"][0]
     assert frame["sum_ml"] == pytest.approx(frame["enclosed_ml"], rel=2e-3)
-    from rv_parcellation.core.template import read_template
+    from rv_parcellation.core.reproducibility.template import read_template
 
     api = template_partition(other.ed_vertices_mm, other.faces, read_template(template_file), other.landmarks)
     for region in REGIONS:  # the command line registers as the API does (fTetWild's spread apart)

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-from rv_parcellation.core.phantom import make_phantom, phantom_sequence
 
 COMMANDS = ("parcellate", "cycle", "strain", "remodel", "validate", "compare", "remesh", "reproducibility",
             "template", "batch", "demo")

@@ -1,0 +1,3 @@
+"""One module per ``rvparc`` command: inputs to written results (the command line only parses and
+dispatches).
+"""

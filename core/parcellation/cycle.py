@@ -1,0 +1,480 @@
+"""The whole heartbeat (METHOD.md §5): every frame of a sequence parcellated on one carried volume mesh.
+
+The ED frame is parcellated with the landmarks; its surface distances are carried to every other frame
+by vertex correspondence, and so is its volume mesh (:mod:`.mesh_motion`), refined after each move until
+the estimated discretisation error is below :data:`ACCURACY_TARGET`. A frame on which the carried mesh
+would turn over more than a negligible volume is meshed afresh, and the report says so. Regional volume curves,
+regional and total EF between the ED and ES frames, warnings and timings come back in a
+:class:`CycleResult`; only the ED and ES frames keep their full :class:`.parcellation.Parcellation`
+(region meshes), the others their volumes.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import FrameError, RVParcellationError, counted
+from ..landmarks import Landmarks
+from ..mesh.intersections import find_self_intersections
+from ..mesh.surface_checks import check_frame_correspondence, check_no_self_intersections, check_surface
+from .clipping import REGION_LABELS, REGIONS, partition_volume
+from .ejection import EjectionResult, negative_ef_warnings, regional_ejection_fraction
+from .harmonic import harmonic_extension
+from .mesh_motion import CarriedMesh, MovedMesh, carry_mesh
+from .single_frame import Parcellation, parcellate
+from .tetrahedralise import BEAT_MESH, DEFAULT_MESH, SURFACE_MESH, MeshSettings, VolumeMesh, tetrahedralise
+
+__all__ = ["FrameVolumes", "CycleResult", "parcellate_cycle", "parcellate_ed_es", "parcellate_surface",
+           "discretisation_error_ml"]
+
+
+@dataclass(frozen=True)
+class FrameVolumes:
+    """One frame's regional volumes and how they were obtained.
+
+    Attributes
+    ----------
+    frame : int
+        0-based position in the sequence.
+    time_ms : float or None
+        The frame's time, when the sequence has times.
+    volumes_ml : dict
+        inlet, outflow (RVOT), apical volumes (ml).
+    enclosed_volume_ml : float
+        The frame's surface volume by the divergence theorem (ml).
+    volume_mesh_volume_ml : float
+        The volume of the tetrahedra the regions were cut from (ml).
+    mesh : str
+        'ED' (the ED frame's own mesh), 'carried' (the ED mesh moved to this frame), 'fresh' (meshed
+        for this frame, because the carried mesh would have inverted ``n_inverted`` tetrahedra) or
+        'failed' (the frame is not a valid surface with the ED faces: volumes NaN, the report says why).
+    n_inverted : int
+        Tetrahedra the carried mesh turned over on this frame (with 'carried': at most
+        :data:`FOLDS_TOLERATED` of the cavity, counted in ``error_ml``).
+    timings_s : dict
+        Seconds per stage.
+    error_ml : dict
+        Each region's estimated discretisation error (ml, :func:`discretisation_error_ml`); empty for a
+        frame left out.
+    """
+
+    frame: int
+    time_ms: float | None
+    volumes_ml: dict[str, float]
+    enclosed_volume_ml: float
+    volume_mesh_volume_ml: float
+    mesh: str
+    n_inverted: int = 0
+    timings_s: dict[str, float] = field(default_factory=dict)
+    error_ml: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def total_ml(self) -> float:
+        """The sum of the regional volumes (ml)."""
+        return float(sum(self.volumes_ml.values()))
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """Every frame of a beat parcellated.
+
+    Attributes
+    ----------
+    frames : list of FrameVolumes
+        One per frame, in sequence order.
+    ed, es : int
+        The ED and ES frames (positions).
+    ed_parcellation, es_parcellation : Parcellation
+        The full results of those two frames (distances, volume mesh, region meshes).
+    report : list of str
+        How frames were meshed (fresh meshes where the carried one would invert), and frames left out
+        ('warning: ...': a frame other than ED and ES that is not a valid surface does not stop the beat).
+    mesh_levels : tuple of int
+        Tetrahedra of the carried mesh at each level, coarsest first: fTetWild's, then each refinement
+        (the frames are parcellated on the last, their error estimated against the one before).
+    """
+
+    frames: list[FrameVolumes]
+    ed: int
+    es: int
+    ed_parcellation: Parcellation
+    es_parcellation: Parcellation
+    report: list[str] = field(default_factory=list)
+    mesh_levels: tuple[int, ...] = ()
+
+    def volumes_ml(self) -> np.ndarray:
+        """(F, 3) regional volumes (ml), columns in :data:`.clipping.REGIONS` order."""
+        return np.array([[f.volumes_ml[r] for r in REGIONS] for f in self.frames])
+
+    @property
+    def ejection_fraction_percent(self) -> dict[str, float]:
+        """EF between the ED and ES frames, per region and 'total' (percent)."""
+        return regional_ejection_fraction(self.frames[self.ed].volumes_ml, self.frames[self.es].volumes_ml)
+
+    @property
+    def warnings(self) -> list[str]:
+        """Results that call for a look: frames left out, a larger ES than ED volume (negative EF)."""
+        left_out = [line for line in self.report if line.startswith("warning:")]
+        return left_out + negative_ef_warnings(self.frames[self.ed].total_ml, self.frames[self.es].total_ml)
+
+
+ACCURACY_TARGET = 0.002
+"""The carried mesh is refined until every region's estimated discretisation error on the ED and ES
+frames is below this fraction of the region (or the mesh would pass :data:`MAX_BEAT_TETRAHEDRA`)."""
+ACCURACY_WARNING = 0.003
+"""A frame whose estimate exceeds this fraction of a region is named in a warning."""
+MAX_BEAT_TETRAHEDRA = 400_000
+"""No further refinement once the finest level would exceed this many tetrahedra (a solve per frame)."""
+FOLDS_TOLERATED = 1e-4
+"""A carried mesh whose inverted tetrahedra hold more than this fraction of the cavity is not used for
+that frame (meshed afresh); below it, twice their volume is added to every region's error estimate (what
+they can move a region by at most: their signed volumes still add up to the enclosed volume)."""
+
+LARGE_SURFACE_FACES = 8_000
+"""Above this many faces one surface is meshed without fTetWild's optimisation (which costs about 28 s
+at 11k faces, against 1.5 s at TomTec's 1.9k), so without the two-level estimate."""
+CROSSINGS_TOLERATED = 1e-2
+"""A frame whose faces cross each other is parcellated on the carried mesh (no fresh mesh can fill it)
+when the mesh's inverted tetrahedra there hold at most this fraction of the cavity (its error estimate
+counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
+walls cross over a few faces (5 of the 92 export folders we have; at most 0.31% of the cavity turned over,
+HC 42's ES frame with 31 crossing face pairs, whose estimate, 2.7%, is then named in a warning)."""
+
+
+def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:
+    """Regional volumes (ml) of the harmonic fields on ``mesh`` with the given boundary values (b, 3)."""
+    fields = harmonic_extension(mesh, mesh.boundary_nodes(), boundary_values)
+    return partition_volume(mesh.points_mm, mesh.tets, fields).volumes_ml()
+
+
+def discretisation_error_ml(fine: Parcellation, coarse_ml: dict[str, float], inverted_ml: float = 0.0) -> dict:
+    """Each region's estimated discretisation error (ml), from two levels of one mesh.
+
+    A third of the change under the last uniform refinement, ``|V_fine - V_coarse| / 3``: Richardson's
+    estimate of the error left at the fine level for second-order convergence (P1 fields, and a boundary
+    whose chords approach the surface as h²); on real TomTec frames the error against a mesh 8x finer was
+    0.2-0.35 of the change. To it are added the region's share of the volume mesh's difference from the
+    surface's enclosed volume (a boundary error the change does not see) and twice the volume of any
+    inverted tetrahedra.
+
+    Parameters
+    ----------
+    fine : Parcellation
+        The frame on the finest level.
+    coarse_ml : dict
+        The same frame's regional volumes (ml) on the level below.
+    inverted_ml : float
+        The carried mesh's inverted tetrahedra (ml).
+
+    Returns
+    -------
+    dict
+        Region -> estimated error (ml), non-negative.
+    """
+    total = sum(fine.volumes_ml.values())
+    boundary = abs(fine.volume_mesh_volume_ml - fine.enclosed_volume_ml)
+    change = _change_ml(fine, coarse_ml)
+    return {r: change[r] + boundary * fine.volumes_ml[r] / total + 2.0 * inverted_ml for r in REGIONS}
+
+
+RICHARDSON_FACTOR = 1.0 / 3.0
+"""The error left at the finer of two levels, as a fraction of their difference: 1 / (2**2 - 1) for
+second-order convergence under halving of the edge length."""
+
+
+def _change_ml(fine: Parcellation, coarse_ml: dict) -> dict:
+    """Each region's Richardson estimate (ml) from its change under the last refinement."""
+    return {r: RICHARDSON_FACTOR * abs(fine.volumes_ml[r] - coarse_ml[r]) for r in REGIONS}
+
+
+def _worst_relative(error_ml: dict, volumes_ml: dict) -> float:
+    return max(error_ml[r] / max(volumes_ml[r], 1e-12) for r in REGIONS)
+
+
+def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: int = 0,
+             error_ml: dict | None = None) -> FrameVolumes:
+    return FrameVolumes(frame, time_ms, dict(result.volumes_ml), result.enclosed_volume_ml,
+                        result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s), error_ml or {})
+
+
+@dataclass
+class _Beat:
+    """What every frame of one beat is parcellated with: the ED distances and the carried mesh."""
+
+    faces: np.ndarray
+    settings: MeshSettings
+    carried: CarriedMesh
+    ed_result: Parcellation | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def boundary_values(self, levels: list[VolumeMesh]) -> list[np.ndarray]:
+        """The ED fields at each level's boundary points (a level's points are a prefix of the next's)."""
+        fields = self.ed_result.fields
+        return [fields[mesh.boundary_nodes()] for mesh in levels]
+
+    def frame(self, vertices_mm, name: str, landmarks=None, distance_method="geodesic"):
+        """(Parcellation on the finest level, regional error estimate (ml), mesh kind, inverted count, and the
+        Richardson part of that estimate (ml), which refinement shrinks)."""
+        start = time.perf_counter()
+        moved, levels = self.carried.levels(vertices_mm, self.faces)
+        moving_s = time.perf_counter() - start
+        if landmarks is not None:  # the ED frame: its distances, and its fields as every frame's boundary values
+            result = parcellate(vertices_mm, self.faces, landmarks, volume_mesh=levels[-1], name=name,
+                                distance_method=distance_method)
+            self.ed_result = result
+            kind, inverted_ml = "ED", moved.inverted_volume_ml
+        else:  # checked before any native library sees it (fTetWild crashes on a frame collapsed to a point)
+            check_surface(vertices_mm, self.faces, name, carried=True, intersections=False)
+            crossings = find_self_intersections(vertices_mm, self.faces, max_pairs=1000).count
+            if not crossings and moved.inverted_volume_fraction > FOLDS_TOLERATED:
+                return self._fresh(vertices_mm, name, moved)
+            if crossings and moved.inverted_volume_fraction > CROSSINGS_TOLERATED:
+                check_no_self_intersections(vertices_mm, self.faces, name)  # refused, with where it crosses
+            if crossings:  # no fresh mesh can fill it: its signed volume is measured on the carried one
+                self.notes.append(f"{name} intersects itself ({counted(crossings, 'pair', 'pairs')} of faces cross): "
+                                  f"parcellated on the carried ED mesh, which turns over {moved.n_inverted} "
+                                  f"tetrahedra there ({moved.inverted_volume_ml * 1000:.3g} mm³, in its error "
+                                  "estimate)")
+            result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
+                                boundary_values=self.boundary_values(levels[-1:])[0], name=name,
+                                check_intersections=False)
+            kind, inverted_ml = "carried", moved.inverted_volume_ml
+        start = time.perf_counter()
+        coarse_ml = _regional_ml(levels[-2], self.boundary_values(levels[-2:-1])[0] if landmarks is None
+                                 else result.fields[levels[-2].boundary_nodes()])
+        result.timings_s["carry_mesh"] = moving_s
+        result.timings_s["estimate"] = time.perf_counter() - start
+        return (result, discretisation_error_ml(result, coarse_ml, inverted_ml), kind, moved.n_inverted,
+                _change_ml(result, coarse_ml))
+
+    def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
+        """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
+        coarse = tetrahedralise(vertices_mm, self.faces, replace(self.settings, max_edge_fraction=None))
+        own = carry_mesh(coarse, vertices_mm, self.faces, refinements=len(self.carried.refinements))
+        _, levels = own.levels(vertices_mm, self.faces)  # its boundary on this frame's surface, as the carried
+        result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
+                            name=name)
+        coarse_ml = _regional_ml(levels[-2], result.fields[levels[-2].boundary_nodes()])
+        return (result, discretisation_error_ml(result, coarse_ml), "fresh", moved.n_inverted,
+                _change_ml(result, coarse_ml))
+
+
+def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], settings: MeshSettings, names,
+               distance_method, target_error: float):
+    """The carried mesh of a beat, refined until the estimates of ED and the ``checked`` frames are below
+    ``target_error`` (or the mesh would grow past :data:`MAX_BEAT_TETRAHEDRA`).
+
+    Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change)}``.
+    """
+    start = time.perf_counter()
+    coarse = tetrahedralise(frames_mm[ed], faces, replace(settings, max_edge_fraction=None))
+    beat = _Beat(faces, settings, carry_mesh(coarse, frames_mm[ed], faces, refinements=1))
+    meshing_s = time.perf_counter() - start
+    while True:
+        done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}
+        done[ed][0].timings_s["tetrahedralise"] = meshing_s  # fTetWild and the mesh's anchoring, once a beat
+        for k in checked:
+            done[k] = beat.frame(frames_mm[k], names(k))
+        # refinement can only shrink the part from the change between levels, not the folds' or the boundary's
+        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values())
+        if worst <= target_error or 8 * beat.carried.finest_tetrahedra > MAX_BEAT_TETRAHEDRA:
+            return beat, done
+        beat.carried = beat.carried.refined_once_more()
+
+
+def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+                       mesh_settings: MeshSettings = SURFACE_MESH, distance_method: str = "geodesic",
+                       target_error: float = ACCURACY_TARGET, name: str = "the surface") -> Parcellation:
+    """One surface parcellated as a beat's ED frame: with its regional error estimate (``error_ml``).
+
+    The mesh is fTetWild's with one optimisation pass (:data:`.tetrahedralise.SURFACE_MESH`: it need not
+    be carried), its boundary points put on the surface, and refined until the estimate is below
+    ``target_error`` (see :func:`parcellate_cycle`).
+
+    Parameters
+    ----------
+    vertices_mm : (n, 3) float array
+        A closed, outward surface (mm).
+    faces : (m, 3) int array
+        Its triangles.
+    landmarks : Landmarks
+        Landmark vertex sets.
+    mesh_settings, distance_method, target_error
+        As for :func:`parcellate_cycle`.
+    name : str
+        What the surface is, for messages.
+
+    Returns
+    -------
+    Parcellation
+        With ``error_ml`` filled; on a surface of more than :data:`LARGE_SURFACE_FACES` faces, the
+        default single-frame mesh (:data:`.tetrahedralise.DEFAULT_MESH`, no optimisation) and no estimate.
+    """
+    if len(faces) > LARGE_SURFACE_FACES:
+        return parcellate(vertices_mm, faces, landmarks, mesh_settings=DEFAULT_MESH, name=name,
+                          distance_method=distance_method)
+    frames = np.asarray(vertices_mm, dtype=np.float64)[None]
+    _, done = _beat_mesh(frames, faces, landmarks, 0, (), mesh_settings, lambda k: name, distance_method, target_error)
+    result, error_ml, *_ = done[0]
+    return replace(result, error_ml=error_ml)
+
+
+def parcellate_cycle(
+    frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ed: int, es: int,
+    times_ms: np.ndarray | None = None, mesh_settings: MeshSettings = BEAT_MESH,
+    progress: Callable[[FrameVolumes, Parcellation], None] | None = None, distance_method: str = "geodesic",
+    target_error: float = ACCURACY_TARGET,
+) -> CycleResult:
+    """Parcellate every frame of a sequence on the ED volume mesh carried to each frame.
+
+    The ED cavity is meshed once (fTetWild, optimised: :data:`.tetrahedralise.BEAT_MESH`), tied to the ED
+    surface, moved to every frame and refined there by splits fixed on ED (:class:`.mesh_motion.CarriedMesh`).
+    Each frame is parcellated on the finest level and on the level below; the difference gives each
+    region's error estimate (:func:`discretisation_error_ml`), and the mesh is refined once more while the
+    estimate of the ED or ES frame is above ``target_error``. A frame on which the carried mesh would turn
+    over more than :data:`FOLDS_TOLERATED` of the cavity is meshed afresh, and the report says so.
+
+    Parameters
+    ----------
+    frames_mm : (F, n, 3) float array
+        Every frame's vertices (mm), in vertex correspondence, on the same ``faces``.
+    faces : (m, 3) int array
+        The shared triangles (closed, outward; a prepared surface's).
+    landmarks : Landmarks
+        Landmark vertex sets (for the ED frame's surface distances).
+    ed, es : int
+        The ED and ES frames (positions in ``frames_mm``).
+    times_ms : (F,) float array, optional
+        Frame times (ms), recorded with the volumes.
+    mesh_settings : MeshSettings
+        How fTetWild meshes the ED frame (and any frame meshed afresh); its ``max_edge_fraction`` is not
+        used (the estimate decides the refinement).
+    progress : callable, optional
+        ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then ES, then in order).
+    distance_method : 'geodesic' or 'heat'
+        How the ED frame's surface distances are computed (:func:`.geodesics.surface_distances`).
+    target_error : float
+        The relative regional error estimate the mesh is refined to (default :data:`ACCURACY_TARGET`).
+
+    Returns
+    -------
+    CycleResult
+
+    Raises
+    ------
+    FrameError
+        ``ed`` or ``es`` is not a frame, or they are the same frame.
+    SurfaceError, MeshingError
+        The ED or ES frame is not a valid surface, or cannot be meshed (other frames are left out, with
+        a warning in the report).
+    """
+    frames_mm = np.asarray(frames_mm, dtype=np.float64)
+    _check_ed_es(len(frames_mm), ed, es)
+    record = _FrameRecord(len(frames_mm), ed, es, times_ms, progress)
+    beat, first = _beat_mesh(frames_mm, faces, landmarks, ed, (es,), mesh_settings, record.name, distance_method,
+                             target_error)
+    for k in (ed, es):
+        record.finish(k, first[k])
+    for k in range(len(frames_mm)):  # every other frame on the carried mesh; a broken one is left out
+        if k not in record.done:
+            try:
+                record.finish(k, beat.frame(frames_mm[k], record.name(k)))
+            except RVParcellationError as error:
+                record.leave_out(k, error)
+    record.report.extend(dict.fromkeys(beat.notes))
+    record.report.extend(_accuracy_warnings(record))
+    levels = tuple(len(beat.carried.anchors.mesh.tets) * 8**k for k in range(len(beat.carried.refinements) + 1))
+    frames = [record.done[k] for k in range(len(frames_mm))]
+    return CycleResult(frames, ed, es, record.results[ed], record.results[es], record.report, levels)
+
+
+def _check_ed_es(n_frames: int, ed: int, es: int) -> None:
+    """FrameError unless ED and ES are two frames of the sequence."""
+    for what, index in (("ED", ed), ("ES", es)):
+        if not 0 <= index < n_frames:
+            raise FrameError(f"{what} frame {index} does not exist: the sequence has frames 0..{n_frames - 1}")
+    if ed == es:
+        raise FrameError(f"ED and ES are both frame {ed}: give two different frames")
+
+
+class _FrameRecord:
+    """The frames of a beat as they are done: their volumes, parcellations and the report's lines."""
+
+    def __init__(self, n_frames: int, ed: int, es: int, times_ms, progress):
+        self.n_frames, self.ed, self.es, self.progress = n_frames, ed, es, progress
+        self.times = [None] * n_frames if times_ms is None else [float(t) for t in times_ms]
+        self.report: list[str] = []
+        self.done: dict[int, FrameVolumes] = {}
+        self.results: dict[int, Parcellation] = {}
+
+    def name(self, k: int) -> str:
+        """'the ED frame' of a pair; 'the ED frame (frame 0)', 'frame 3' in a sequence."""
+        role = {self.ed: "the ED frame", self.es: "the ES frame"}.get(k)
+        return role if role and self.n_frames == 2 else f"{role} (frame {k})" if role else f"frame {k}"
+
+    def finish(self, k: int, outcome) -> None:
+        """Frame k parcellated: ``outcome`` is (parcellation, error_ml, mesh kind, inverted tets, _)."""
+        result, error_ml, kind, n_inverted, _ = outcome
+        if kind == "fresh":
+            self.report.append(f"{self.name(k)}: the carried ED volume mesh would invert {n_inverted} tetrahedra; "
+                               "meshed afresh")
+        self.done[k] = _summary(k, self.times[k], result, kind, n_inverted, error_ml)
+        self.results[k] = replace(result, error_ml=error_ml)
+        if self.progress:
+            self.progress(self.done[k], result)
+
+    def leave_out(self, k: int, error: RVParcellationError) -> None:
+        """Frame k could not be parcellated: NaN volumes and a warning."""
+        self.report.append(f"warning: {self.name(k)} is left out: {' '.join(str(error).split())}")
+        self.done[k] = FrameVolumes(k, self.times[k], {r: float("nan") for r in REGIONS}, float("nan"),
+                                    float("nan"), "failed")
+        if self.progress:
+            self.progress(self.done[k], None)
+
+
+def _accuracy_warnings(record: _FrameRecord) -> list[str]:
+    """A warning for each frame whose worst regional error estimate is above :data:`ACCURACY_WARNING`."""
+    lines = []
+    for k in range(record.n_frames):
+        f = record.done[k]
+        if f.error_ml and _worst_relative(f.error_ml, f.volumes_ml) > ACCURACY_WARNING:
+            worst = max(REGIONS, key=lambda r: f.error_ml[r] / f.volumes_ml[r])
+            lines.append(f"warning: {record.name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "
+                         f"error is {100 * f.error_ml[worst] / f.volumes_ml[worst]:.2f}% (more than "
+                         f"{100 * ACCURACY_WARNING:g}%); check it with rvparc cycle --check-convergence")
+    return lines
+
+
+def parcellate_ed_es(
+    ed_vertices_mm: np.ndarray, es_vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+    progress: Callable[[str, Parcellation], None] | None = None, mesh_settings: MeshSettings = BEAT_MESH,
+    distance_method: str = "geodesic",
+) -> EjectionResult:
+    """Parcellate ED with the landmarks, then ES with the ED distances and volume mesh carried over.
+
+    Parameters
+    ----------
+    ed_vertices_mm, es_vertices_mm : (n, 3) float arrays
+        The two frames (mm), in vertex correspondence, on the same ``faces`` (m, 3).
+    landmarks : Landmarks
+        Landmark vertex sets of the ED frame.
+    progress : callable, optional
+        ``progress('ed' | 'es', result)`` is called as each frame is done.
+    mesh_settings : MeshSettings
+        How fTetWild meshes the ED frame (and the ES frame if the carried mesh would invert).
+    distance_method : 'geodesic' or 'heat'
+        See :func:`parcellate_cycle`.
+
+    Returns
+    -------
+    EjectionResult
+    """
+    es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
+    frames = np.stack([np.asarray(ed_vertices_mm, dtype=np.float64), es_vertices_mm])
+    relay = None if progress is None else (lambda summary, result: progress(("ed", "es")[summary.frame], result))
+    cycle = parcellate_cycle(frames, faces, landmarks, 0, 1, mesh_settings=mesh_settings, progress=relay,
+                             distance_method=distance_method)
+    return EjectionResult(cycle.ed_parcellation, cycle.es_parcellation, tuple(cycle.report))

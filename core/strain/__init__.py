@@ -1,0 +1,2 @@
+"""Anatomical directions (paper eq. 4–6) and strain: one pair of frames, and over the beat.
+"""

@@ -53,7 +53,7 @@ class VolumeMeshReplay:
 
         mesh = self.made[self.replayed]
         self.replayed += 1
-        return VolumeMesh(mesh.points_mm.copy(), mesh.tets.copy(), {"optimized": mesh.topology["optimized"]})
+        return VolumeMesh(mesh.points_mm.copy(), mesh.tets.copy())  # a copy that shares no cache
 
 
 def as_blender_floats(vertices_mm) -> np.ndarray:

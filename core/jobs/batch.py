@@ -37,6 +37,7 @@ from ..outputs.folder_lock import FolderLock, sweep
 from ..outputs.output_folder import OutputFolder
 from ..parcellation.clipping import REGIONS
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
+from ..progress import Progress, teller
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
            "run_task", "run_batch", "COHORT_OUTPUTS"]
@@ -360,7 +361,7 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
 
 def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: str | None = None, force: bool = False,
               settings: MeshSettings = BEAT_MESH, progress: Callable[[TaskOutcome, int, int], None] | None = None,
-              say: Callable[[str], None] = lambda line: None) -> BatchResult:
+              say: Progress | None = None) -> BatchResult:
     """Run every subject (see the module docstring) and write the cohort tables and plot.
 
     Parameters
@@ -391,7 +392,7 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     OutputError
         Another batch is writing ``out``.
     """
-    tasks = list(tasks)
+    tasks, say = list(tasks), teller(say)
     names = [_safe_name(t.subject) for t in tasks]
     if len(set(names)) != len(names):
         raise OptionError("two subjects have the same name (after making them safe as folder names): rename one")

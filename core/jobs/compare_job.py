@@ -21,6 +21,7 @@ from ..outputs.results import json_finite
 from ..parcellation.clipping import REGIONS
 from ..parcellation.cycle import parcellate_ed_es
 from ..parcellation.single_frame import Parcellation, parcellate
+from ..progress import teller
 from ..reproducibility.shape_difference import ShapeDifference, align_by_landmarks, meeting_points, shape_difference
 
 __all__ = ["COMPARE_OUTPUTS", "CompareJob", "run_compare", "format_compare", "ed_parcellation_and_ef"]
@@ -109,7 +110,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
     RVParcellationError
         Any problem with either input, in one line.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     if mesh_b is None:
         if remesh_mm is None:
             raise OptionError("give the second surface B (or --remesh EDGE_MM to compare A with its remeshed self)")

@@ -24,6 +24,7 @@ from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
 from ..parcellation.triangle_split import region_area_fractions
+from ..progress import teller
 from ..strain.anatomical_frame import anatomical_frame
 from ..strain.beat_strain import CURVE_REGIONS, BeatStrain, strain_over_beat
 from ..strain.surface_strain import COMPONENTS
@@ -230,7 +231,7 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
     RVParcellationError
         Any problem with the input, in one line.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     sequence = load_sequence(inputs, landmarks, ed=ed, es=es)
     for line in sequence.report:
         say(f"{sequence.name}: {line}")

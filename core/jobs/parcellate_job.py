@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..landmarks import Landmarks
+from ..progress import teller
 
 __all__ = ["ParcellateJob", "run_parcellate", "run_parcellate_files", "run_demo", "TemplateJob", "run_template",
            "REGIONS_NOTE"]
@@ -81,7 +82,7 @@ def run_parcellate(frames_mm: dict, faces: np.ndarray, landmarks: Landmarks, nam
     from ..parcellation.clipping import REGIONS
     from ..parcellation.cycle import parcellate_ed_es, parcellate_surface
 
-    say = progress or (lambda line: None)
+    say = teller(progress)
     say(f"{name}: parcellating {' and '.join(frames_mm)} ({len(frames_mm['ed'])} vertices)")
 
     def done(frame, result):
@@ -125,7 +126,7 @@ def run_parcellate_files(mesh, es_mesh=None, folder=None, landmarks="auto", ed: 
     """:func:`run_parcellate` of a surface file (and its ES file), or a TomTec zip (``rvparc parcellate``)."""
     from ..inputs.subject import load_subject
 
-    say = progress or (lambda line: None)
+    say = teller(progress)
     subject = load_subject(mesh, es_mesh, landmarks, ed=ed, es=es)
     for line in subject.report:
         say(f"{subject.name}: {line}")
@@ -151,7 +152,7 @@ def run_demo(folder=None, progress: Callable[[str], None] | None = None) -> Parc
 
     phantom = make_phantom()
     report = [f"phantom RV: {len(phantom.ed_vertices_mm)} vertices, {len(phantom.faces)} faces"]
-    (progress or (lambda line: None))(report[0])
+    teller(progress)(report[0])
     return run_parcellate({"ed": phantom.ed_vertices_mm, "es": phantom.es_vertices_mm}, phantom.faces,
                           phantom.landmarks, "phantom", report, folder, valve_faces=phantom.valve_faces,
                           progress=progress)
@@ -172,7 +173,7 @@ def run_template(inputs, folder=None, landmarks="auto", progress: Callable[[str]
 
     sequence = load_sequence(inputs, landmarks)
     for line in sequence.report:
-        (progress or (lambda _: None))(f"{sequence.name}: {line}")
+        teller(progress)(f"{sequence.name}: {line}")
     template = build_template(sequence.frames_mm, sequence.faces, sequence.landmarks)
     if folder is not None:
         write_template(Path(folder) / "template.vtk", template)

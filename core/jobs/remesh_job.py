@@ -33,6 +33,7 @@ from ..outputs.results import json_finite, write_table
 from ..parcellation.clipping import REGIONS
 from ..parcellation.cycle import parcellate_surface
 from ..parcellation.single_frame import Parcellation
+from ..progress import teller
 from ..reproducibility.landmark_transfer import transfer_landmarks
 
 __all__ = ["REMESH_TABLES", "PAPER_REMESHING", "RemeshedSurface", "open_surface", "remesh_prepared", "prepare_file",
@@ -205,7 +206,7 @@ def run_remesh(mesh, edges_mm: list[float], folder=None, landmarks: LandmarkSpec
     RVParcellationError
         Any problem with the input, the landmarks or an edge length, in one line.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     edges = _check_edges(edges_mm)
     name, prepared = prepare_file(mesh, landmarks)
     for line in prepared.report:

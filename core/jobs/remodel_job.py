@@ -23,6 +23,7 @@ from ..io import read_mesh, written_suffix
 from ..mesh.repair import to_input_numbering
 from ..outputs.results import json_finite, write_table
 from ..parcellation.clipping import REGIONS
+from ..progress import teller
 from ..remodelling.cases import PAPER_CASES, RemodellingCase, available_cases, load_case
 from ..remodelling.growth import RemodelResult, remodel
 from ..remodelling.validation import CaseOutcome, validate_cases
@@ -65,7 +66,7 @@ def run_remodel(mesh, case: str | RemodellingCase, folder=None, landmarks="auto"
     RVParcellationError
         Any problem with the input or the case, in one line.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     case = case if isinstance(case, RemodellingCase) else load_case(case)
     subject = load_subject(mesh, landmarks=landmarks)
     for line in subject.report:
@@ -151,7 +152,7 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
     -------
     ValidationJob
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     chosen = select_cases(cases)
     per_mesh = {}
     for mesh, key in zip(meshes, _distinct_names(meshes)):

@@ -20,6 +20,7 @@ from ..errors import OptionError, RVParcellationError
 from ..inputs.subject import load_subject
 from ..outputs.results import write_table
 from ..parcellation.clipping import REGIONS
+from ..progress import teller
 from ..reproducibility.shape_difference import align_by_landmarks, shape_difference
 from .batch import manifest_rows
 from .compare_job import ed_parcellation_and_ef
@@ -164,7 +165,7 @@ def run_reproducibility(manifest, folder=None, progress: Callable[[str], None] |
     -------
     ReproducibilityJob
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     rows = []
     for task in read_pairs(manifest):
         try:

@@ -21,6 +21,7 @@ from ..io import READERS
 from ..mesh.surface_checks import check_surface
 from ..outputs.results import json_finite
 from ..parcellation.clipping import REGION_LABELS, REGIONS
+from ..progress import teller
 from ..strain.surface_strain import COMPONENTS, MEASURES, RegionalStrain, regional_strain
 
 __all__ = ["STRAIN_OUTPUTS", "StrainJob", "run_strain", "write_strain_outputs", "format_strain_table"]
@@ -91,7 +92,7 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     RVParcellationError
         Any problem with the input, in one line.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     if reference is not None and reference == deformed:
         raise FrameError(f"the reference and deformed frames are both frame {reference}: give two different frames")
     if _two_mesh_files(inputs):  # read in natural order of their names: the user's order is found there

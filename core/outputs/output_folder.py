@@ -23,6 +23,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import OutputError, listed
+from ..progress import teller
 from .folder_lock import FolderLock, remove_stale_staging, staging_prefix
 
 MANIFEST = "result.json"
@@ -111,7 +112,7 @@ class OutputFolder:
                 self.lock.notices.append(f"removed {len(removed)} staging folder(s) left by runs that ended "
                                          f"without finishing ({listed(removed)})")
             for line in self.lock.notices:
-                (progress or (lambda _: None))(f"{self.target}: {line}")
+                teller(progress)(f"{self.target}: {line}")
             self.staging = self._make_staging(inside)
         except BaseException:
             self.lock.release()

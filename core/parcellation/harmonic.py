@@ -87,9 +87,9 @@ def stiffness_matrix(mesh: VolumeMesh) -> csr_matrix:
         Symmetric K_ij = integral of grad(phi_i) . grad(phi_j) over the mesh (mm), plus the small graph
         Laplacian.
     """
-    if "stiffness" not in mesh.topology:
-        mesh.topology["stiffness"] = P1Stiffness(mesh.tets, len(mesh.points_mm))
-    return mesh.topology["stiffness"].matrix(mesh.points_mm)
+    if mesh.cache.stiffness is None:
+        mesh.cache.stiffness = P1Stiffness(mesh.tets, len(mesh.points_mm))
+    return mesh.cache.stiffness.matrix(mesh.points_mm)
 
 
 def factorise_spd(matrix):

@@ -236,11 +236,11 @@ class CarriedMesh:
     @property
     def _ed_finest_volumes_mm3(self) -> np.ndarray:
         """The finest level's tetrahedron volumes on the ED surface (mm³), worked out once."""
-        cache = self.refinements[-1].topology
-        if "ed_volumes_mm3" not in cache:
+        cache = self.refinements[-1].cache
+        if cache.ed_volumes_mm3 is None:
             finest = self._at_ed()[-1]
-            cache["ed_volumes_mm3"] = tetra_volumes_mm3(finest.points_mm, finest.tets)
-        return cache["ed_volumes_mm3"]
+            cache.ed_volumes_mm3 = tetra_volumes_mm3(finest.points_mm, finest.tets)
+        return cache.ed_volumes_mm3
 
     def refined_once_more(self) -> "CarriedMesh":
         """The same, with one more uniform refinement (chosen on the ED positions)."""

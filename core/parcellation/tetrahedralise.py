@@ -15,6 +15,26 @@ from ..mesh.topology import compact, row_keys
 from ..mesh.volume import MM3_PER_ML, tetra_volumes_mm3
 
 
+@dataclass
+class TetCache:
+    """What depends on a mesh's tetrahedra only, worked out once and shared by its copies on other points
+    (a mesh carried to other frames).
+
+    Attributes
+    ----------
+    boundary_nodes : (b,) int64 array or None
+        The points on the boundary surface (:meth:`VolumeMesh.boundary_nodes`).
+    stiffness : P1Stiffness or None
+        The stiffness assembler (:func:`.harmonic.stiffness_matrix`).
+    ed_volumes_mm3 : (t,) float64 array or None
+        The tetrahedra's volumes on the ED surface (a refinement's finest level, :mod:`.mesh_motion`).
+    """
+
+    boundary_nodes: np.ndarray | None = None
+    stiffness: object | None = None
+    ed_volumes_mm3: np.ndarray | None = None
+
+
 @dataclass(frozen=True)
 class VolumeMesh:
     """Tetrahedral mesh of a cavity.
@@ -26,15 +46,13 @@ class VolumeMesh:
     tets : (t, 4) int64 array
         0-based point indices of each tetrahedron, positively oriented (see
         :func:`.volume.tetra_volumes_mm3`).
-    topology : dict
-        What depends on the tetrahedra only (the boundary points, the stiffness assembler, whether
-        fTetWild optimised the mesh), worked out once and shared by the copies :meth:`with_points`
-        makes (a mesh carried to other frames).
+    cache : TetCache
+        What depends on the tetrahedra only, shared by the copies :meth:`with_points` makes.
     """
 
     points_mm: np.ndarray
     tets: np.ndarray
-    topology: dict = field(default_factory=dict, repr=False, compare=False)
+    cache: TetCache = field(default_factory=TetCache, repr=False, compare=False)
 
     @property
     def volume_ml(self) -> float:
@@ -63,13 +81,13 @@ class VolumeMesh:
         (b,) int64 array
             Sorted, distinct 0-based point indices used by :meth:`boundary_faces`.
         """
-        if "boundary_nodes" not in self.topology:
-            self.topology["boundary_nodes"] = np.unique(self.boundary_faces())
-        return self.topology["boundary_nodes"]
+        if self.cache.boundary_nodes is None:
+            self.cache.boundary_nodes = np.unique(self.boundary_faces())
+        return self.cache.boundary_nodes
 
     def with_points(self, points_mm: np.ndarray) -> "VolumeMesh":
-        """The same tetrahedra on other points (k, 3) in mm (a moved copy; it shares :attr:`topology`)."""
-        return VolumeMesh(np.asarray(points_mm, dtype=np.float64), self.tets, self.topology)
+        """The same tetrahedra on other points (k, 3) in mm (a moved copy; it shares :attr:`cache`)."""
+        return VolumeMesh(np.asarray(points_mm, dtype=np.float64), self.tets, self.cache)
 
     def transformed(self, matrix: np.ndarray, offset_mm=(0.0, 0.0, 0.0)) -> "VolumeMesh":
         """This mesh with points x -> matrix @ x + offset (orientation kept positive).
@@ -318,7 +336,6 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
         target_mm = settings.max_edge_fraction * float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
         while mean_edge_mm(mesh) > target_mm and 8 * len(mesh.tets) <= MAX_TETRAHEDRA:
             mesh = refine_tetrahedra(mesh)
-    mesh.topology["optimized"] = bool(optimize)  # whether fTetWild optimised it (a moved copy keeps this)
     return mesh
 
 
@@ -369,19 +386,19 @@ class TetRefinement:
         The two parent points of each new (midpoint) point; new point j is ``k + j``.
     tets : (8t, 4) int64 array
         The children, positively oriented where the parent is.
-    topology : dict
+    cache : TetCache
         Shared by every mesh :meth:`apply` makes (the stiffness assembler, the boundary points).
     """
 
     edge_ends: np.ndarray
     tets: np.ndarray
-    topology: dict = field(default_factory=dict, repr=False, compare=False)
+    cache: TetCache = field(default_factory=TetCache, repr=False, compare=False)
 
     def apply(self, points_mm: np.ndarray) -> VolumeMesh:
         """The refined mesh of the parent's points (k, 3) in mm: k + e points, the midpoints appended."""
         p = np.asarray(points_mm, dtype=np.float64)
         midpoints = 0.5 * (p[self.edge_ends[:, 0]] + p[self.edge_ends[:, 1]])
-        return VolumeMesh(np.vstack([p, midpoints]), self.tets, self.topology)
+        return VolumeMesh(np.vstack([p, midpoints]), self.tets, self.cache)
 
 
 def refinement_of(mesh: VolumeMesh) -> TetRefinement:

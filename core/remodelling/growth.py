@@ -25,6 +25,7 @@ from ..errors import OptionError, SurfaceError
 from ..landmarks import Landmarks
 from ..mesh.volume import enclosed_volume_ml
 from ..parcellation.geodesics import SurfaceDistances, landmark_distances
+from ..progress import teller
 from ..strain.anatomical_frame import AnatomicalFrame, anatomical_frame
 from .cases import RemodellingCase
 from .local_description import LocalDescription, describe, face_frames, with_strain
@@ -178,7 +179,7 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     clock = time.perf_counter()
     if method not in METHODS:
         raise OptionError(f"reconstruction method {method!r}: use {' or '.join(METHODS)}")
-    say = progress or (lambda line: None)
+    say = teller(progress)
     v = np.asarray(vertices_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if frame is None:

@@ -37,6 +37,7 @@ from ..parcellation.clipping import REGIONS
 from ..parcellation.geodesics import SurfaceDistances
 from ..parcellation.single_frame import parcellate
 from ..parcellation.tetrahedralise import DEFAULT_MESH, MeshSettings
+from ..progress import teller
 from ..strain.anatomical_frame import AnatomicalFrame, anatomical_frame
 from ..strain.surface_strain import strain_between
 from .cases import RemodellingCase
@@ -156,7 +157,7 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     (reference regional volumes in ml, list of CaseOutcome)
         A case that cannot be run (its target out of reach, say) has ``error`` set; the others go on.
     """
-    say = progress or (lambda line: None)
+    say = teller(progress)
     reference = parcellate(vertices_mm, faces, landmarks, mesh_settings=mesh_settings)
     reference_ml = registration_ml = dict(reference.volumes_ml)
     if remesh_mm is not None:  # the reference is meshed independently too: its own remeshing

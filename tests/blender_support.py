@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import os
 import shutil
 import sys
@@ -202,3 +203,48 @@ def replay_first_volume_mesh(monkeypatch) -> list:
         monkeypatch.setattr(module, "tetrahedralise", lambda *a, real=real, **k: meshes[0] if meshes else
                             meshes.append(real(*a, **k)) or meshes[0])
     return meshes
+
+
+TOMTEC_ZIP = ("tomtec_synthetic", "synthetic.UCD.data.zip")
+
+
+def execute_directly(bpy, class_name: str, **properties):
+    """(the operator's execute result, its reports, the messages) with the given properties."""
+    call = DirectCall(getattr(bpy.types, class_name), **properties)
+    result = call.execute(bpy.context)
+    return result, call.reports, [message for _, message in call.reports]
+
+
+def key_coordinates(obj, name: str) -> np.ndarray:
+    block = obj.data.shape_keys.key_blocks[name]
+    co = np.empty(len(block.data) * 3, dtype=np.float32)
+    block.data.foreach_get("co", co)
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def as_float32(values) -> np.ndarray:
+    return np.asarray(values).astype(np.float32).astype(np.float64)
+
+
+def group_indices(obj, group: str) -> np.ndarray:
+    index = obj.vertex_groups[group].index
+    return np.array([v.index for v in obj.data.vertices if any(g.group == index for g in v.groups)])
+
+
+class DirectCall:
+    """Stands in for an operator instance: given properties, its class's methods, and recorded reports."""
+
+    def __init__(self, cls, **properties):
+        self._cls = cls
+        self.reports = []
+        self.__dict__.update(properties)
+
+    def report(self, kind, message):
+        self.reports.append((set(kind), message))
+
+    def __getattr__(self, name):
+        static = inspect.getattr_static(self._cls, name)
+        value = getattr(self._cls, name)
+        if isinstance(static, (staticmethod, classmethod)) or not inspect.isfunction(value):
+            return value
+        return value.__get__(self)

@@ -1,5 +1,9 @@
-"""Analytic test surfaces built with numpy (no files)."""
+"""The tests' shared helpers: analytic surfaces built with numpy, generated files, the shared data."""
+from pathlib import Path
+
 import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
 
 from rv_parcellation.core.landmarks import Landmarks
 
@@ -131,3 +135,126 @@ def write_tomtec_obj_export(folder, frames_mm, faces, times_ms, ed_ms, es_ms, st
                  " Segment Global," + ",".join(f"{x:6.2f}" for x in v) + ","]
         (folder / f"{stem}.txt").write_text("\n".join(lines) + "\n")
     return folder
+
+
+def rotation(angles_rad) -> np.ndarray:
+    a, b, c = angles_rad
+    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def sphere_with_polar_landmarks(n_lon=96, n_lat=48, valve_polar_deg=20.0):
+    """Apex at the south pole, the valves the two halves (x < 0, x >= 0) of the cap within
+    ``valve_polar_deg`` of the north pole."""
+    v, f = uv_sphere(30.0, n_lon, n_lat)
+    return v, f, cap_landmarks(v, 30.0 * np.cos(np.radians(valve_polar_deg)))
+
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+RADIUS_MM = 30.0
+
+
+# Two holes near the north pole: (polar angle of the centre, azimuth, angular radius in degrees, ring vertices).
+HOLES = ((30.0, 0.0, 25.0, 32), (30.0, 180.0, 14.0, 20))
+
+
+def sphere(n: int = 500, radius_mm: float = RADIUS_MM, centre_mm=(0.0, 0.0, 0.0)):
+    """A closed, outward-oriented sphere surface of n vertices."""
+    directions = fibonacci_directions(n)
+    return radius_mm * directions + np.asarray(centre_mm), hull_surface(directions)
+
+
+def sphere_with_holes(n: int = 1500, radius_mm: float = RADIUS_MM, holes=HOLES, margin_deg: float = 4.0):
+    """A sphere with circular holes; returns vertices, faces and each hole's ring vertex indices.
+
+    Each ring is exactly on its circle, and no other vertex lies within margin_deg of it, so that the
+    hull's facet over the ring is the flat cap that is removed.
+    """
+    directions = fibonacci_directions(n)
+    keep = np.ones(n, dtype=bool)
+    rings = []
+    for polar, azimuth, angle, _ in holes:
+        keep &= directions @ unit(polar, azimuth) < np.cos(np.radians(angle + margin_deg))
+    points = [directions[keep]]
+    start = int(keep.sum())
+    for polar, azimuth, angle, count in holes:
+        c = unit(polar, azimuth)
+        u = np.cross(c, [0.0, 1.0, 0.0] if abs(c[1]) < 0.9 else [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(c, u)
+        phi = 2 * np.pi * np.arange(count) / count
+        a = np.radians(angle)
+        points.append(np.cos(a) * c + np.sin(a) * (np.outer(np.cos(phi), u) + np.outer(np.sin(phi), w)))
+        rings.append(np.arange(start, start + count))
+        start += count
+    directions = np.vstack(points)
+    faces = hull_surface(directions)
+    for ring in rings:
+        faces = faces[~np.all(np.isin(faces, ring), axis=1)]
+    return radius_mm * directions, faces, rings
+
+
+def cube_patches(side_mm: float = 20.0, k: int = 4, inward=(1, 3, 4)):
+    """A cube surface as 6 separate k x k patches: seam vertices duplicated, some patches wound inward."""
+    vertices, faces = [], []
+    s = np.linspace(0.0, side_mm, k + 1)
+    uu, vv = (g.ravel() for g in np.meshgrid(s, s, indexing="ij"))
+    grid = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
+    quads = np.column_stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[1:, 1:].ravel(),
+                             grid[:-1, 1:].ravel()])
+    patch_faces = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    offset = 0
+    for p, (axis, level) in enumerate((a, side) for a in range(3) for side in (0.0, side_mm)):
+        xyz = np.empty((uu.size, 3))
+        others = [i for i in range(3) if i != axis]
+        xyz[:, axis], xyz[:, others[0]], xyz[:, others[1]] = level, uu, vv
+        patch = patch_faces.copy()
+        normal_sign = np.sign(np.cross(*(xyz[patch[0, 1:]] - xyz[patch[0, 0]]))[axis])
+        outward_sign = 1.0 if level > 0 else -1.0
+        if (normal_sign == outward_sign) == (p in inward):
+            patch = patch[:, [0, 2, 1]]
+        vertices.append(xyz + 1e-7 * np.sin(np.arange(xyz.size)).reshape(xyz.shape))  # seams off by ~1e-7 mm
+        faces.append(patch + offset)
+        offset += uu.size
+    return np.vstack(vertices) + 5.0, np.vstack(faces)
+
+
+def read_shared_mesh(name: str):
+    """Vertices and faces of a shared VTK file, or skip when the data or the reader are missing."""
+    path = SHARED_DATA / "tomtec_synthetic" / name
+    if not path.is_file():
+        pytest.skip(f"shared test data not found at {path} (a fresh checkout has no ../shared)")
+    try:
+        from rv_parcellation.core.io import read_mesh
+    except ImportError:
+        pytest.skip("rv_parcellation.core.io.read_mesh is not available yet")
+    mesh = read_mesh(path)
+    if isinstance(mesh, tuple):
+        return np.asarray(mesh[0]), np.asarray(mesh[1])
+    return np.asarray(mesh.vertices_mm), np.asarray(mesh.faces)
+
+
+def unit(polar_deg: float, azimuth_deg: float) -> np.ndarray:
+    p, a = np.radians(polar_deg), np.radians(azimuth_deg)
+    return np.array([np.sin(p) * np.cos(a), np.sin(p) * np.sin(a), np.cos(p)])
+
+
+def fibonacci_directions(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    r = np.sqrt(1 - z**2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def hull_surface(points: np.ndarray) -> np.ndarray:
+    """Outward-oriented triangles of the convex hull of points around the origin."""
+    faces = ConvexHull(points).simplices.astype(np.int64)
+    a, b, c = (points[faces[:, i]] for i in range(3))
+    inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) < 0
+    faces[inward] = faces[inward][:, [0, 2, 1]]
+    return faces

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shapes import cap_landmarks, capsule, uv_sphere
+from shapes import cap_landmarks, capsule, rotation, sphere_with_polar_landmarks
 
 from rv_parcellation.core.errors import LandmarkError
 from rv_parcellation.core.inputs.phantom import make_phantom
@@ -11,21 +11,6 @@ from rv_parcellation.core.inputs.prepare import prepare_surface
 from rv_parcellation.core.mesh.cotangent import cotangent_laplacian, face_gradients
 from rv_parcellation.core.mesh.surface_meshing import jitter_tangentially
 from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
-
-
-def rotation(angles_rad) -> np.ndarray:
-    a, b, c = angles_rad
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def sphere_with_polar_landmarks(n_lon=96, n_lat=48, valve_polar_deg=20.0):
-    """Apex at the south pole, the valves the two halves (x < 0, x >= 0) of the cap within
-    ``valve_polar_deg`` of the north pole."""
-    v, f = uv_sphere(30.0, n_lon, n_lat)
-    return v, f, cap_landmarks(v, 30.0 * np.cos(np.radians(valve_polar_deg)))
 
 
 def test_on_a_sphere_l_follows_the_meridians_and_the_frame_is_orthonormal():

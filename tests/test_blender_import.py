@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import importlib
-import inspect
 import json
 from types import SimpleNamespace
 
@@ -14,9 +13,14 @@ import numpy as np
 import pytest
 from blender_support import (
     DEV_MODULE,
+    TOMTEC_ZIP,
+    as_float32,
     disable,
     draw_panel,
     enable,
+    execute_directly,
+    group_indices,
+    key_coordinates,
     relative,
     replay_first_volume_mesh,
     skip_without_bpy,
@@ -25,33 +29,6 @@ from blender_support import (
 skip_without_bpy()
 
 OPERATOR = "RV_PARCELLATION_OT_import_beat"
-TOMTEC_ZIP = ("tomtec_synthetic", "synthetic.UCD.data.zip")
-
-
-class DirectCall:
-    """Stands in for an operator instance: given properties, its class's methods, and recorded reports."""
-
-    def __init__(self, cls, **properties):
-        self._cls = cls
-        self.reports = []
-        self.__dict__.update(properties)
-
-    def report(self, kind, message):
-        self.reports.append((set(kind), message))
-
-    def __getattr__(self, name):
-        static = inspect.getattr_static(self._cls, name)
-        value = getattr(self._cls, name)
-        if isinstance(static, (staticmethod, classmethod)) or not inspect.isfunction(value):
-            return value
-        return value.__get__(self)
-
-
-def execute_directly(bpy, class_name: str, **properties):
-    """(the operator's execute result, its reports, the messages) with the given properties."""
-    call = DirectCall(getattr(bpy.types, class_name), **properties)
-    result = call.execute(bpy.context)
-    return result, call.reports, [message for _, message in call.reports]
 
 
 IMPORT_DEFAULTS = dict(filepath="", directory="", files=[], landmarks="AUTO", landmarks_file="", spacing="TIMES",
@@ -62,13 +39,6 @@ def import_directly(bpy, **properties):
     return execute_directly(bpy, OPERATOR, **{**IMPORT_DEFAULTS, **properties})
 
 
-def key_coordinates(obj, name: str) -> np.ndarray:
-    block = obj.data.shape_keys.key_blocks[name]
-    co = np.empty(len(block.data) * 3, dtype=np.float32)
-    block.data.foreach_get("co", co)
-    return co.reshape(-1, 3).astype(np.float64)
-
-
 def evaluated_vertices(bpy, obj) -> np.ndarray:
     evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     mesh = evaluated.to_mesh()
@@ -76,15 +46,6 @@ def evaluated_vertices(bpy, obj) -> np.ndarray:
     mesh.vertices.foreach_get("co", co)
     evaluated.to_mesh_clear()
     return co.reshape(-1, 3).astype(np.float64)
-
-
-def as_float32(values) -> np.ndarray:
-    return np.asarray(values).astype(np.float32).astype(np.float64)
-
-
-def group_indices(obj, group: str) -> np.ndarray:
-    index = obj.vertex_groups[group].index
-    return np.array([v.index for v in obj.data.vertices if any(g.group == index for g in v.groups)])
 
 
 def state(bpy):

@@ -19,7 +19,7 @@ from blender_support import (
 
 skip_without_bpy()
 
-from test_blender_import import (  # noqa: E402  (after the skip: it imports bpy helpers)
+from blender_support import (  # noqa: E402  (after the skip: it imports bpy helpers)
     TOMTEC_ZIP,
     as_float32,
     execute_directly,

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial import ConvexHull
+from shapes import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
 
 from rv_parcellation.core.mesh.repair import (
     SurfaceError,
@@ -16,95 +15,7 @@ from rv_parcellation.core.mesh.repair import (
 )
 from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-RADIUS_MM = 30.0
-# Two holes near the north pole: (polar angle of the centre, azimuth, angular radius in degrees, ring vertices).
-HOLES = ((30.0, 0.0, 25.0, 32), (30.0, 180.0, 14.0, 20))
-
-
 # --- surfaces ------------------------------------------------------------------------------------------
-
-def unit(polar_deg: float, azimuth_deg: float) -> np.ndarray:
-    p, a = np.radians(polar_deg), np.radians(azimuth_deg)
-    return np.array([np.sin(p) * np.cos(a), np.sin(p) * np.sin(a), np.cos(p)])
-
-
-def fibonacci_directions(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    z = 1 - 2 * i / n
-    phi = np.pi * (1 + 5**0.5) * i
-    r = np.sqrt(1 - z**2)
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
-def hull_surface(points: np.ndarray) -> np.ndarray:
-    """Outward-oriented triangles of the convex hull of points around the origin."""
-    faces = ConvexHull(points).simplices.astype(np.int64)
-    a, b, c = (points[faces[:, i]] for i in range(3))
-    inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) < 0
-    faces[inward] = faces[inward][:, [0, 2, 1]]
-    return faces
-
-
-def sphere(n: int = 500, radius_mm: float = RADIUS_MM, centre_mm=(0.0, 0.0, 0.0)):
-    """A closed, outward-oriented sphere surface of n vertices."""
-    directions = fibonacci_directions(n)
-    return radius_mm * directions + np.asarray(centre_mm), hull_surface(directions)
-
-
-def sphere_with_holes(n: int = 1500, radius_mm: float = RADIUS_MM, holes=HOLES, margin_deg: float = 4.0):
-    """A sphere with circular holes; returns vertices, faces and each hole's ring vertex indices.
-
-    Each ring is exactly on its circle, and no other vertex lies within margin_deg of it, so that the
-    hull's facet over the ring is the flat cap that is removed.
-    """
-    directions = fibonacci_directions(n)
-    keep = np.ones(n, dtype=bool)
-    rings = []
-    for polar, azimuth, angle, _ in holes:
-        keep &= directions @ unit(polar, azimuth) < np.cos(np.radians(angle + margin_deg))
-    points = [directions[keep]]
-    start = int(keep.sum())
-    for polar, azimuth, angle, count in holes:
-        c = unit(polar, azimuth)
-        u = np.cross(c, [0.0, 1.0, 0.0] if abs(c[1]) < 0.9 else [1.0, 0.0, 0.0])
-        u /= np.linalg.norm(u)
-        w = np.cross(c, u)
-        phi = 2 * np.pi * np.arange(count) / count
-        a = np.radians(angle)
-        points.append(np.cos(a) * c + np.sin(a) * (np.outer(np.cos(phi), u) + np.outer(np.sin(phi), w)))
-        rings.append(np.arange(start, start + count))
-        start += count
-    directions = np.vstack(points)
-    faces = hull_surface(directions)
-    for ring in rings:
-        faces = faces[~np.all(np.isin(faces, ring), axis=1)]
-    return radius_mm * directions, faces, rings
-
-
-def cube_patches(side_mm: float = 20.0, k: int = 4, inward=(1, 3, 4)):
-    """A cube surface as 6 separate k x k patches: seam vertices duplicated, some patches wound inward."""
-    vertices, faces = [], []
-    s = np.linspace(0.0, side_mm, k + 1)
-    uu, vv = (g.ravel() for g in np.meshgrid(s, s, indexing="ij"))
-    grid = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
-    quads = np.column_stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[1:, 1:].ravel(),
-                             grid[:-1, 1:].ravel()])
-    patch_faces = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-    offset = 0
-    for p, (axis, level) in enumerate((a, side) for a in range(3) for side in (0.0, side_mm)):
-        xyz = np.empty((uu.size, 3))
-        others = [i for i in range(3) if i != axis]
-        xyz[:, axis], xyz[:, others[0]], xyz[:, others[1]] = level, uu, vv
-        patch = patch_faces.copy()
-        normal_sign = np.sign(np.cross(*(xyz[patch[0, 1:]] - xyz[patch[0, 0]]))[axis])
-        outward_sign = 1.0 if level > 0 else -1.0
-        if (normal_sign == outward_sign) == (p in inward):
-            patch = patch[:, [0, 2, 1]]
-        vertices.append(xyz + 1e-7 * np.sin(np.arange(xyz.size)).reshape(xyz.shape))  # seams off by ~1e-7 mm
-        faces.append(patch + offset)
-        offset += uu.size
-    return np.vstack(vertices) + 5.0, np.vstack(faces)
 
 
 def moebius_strip(n: int = 12):
@@ -366,20 +277,6 @@ def test_carry_frame_to_repaired_numbering():
 
 
 # --- shared TomTec data --------------------------------------------------------------------------------
-
-def read_shared_mesh(name: str):
-    """Vertices and faces of a shared VTK file, or skip when the data or the reader are missing."""
-    path = SHARED_DATA / "tomtec_synthetic" / name
-    if not path.is_file():
-        pytest.skip(f"shared test data not found at {path} (a fresh checkout has no ../shared)")
-    try:
-        from rv_parcellation.core.io import read_mesh
-    except ImportError:
-        pytest.skip("rv_parcellation.core.io.read_mesh is not available yet")
-    mesh = read_mesh(path)
-    if isinstance(mesh, tuple):
-        return np.asarray(mesh[0]), np.asarray(mesh[1])
-    return np.asarray(mesh.vertices_mm), np.asarray(mesh.faces)
 
 
 @pytest.mark.parametrize("name", ["synthetic_ed.vtk", "synthetic_es.vtk"])

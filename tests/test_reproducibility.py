@@ -4,7 +4,7 @@ from __future__ import annotations
 import csv
 
 import pytest
-from test_anatomical_frame import rotation
+from shapes import rotation
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError

@@ -88,7 +88,7 @@ def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys
 
 
 def test_compare_align_undoes_a_rigid_motion_by_the_landmarks(tmp_path):
-    from test_anatomical_frame import rotation
+    from shapes import rotation
 
     from rv_parcellation.core.jobs.compare_job import run_compare
 

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_anatomical_frame import rotation
+from shapes import rotation
 
 from rv_parcellation.core.errors import LandmarkError, SurfaceError
 from rv_parcellation.core.inputs.phantom import make_phantom

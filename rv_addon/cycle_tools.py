@@ -1,9 +1,8 @@
 """Parcellate cycle: every frame of ``Object.rv_beat`` parcellated on the ED distances and volume mesh carried.
 
-The frames (shape keys, world space) are prepared as ``rvparc cycle`` prepares a file's
-(:func:`core.beat_preparation.prepare_beat`: the ED frame repaired once for all) and parcellated by
-:func:`core.cycle.parcellate_cycle`, with the strain of every frame against ED
-(:func:`core.cycle_job.cycle_strain`). The results go to ``Object.rv_cycle``
+The frames (shape keys, world space) go to one core call, :func:`core.sidebar.beat_measures.measure_beat`:
+prepared as ``rvparc cycle`` prepares a file's (the ED frame repaired once for all), parcellated on one
+carried volume mesh, with the strain of every frame against ED. The results go to ``Object.rv_cycle``
 (:mod:`.cycle_properties`): per-frame volumes and strain, ED, ES and EF; the volumes are keyframed at
 each frame's scene frame (the graph editor plots them; Cycle sub-panel: ED, ES and EF per region).
 
@@ -60,42 +59,29 @@ def compute_cycle(obj: bpy.types.Object, step=lambda k: None) -> CycleOutcome:
     step : callable
         ``step(k)`` after each of the frames is done (progress).
     """
-    from ..core.jobs.cycle_job import cycle_rows, cycle_strain
-    from ..core.parcellation.cycle import parcellate_cycle
-    from ..core.sidebar.beat_preparation import prepare_beat
+    from ..core.sidebar.beat_measures import measure_beat
 
     start = time.perf_counter()
     frames_mm = beat_bridge.beat_frames(obj)
     _, faces = mesh_bridge.surface_from_object(obj)
-    beat = prepare_beat(frames_mm, faces, mesh_bridge.landmark_spec(obj),
-                        ed=beat_bridge.marked_frame(obj, "ed"), es=beat_bridge.marked_frame(obj, "es"),
-                        times_ms=beat_bridge.beat_times_ms(obj), names=tuple(obj.rv_beat.key_names()), name=obj.name,
-                        valve_faces=mesh_bridge.valve_triangles(obj))
-    sequence, done = beat.sequence, []
-
-    def frame_done(summary, _result) -> None:
-        done.append(summary.frame)
-        step(len(done))
-
-    cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
-                             sequence.times_ms, progress=frame_done)
-    strain = cycle_strain(sequence, cycle)
-    polygon_regions, rgba = _polygon_regions(obj, beat, cycle.ed_parcellation, frames_mm[sequence.ed])
-    report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings))
-    return CycleOutcome(cycle_rows(cycle, strain), cycle.ed, cycle.es, cycle.ejection_fraction_percent, report,
+    measured = measure_beat(frames_mm, faces, mesh_bridge.landmark_spec(obj), ed=beat_bridge.marked_frame(obj, "ed"),
+                            es=beat_bridge.marked_frame(obj, "es"), times_ms=beat_bridge.beat_times_ms(obj),
+                            names=tuple(obj.rv_beat.key_names()), name=obj.name,
+                            valve_faces=mesh_bridge.valve_triangles(obj), step=step)
+    cycle = measured.cycle
+    polygon_regions, rgba = _polygon_regions(obj, measured, frames_mm[cycle.ed])
+    return CycleOutcome(measured.rows, cycle.ed, cycle.es, cycle.ejection_fraction_percent, measured.report,
                         polygon_regions, rgba, time.perf_counter() - start)
 
 
-def _polygon_regions(obj: bpy.types.Object, beat, ed_parcellation, ed_input_mm: np.ndarray):
-    """(region of each polygon, its sRGBA colour; valves grey) of the ED frame's surface split."""
-    from ..core.parcellation.triangle_split import region_area_fractions
-    from ..core.sidebar.face_transfer import NO_FACE, face_regions, region_rgba, take_faces
+def _polygon_regions(obj: bpy.types.Object, measured, ed_input_mm: np.ndarray):
+    """(region of each polygon, its sRGBA colour; valves grey): the prepared faces' regions moved onto the
+    object's polygons."""
+    from ..core.sidebar.face_transfer import NO_FACE, region_rgba, take_faces
 
-    sequence = beat.sequence
-    regions = face_regions(region_area_fractions(ed_parcellation.distances.as_columns(), sequence.faces))
-    polygons = beat_bridge.polygon_face_map(obj, beat.surface.repair.face_map, ed_input_mm)
-    polygon_regions = take_faces(regions, polygons, NO_FACE)
-    return polygon_regions, region_rgba(polygon_regions, take_faces(sequence.valve_faces, polygons, True))
+    polygons = beat_bridge.polygon_face_map(obj, measured.beat.surface.repair.face_map, ed_input_mm)
+    polygon_regions = take_faces(measured.face_regions, polygons, NO_FACE)
+    return polygon_regions, region_rgba(polygon_regions, take_faces(measured.beat.sequence.valve_faces, polygons, True))
 
 
 def _float(value) -> float:

@@ -225,10 +225,6 @@ def prepared_surface(obj: bpy.types.Object, vertices_mm: np.ndarray, faces: np.n
     faces : (m, 3) int array
         Its triangles (:func:`surface_from_object`).
     """
-    from dataclasses import replace
+    from ..core.inputs.prepare import prepare_surface
 
-    from ..core.inputs.prepare import prepare_surface, valve_faces_after_repair
-
-    prepared = prepare_surface(vertices_mm, faces, landmark_spec(obj))
-    valve = valve_faces_after_repair(prepared.valve_faces, valve_triangles(obj), prepared.repair.face_map)
-    return replace(prepared, valve_faces=valve)
+    return prepare_surface(vertices_mm, faces, landmark_spec(obj), valve_faces=valve_triangles(obj))

@@ -1,8 +1,8 @@
 """Directions and strain of one beat frame against ED, as face attributes with a colour display.
 
-As ``rvparc strain`` does (:mod:`core.strain_job`): the ED frame is prepared once (repair, landmarks),
-the other frame carried through the same repair, and :func:`core.strain.regional_strain` gives the
-anatomical frame of ED and the per-face strain. Written on the mesh's polygons (FACE domain):
+As ``rvparc strain`` does, in one core call (:func:`core.sidebar.beat_measures.frame_strain`): the ED frame
+is prepared once (repair, landmarks), the other frame carried through the same repair, and the regional
+strain gives the anatomical frame of ED and the per-face strain. Written on the mesh's polygons (FACE domain):
 ``rv_l``, ``rv_c`` (unit longitudinal and circumferential directions of ED, FLOAT_VECTOR), ``rv_strain_ll``,
 ``rv_strain_cc``, ``rv_strain_area`` (small strain U − I, dimensionless; NaN where there is no direction),
 and the colour attribute ``rv_strain_colour`` of the chosen component on a symmetric blue-white-red
@@ -67,16 +67,15 @@ def compute_strain(obj: bpy.types.Object, deformed: int, component: str, limit: 
     limit : float
         ± this strain is full blue / red; 0: the 98th percentile of |strain| on the myocardium.
     """
+    from ..core.sidebar.beat_measures import frame_strain
     from ..core.sidebar.face_transfer import diverging_rgba, symmetric_limit, take_faces
-    from ..core.strain.surface_strain import regional_strain
 
     reference = reference_frame(obj)
     reference_mm = beat_bridge.frame_vertices(obj, reference)
     _, faces = mesh_bridge.surface_from_object(obj)
-    prepared = mesh_bridge.prepared_surface(obj, reference_mm, faces)
-    deformed_mm = prepared.carry_frame(beat_bridge.frame_vertices(obj, deformed), f"frame {deformed}")
-    result = regional_strain(prepared.vertices_mm, deformed_mm, prepared.faces, prepared.landmarks,
-                             prepared.valve_faces)
+    measured = frame_strain(reference_mm, beat_bridge.frame_vertices(obj, deformed), faces,
+                            mesh_bridge.landmark_spec(obj), mesh_bridge.valve_triangles(obj), f"frame {deformed}")
+    prepared, result = measured.prepared, measured.result
     polygons = beat_bridge.polygon_face_map(obj, prepared.repair.face_map, reference_mm)
     small = result.field.components("small")
     values = {name: take_faces(small[c], polygons, np.nan) for name, c in ATTRIBUTES.items()}

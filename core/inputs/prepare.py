@@ -67,7 +67,8 @@ class PreparedSurface:
 
 
 def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSpec = "auto",
-                    merge_tolerance_mm: float | None = None) -> PreparedSurface:
+                    merge_tolerance_mm: float | None = None,
+                    valve_faces: np.ndarray | None = None) -> PreparedSurface:
     """Repair a surface and choose its landmarks, reporting each step.
 
     Parameters
@@ -82,6 +83,9 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
         that preset. Or a preset name ('tomtec'), a JSON file, or :class:`Landmarks` (input numbering).
     merge_tolerance_mm : float, optional
         See :func:`.repair.repair_surface`.
+    valve_faces : (m,) bool array, optional
+        Input faces already known to be valve (the caps of an earlier repair, which a closed surface
+        would otherwise lose; Blender's face attribute); added to the repair's and a preset's.
 
     Returns
     -------
@@ -104,6 +108,7 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
         report.append(f"valves: {int(np.count_nonzero(marked & ~valve))} faces whose vertices are all among the "
                       f"{len(valve_vertices)} valve vertices of the landmarks are valve, not myocardium")
         valve |= marked
+    valve = valve_faces_after_repair(valve, valve_faces, repaired.face_map)
     return PreparedSurface(repaired.vertices_mm, repaired.faces, valve, chosen, repaired, preset, report)
 
 

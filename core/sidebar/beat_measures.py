@@ -1,0 +1,105 @@
+"""The sidebar's Cycle and Strain, each one call: a beat held in memory measured as ``rvparc cycle`` measures
+a file's, and one frame's strain against the reference as ``rvparc strain`` does.
+
+Blender only moves the frames in and the results out (per polygon); the pipeline is defined here and in
+:mod:`..jobs.cycle_job`, and tested without bpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..inputs.prepare import LandmarkSpec, PreparedSurface, prepare_surface
+from ..jobs.cycle_job import cycle_rows, cycle_strain
+from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
+from ..parcellation.triangle_split import region_area_fractions
+from ..strain.beat_strain import BeatStrain
+from ..strain.surface_strain import RegionalStrain, regional_strain
+from .beat_preparation import PreparedBeat, prepare_beat
+from .face_transfer import face_regions
+
+__all__ = ["MeasuredBeat", "measure_beat", "FrameStrain", "frame_strain"]
+
+
+@dataclass(frozen=True)
+class MeasuredBeat:
+    """A beat parcellated frame by frame, with its strain against ED.
+
+    Attributes
+    ----------
+    beat : PreparedBeat
+        The ED frame's repair and every frame carried through it.
+    cycle : CycleResult
+    strain : BeatStrain
+    rows : list of dict
+        ``rvparc cycle``'s volumes.csv rows, one per frame.
+    face_regions : (m,) int array
+        The region of each prepared face on the ED surface (its largest share).
+    report : list of str
+        The preparation's and the cycle's lines, warnings included, once each.
+    """
+
+    beat: PreparedBeat
+    cycle: CycleResult
+    strain: BeatStrain
+    rows: list
+    face_regions: np.ndarray
+    report: list
+
+
+def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSpec = "auto",
+                 ed: int | None = None, es: int | None = None, times_ms: np.ndarray | None = None,
+                 names: tuple[str, ...] | None = None, name: str = "beat", valve_faces: np.ndarray | None = None,
+                 step=None) -> MeasuredBeat:
+    """Prepare a beat held in memory (:func:`.beat_preparation.prepare_beat`), parcellate every frame on one
+    carried volume mesh, and take the strain of every frame against ED.
+
+    Parameters are those of :func:`.beat_preparation.prepare_beat`; ``step(k)`` is called after the k-th
+    frame is done (progress).
+    """
+    beat = prepare_beat(frames_mm, faces, landmarks, ed=ed, es=es, times_ms=times_ms, names=names, name=name,
+                        valve_faces=valve_faces)
+    sequence, done = beat.sequence, []
+
+    def frame_done(summary: FrameVolumes, _result) -> None:
+        done.append(summary.frame)
+        if step is not None:
+            step(len(done))
+
+    cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
+                             sequence.times_ms, progress=frame_done)
+    strain = cycle_strain(sequence, cycle)
+    regions = face_regions(region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces))
+    report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings))
+    return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report)
+
+
+@dataclass(frozen=True)
+class FrameStrain:
+    """One frame's strain against the reference: the reference's preparation and the regional strain."""
+
+    prepared: PreparedSurface
+    result: RegionalStrain
+
+
+def frame_strain(reference_mm: np.ndarray, deformed_mm: np.ndarray, faces: np.ndarray,
+                 landmarks: LandmarkSpec = "auto", valve_faces: np.ndarray | None = None,
+                 deformed_name: str = "the deformed frame") -> FrameStrain:
+    """Prepare the reference surface, carry the deformed frame through its repair, take the strain.
+
+    Parameters
+    ----------
+    reference_mm, deformed_mm : (n, 3) float arrays
+        The two frames (mm) in vertex correspondence on ``faces``.
+    faces : (m, 3) int array
+    landmarks : LandmarkSpec
+    valve_faces : (m,) bool array, optional
+        Input faces known to be valve.
+    deformed_name : str
+        The deformed frame, for messages.
+    """
+    prepared = prepare_surface(reference_mm, faces, landmarks, valve_faces=valve_faces)
+    carried = prepared.carry_frame(deformed_mm, deformed_name)
+    return FrameStrain(prepared, regional_strain(prepared.vertices_mm, carried, prepared.faces, prepared.landmarks,
+                                                 prepared.valve_faces))

@@ -414,6 +414,11 @@ def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
     ------
     LandmarkError
         No preset of that name, or a mesh of another vertex count.
+    Examples
+    --------
+    >>> lm = landmarks_preset("tomtec_rv_938", n_vertices=938)
+    >>> [int(lm.apex.size) > 0, int(lm.tricuspid.size) > 0, int(lm.pulmonary.size) > 0]
+    [True, True, True]
     """
     _preset_data(name)  # names the available presets if there is none of that name
     return load_landmarks_json(PRESET_DIR / f"{name}.json", n_vertices=n_vertices)

@@ -96,6 +96,13 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
     SurfaceError, LandmarkError
         What cannot be repaired, landmarks that are missing or do not fit, or a surface past the size limit
         (:func:`.cost.check_surface_size`).
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> prepared = prepare_surface(p.ed_vertices_mm, p.faces, p.landmarks)
+    >>> prepared.report[0]                                    # doctest: +ELLIPSIS
+    'nothing to repair: ... vertices, ... faces, closed, manifold, one component, oriented outward (...)'
     """
     check_surface_size(len(vertices_mm))  # before the repair: its checks also grow with the size
     repaired = repair_surface(vertices_mm, faces, merge_tolerance_mm)

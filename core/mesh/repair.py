@@ -167,6 +167,15 @@ def repair_surface(
     ------
     SurfaceError
         What cannot be repaired safely, with where and what to do.
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+    >>> p = make_phantom(resolution=16)
+    >>> repaired = repair_surface(p.ed_vertices_mm, p.faces[:, ::-1])   # turned inside out
+    >>> before = enclosed_volume_ml(p.ed_vertices_mm, p.faces)     # ml, outward
+    >>> repaired.changed, abs(enclosed_volume_ml(repaired.vertices_mm, repaired.faces) - before) < 1e-9
+    (True, True)
     """
     v = check_finite_vertices(vertices_mm)
     f = check_faces(faces, v.shape[0])

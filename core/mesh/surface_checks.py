@@ -165,6 +165,15 @@ def check_surface(vertices_mm: np.ndarray, faces: np.ndarray, name: str = "the s
     intersections : bool
         Look for faces that cross each other (a frame parcellated on a carried mesh whose folds were
         measured instead skips this: :mod:`.cycle`).
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> check_surface(p.ed_vertices_mm, p.faces)              # meets the contract: nothing happens
+    >>> check_surface(p.ed_vertices_mm, p.faces[:-1])         # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    rv_parcellation.core.errors.SurfaceError: the surface is not a closed, consistently oriented surface ...
     """
     fix = ("frames of a sequence share the ED surface's repair and are not repaired on their own: check the "
            "export of that frame") if carried else \

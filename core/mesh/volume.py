@@ -20,6 +20,14 @@ def enclosed_volume_ml(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     -------
     float
         Volume (ml); positive when the faces are oriented outward.
+    Examples
+    --------
+    >>> cube = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],
+    ...                  [0, 0, 10], [10, 0, 10], [10, 10, 10], [0, 10, 10]], dtype=float)
+    >>> faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+    ...                   [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    >>> enclosed_volume_ml(cube, faces)   # 1000 mm³
+    1.0
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))

@@ -312,6 +312,13 @@ def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: La
     Parcellation
         With ``error_ml`` filled; on a surface of more than :data:`LARGE_SURFACE_FACES` faces, the
         default single-frame mesh (:data:`.tetrahedralise.DEFAULT_MESH`, no optimisation) and no estimate.
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> result = parcellate_surface(p.ed_vertices_mm, p.faces, p.landmarks)
+    >>> all(result.error_ml[r] < 0.003 * result.volumes_ml[r] for r in result.volumes_ml)  # within 0.3%
+    True
     """
     if len(faces) > LARGE_SURFACE_FACES:
         return parcellate(vertices_mm, faces, landmarks, mesh_settings=DEFAULT_MESH, name=name,
@@ -370,6 +377,14 @@ def parcellate_cycle(
     SurfaceError, MeshingError
         The ED or ES frame is not a valid surface, or cannot be meshed (other frames are left out, with
         a warning in the report).
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 4)
+    >>> cycle = parcellate_cycle(frames, p.faces, p.landmarks, ed=0, es=2, times_ms=times)
+    >>> [f.mesh for f in cycle.frames], cycle.volumes_ml().shape
+    (['ED', 'carried', 'carried', 'carried'], (4, 3))
     """
     frames_mm = np.asarray(frames_mm, dtype=np.float64)
     _check_ed_es(len(frames_mm), ed, es)
@@ -471,6 +486,13 @@ def parcellate_ed_es(
     Returns
     -------
     EjectionResult
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> beat = parcellate_ed_es(p.ed_vertices_mm, p.es_vertices_mm, p.faces, p.landmarks)
+    >>> sorted(beat.ejection_fraction_percent), 40 < beat.ejection_fraction_percent["total"] < 60
+    (['apical', 'inlet', 'outflow', 'total'], True)
     """
     es_vertices_mm = check_frame_correspondence(len(ed_vertices_mm), es_vertices_mm, "ES frame")
     frames = np.stack([np.asarray(ed_vertices_mm, dtype=np.float64), es_vertices_mm])

@@ -142,6 +142,15 @@ def parcellate(
         Landmarks or carried distances that do not fit; both or neither given.
     MeshingError
         The volume mesh could not be made or does not fill the surface (within :data:`MAX_VOLUME_MISMATCH`).
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> result = parcellate(p.ed_vertices_mm, p.faces, p.landmarks)
+    >>> sorted(result.volumes_ml)
+    ['apical', 'inlet', 'outflow']
+    >>> abs(sum(result.volumes_ml.values()) / result.enclosed_volume_ml - 1) < 0.01   # the regions fill the cavity
+    True
     """
     if (landmarks is None) == (distances is None):
         raise OptionError("give either landmarks (distances computed here) or distances (carried from ED)")

@@ -226,6 +226,16 @@ def regional_strain(reference_mm: np.ndarray, deformed_mm: np.ndarray, faces: np
     ------
     FrameError, LandmarkError
         Frames that do not correspond; landmarks that leave no myocardium.
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> same = regional_strain(p.ed_vertices_mm, p.ed_vertices_mm, p.faces, p.landmarks, p.valve_faces)
+    >>> abs(same.mean_strain["small"]["area"]["whole"]) < 1e-12     # no motion, no strain
+    True
+    >>> shrunk = regional_strain(p.ed_vertices_mm, 0.9 * p.ed_vertices_mm, p.faces, p.landmarks, p.valve_faces)
+    >>> round(shrunk.mean_strain["small"]["circumferential"]["whole"], 6)   # a 10% shrink everywhere
+    -0.1
     """
     frame = anatomical_frame(reference_mm, faces, landmarks, valve_faces)
     field = strain_between(reference_mm, deformed_mm, faces, frame)

@@ -246,6 +246,9 @@ def test_rvparc_remodel_and_validate_write_their_files(phantom, tmp_path, capsys
     cells = read_mesh(out / "remodelled.vtk").cell_data
     assert np.nanmax(cells["imposed_longitudinal"]) == pytest.approx(document["max_imposed_strain"], rel=1e-6)
     assert np.nanmax(np.abs(cells["imposed_circumferential"])) == 0.0
+    stretch = np.linalg.svd(_face_stretches(phantom.ed_vertices_mm, surface.vertices_mm, phantom.faces),
+                            compute_uv=False)[phantom.valve_faces]
+    assert document["max_valve_stretch"] == pytest.approx(np.abs(stretch - 1).max(), rel=1e-3, abs=1e-7)
     out = tmp_path / "validate"
     status = main(["validate", str(mesh), "--cases", "global_scaling,rvot_longitudinal", "--local-target-ml", "2",
                    "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
@@ -257,6 +260,7 @@ def test_rvparc_remodel_and_validate_write_their_files(phantom, tmp_path, capsys
     assert table["cases"]["global_scaling"]["accuracy_percent"] > 99.0
     assert "| rvot_longitudinal |" in printed and "Parcellation accuracy" in (out / "validation.md").read_text()
     assert len((out / "validation.csv").read_text().splitlines()) == 3
+    assert table["cases"]["rvot_longitudinal"]["max_valve_stretch"] < 2e-3 and "valves: max" in printed
     assert main(["remodel", str(mesh), "--preset", "no_such_case", "--out", str(tmp_path / "x")]) == 2
     assert "no remodelling preset" in capsys.readouterr().err
 
@@ -331,3 +335,25 @@ def test_a_turned_over_triangle_is_counted(phantom):
     a, b, c = f[40]
     flipped[c] = flipped[a] + flipped[b] - flipped[c]  # corner c mirrored across edge ab: face 40 turns over
     assert _folded_faces(flipped, f, frames) >= 1
+
+
+@pytest.mark.parametrize("name", ["rvot_longitudinal", "inlet_circumferential", "global_scaling"])
+def test_every_case_kind_measures_its_valves_on_two_meshes(phantom, shared_data, name):
+    """Local cases hold the valves rigid to 2e-3 (the largest |principal stretch - 1| over valve faces, as
+    reported, equals an independent SVD of each face's deformation); a global scaling stretches them by it."""
+    from rv_parcellation.core.inputs.prepare import prepare_surface
+    from rv_parcellation.core.io import read_mesh as read
+
+    tomtec_mesh = read(shared_data / "tomtec_synthetic" / "synthetic_ed.vtk")
+    tomtec = prepare_surface(tomtec_mesh.vertices_mm, tomtec_mesh.faces, "tomtec")
+    surfaces = [(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks, phantom.valve_faces),
+                (tomtec.vertices_mm, tomtec.faces, tomtec.landmarks, tomtec.valve_faces)]
+    for v, f, lm, valve in surfaces:
+        result = remodel(v, f, lm, load_case(name), valve, target_ml=1.0)
+        stretch = np.linalg.svd(_face_stretches(v, result.vertices_mm, f), compute_uv=False)[valve]
+        assert result.max_valve_stretch == pytest.approx(np.abs(stretch - 1).max(), rel=1e-3, abs=1e-7)
+        if name == "global_scaling":
+            s = (result.volume_after_ml / result.volume_before_ml) ** (1 / 3)
+            assert result.max_valve_stretch == pytest.approx(s - 1, rel=1e-4)
+        else:
+            assert result.max_valve_stretch < 2e-3

@@ -85,7 +85,8 @@ def run_remodel(mesh, case: str | RemodellingCase, folder=None, landmarks="auto"
                 "reconstruction": None if r is None else {"energy": r.energy, "iterations": r.iterations,
                                                           "seconds": r.seconds},
                 "max_imposed_strain": float(np.nanmax(np.abs(result.imposed))) if np.isfinite(result.imposed).any()
-                else None, "seconds": result.seconds, "report": subject.report,
+                else None, "max_valve_stretch": result.max_valve_stretch,
+                "seconds": result.seconds, "report": subject.report,
                 "files": REMODEL_OUTPUTS + [_surface_name(Path(mesh))]}
     job = RemodelJob(subject, result, json_finite(document), _surface_name(Path(mesh)),
                      _in_input_numbering(Path(mesh), subject, result.vertices_mm))
@@ -201,6 +202,7 @@ def _mean_figures(outcomes: list[CaseOutcome]) -> dict:
            for k in _FIGURES}
     out["delta_ml"] = {r: float(np.mean([o.delta_ml[r] for o in ran])) for r in (*REGIONS, "total")} if ran else None
     out["lambda"] = float(np.mean([o.result.scale for o in ran])) if ran else None
+    out["max_valve_stretch"] = max((o.result.max_valve_stretch for o in ran), default=None)  # the worst mesh
     out.update(meshes_run=len(ran), meshes=len(outcomes), paper=outcomes[0].case.paper,
                errors=[o.error for o in outcomes if o.error])
     return out
@@ -209,7 +211,8 @@ def _mean_figures(outcomes: list[CaseOutcome]) -> dict:
 def _write_csv(path: Path, per_mesh: dict) -> None:
     columns = ["mesh", "case", "accuracy_percent", "registration_accuracy_percent",
                *(f"delta_{r}_ml" for r in (*REGIONS, "total")),
-               "strain_error_mean", "strain_error_relative_percent", "max_imposed_strain", "lambda", "error"]
+               "strain_error_mean", "strain_error_relative_percent", "max_imposed_strain", "lambda",
+               "max_valve_stretch", "error"]
     rows = []
     for name, m in per_mesh.items():
         for o in m["outcomes"]:
@@ -218,6 +221,7 @@ def _write_csv(path: Path, per_mesh: dict) -> None:
             if o.delta_ml:
                 row.update({f"delta_{r}_ml": o.delta_ml[r] for r in (*REGIONS, "total")})
             row["lambda"] = o.result.scale if o.result else None
+            row["max_valve_stretch"] = o.result.max_valve_stretch if o.result else None
             rows.append(row)
     write_table(path, rows, columns)
 
@@ -233,8 +237,9 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
     remeshed = f"; remodelled surfaces remeshed to {document['remesh_mm']:g} mm" if document.get("remesh_mm") else ""
     lines = [f"# Validation by synthetic remodelling ({where}; {document['method']} reconstruction{remeshed})", "",
              "## Strain reconstruction (local cases)", "",
-             "| case | mean abs error | relative to max imposed (%) | paper (%) | max imposed strain |",
-             "|---|---|---|---|---|"]
+             "| case | mean abs error | relative to max imposed (%) | paper (%) | max imposed strain | "
+             "valves: max abs(stretch - 1) |",
+             "|---|---|---|---|---|---|"]
     for case in cases:
         figures = document["cases"][case.name]
         if case.kind != "local":
@@ -242,7 +247,7 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
         lines.append(f"| {case.name} | {_cell(figures['strain_error_mean'], 4)} | "
                      f"{_cell(figures['strain_error_relative_percent'])} | "
                      f"{_cell(case.paper.get('strain_error_relative_percent'))} | "
-                     f"{_cell(figures['max_imposed_strain'], 3)} |")
+                     f"{_cell(figures['max_imposed_strain'], 3)} | {_cell(figures.get('max_valve_stretch'), 4)} |")
     lines += ["", "## Parcellation accuracy", "",
               "| case | geodesic (%) | paper, geodesic (%) | registration (%) | paper, registration (%) | "
               "ΔV inlet / outflow / apical / total (ml) | note |",

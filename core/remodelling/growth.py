@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import OptionError, SurfaceError
 from ..landmarks import Landmarks
+from ..mesh.stretch import largest_stretch
 from ..mesh.volume import enclosed_volume_ml
 from ..parcellation.geodesics import SurfaceDistances, landmark_distances
 from ..progress import teller
@@ -74,6 +75,9 @@ class RemodelResult:
         Wall time.
     history : list of (λ, volume_ml)
         Every evaluation.
+    max_valve_stretch : float
+        The largest |principal stretch − 1| over the valve faces (dimensionless): how far the valves, held
+        rigid by the reconstruction's weight, moved from rigid (:func:`.mesh.stretch.largest_stretch`).
     """
 
     vertices_mm: np.ndarray
@@ -88,6 +92,7 @@ class RemodelResult:
     reconstruction: Reconstruction | None
     seconds: float
     history: list = field(default_factory=list)
+    max_valve_stretch: float = 0.0
 
 
 def strain_weight(distances: SurfaceDistances, faces: np.ndarray, case: RemodellingCase,
@@ -193,7 +198,8 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
         imposed = np.where(frame.myocardial, t, np.nan)
         direction = np.tile(frame.global_longitudinal, (len(f), 1))
         return RemodelResult(remodelled, case, t, imposed, direction, before, enclosed_volume_ml(remodelled, f),
-                             target, 0, None, time.perf_counter() - clock)
+                             target, 0, None, time.perf_counter() - clock,
+                             max_valve_stretch=largest_stretch(v, remodelled, f, frame.valve_faces))
     if distances is None:
         distances = landmark_distances(v, f, landmarks)
     weight = strain_weight(distances, f, case, frame)
@@ -225,7 +231,8 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     result = state["last"]
     return RemodelResult(result.vertices_mm, case, scale, np.where(frame.myocardial, scale * weight, np.nan),
                          direction, before, history[-1][1], target, len(history), result,
-                         time.perf_counter() - clock, history)
+                         time.perf_counter() - clock, history,
+                         largest_stretch(v, result.vertices_mm, f, frame.valve_faces))
 
 
 def _folded_faces(vertices_mm: np.ndarray, faces: np.ndarray, frames: np.ndarray) -> int:

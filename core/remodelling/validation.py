@@ -79,6 +79,7 @@ class CaseOutcome:
                 "volume_before_ml": r.volume_before_ml if r else None,
                 "volume_after_ml": r.volume_after_ml if r else None,
                 "iterations": r.iterations if r else None, "seconds": self.seconds,
+                "max_valve_stretch": r.max_valve_stretch if r else None,
                 "paper": self.case.paper, "error": self.error}
 
 

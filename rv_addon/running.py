@@ -60,9 +60,13 @@ def run_reported(operator, work) -> set[str]:
 
 
 def report_lines(operator, lines, prefix: str = "") -> None:
-    """Report core's report lines: 'warning: ...' lines as WARNING, the others as INFO."""
+    """Report core's report lines: 'warning: ...' lines as WARNING (without their 'warning: ', which Blender
+    shows itself as 'Warning:'), the others as INFO."""
     for line in lines:
-        operator.report({"WARNING"} if line.startswith("warning:") else {"INFO"}, prefix + line)
+        if line.startswith("warning:"):
+            operator.report({"WARNING"}, prefix + line.removeprefix("warning:").lstrip())
+        else:
+            operator.report({"INFO"}, prefix + line)
 
 
 @contextlib.contextmanager

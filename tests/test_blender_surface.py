@@ -299,3 +299,23 @@ def test_operators_are_undoable_and_unregister_with_their_panels(blender, dev_ad
     assert not any(hasattr(bpy.types, name) for name in MY_OPERATORS + MY_PANELS)
     enable(bpy, DEV_MODULE)
     assert all(hasattr(bpy.types, name) for name in MY_OPERATORS + MY_PANELS)
+
+
+def test_a_core_warning_is_reported_once_as_a_warning(blender, dev_addon):
+    """Blender prefixes a WARNING report with 'Warning:' itself: core's own 'warning: ' is not repeated."""
+    import importlib
+
+    from blender_support import DEV_MODULE
+
+    running = importlib.import_module(f"{DEV_MODULE}.rv_addon.running")
+
+    class Recorder:
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, text):
+            self.reports.append((kind, text))
+
+    recorder = Recorder()
+    running.report_lines(recorder, ["warning: frame 3 is left out", "ED = frame 0"], "beat: ")
+    assert recorder.reports == [({"WARNING"}, "beat: frame 3 is left out"), ({"INFO"}, "beat: ED = frame 0")]

@@ -75,7 +75,7 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
 
     bl_idname = "rv_parcellation.export_report"
     bl_label = "Export Report"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = {"REGISTER"}  # writes files only: no undo step
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH", description="Where the report goes")
     overwrite: BoolProperty(name="Overwrite", default=False,

@@ -178,3 +178,10 @@ def test_report_polls_for_a_parcellated_surface_and_unregisters(blender, dev_add
         assert not cls.is_registered, cls.__name__
     enable(bpy, DEV_MODULE)
     assert bpy.types.RV_PARCELLATION_OT_export_report.is_registered
+
+
+def test_only_operators_that_change_the_scene_push_an_undo_step(blender, dev_addon):
+    """Export Report writes files only; the operators that change objects keep Blender's undo."""
+    bpy = blender.bpy
+    assert "UNDO" not in bpy.types.RV_PARCELLATION_OT_export_report.bl_options
+    assert "UNDO" in bpy.types.RV_PARCELLATION_OT_parcellate.bl_options

@@ -49,6 +49,15 @@ def missing_vertex_groups(obj: bpy.types.Object) -> list[str]:
     return [group for group in VERTEX_GROUPS.values() if group not in obj.vertex_groups]
 
 
+_LANDMARK_WORDS = ("apex", "apical", "tricuspid", "pulmonary", "tv", "pv", "rvot", "valve")
+
+
+def _looks_like_landmark(name: str) -> bool:
+    """A vertex group name that reads as a landmark (Apex, TV, PV, 'tricuspid valve', ...)."""
+    words = name.lower().replace("_", " ").replace("-", " ").replace(".", " ").split()
+    return any(word in _LANDMARK_WORDS for word in words)
+
+
 def landmarks_from_vertex_groups(obj: bpy.types.Object):
     """core Landmarks from the vertex groups rv_apex, rv_tricuspid, rv_pulmonary (weight > 0 counts).
 
@@ -59,6 +68,13 @@ def landmarks_from_vertex_groups(obj: bpy.types.Object):
     from ..core.landmarks import Landmarks, validate_landmarks
 
     if len(missing_vertex_groups(obj)) == len(VERTEX_GROUPS):
+        look_alike = [g.name for g in obj.vertex_groups if _looks_like_landmark(g.name)]
+        if look_alike:  # the user's own names: refused, not silently replaced by automatic landmarks
+            names = ", ".join(f"'{n}'" for n in look_alike)
+            raise LandmarkGroupError(
+                f"'{obj.name}' has vertex groups {names} but none named {', '.join(VERTEX_GROUPS.values())}: "
+                "rename them (Object Data > Vertex Groups, double-click a name) so that they are used, or "
+                "remove them to find the landmarks automatically")
         return None
     for name, group in VERTEX_GROUPS.items():
         if group not in obj.vertex_groups:

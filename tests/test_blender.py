@@ -241,6 +241,19 @@ def test_missing_vertex_group_cancels_and_says_how_to_make_it(blender, dev_addon
     assert _state(bpy) == before
 
 
+def test_renamed_landmark_groups_are_refused_not_replaced_by_automatic_landmarks(blender, dev_addon):
+    """Groups named Apex, TV, PV (not rv_apex, ...) were ignored without a word and automatic landmarks used."""
+    bpy = blender.bpy
+    vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
+    groups = {renamed: members for renamed, members in zip(("Apex", "TV", "PV"), landmark_groups(sets).values())}
+    obj = mesh_object(bpy, "renamed groups", vertices, faces, groups)
+    make_active(bpy, obj)
+    before = _state(bpy)
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and "'Apex', 'TV', 'PV'" in reports[0][1] and "rename them" in reports[0][1]
+    assert _state(bpy) == before
+
+
 def test_core_error_is_reported_and_cancels(blender, dev_addon):
     bpy = blender.bpy
     # Two separate closed surfaces: refused before any numerics, with what to do.

@@ -177,6 +177,9 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
 
     @staticmethod
     def select_only(context, obj) -> None:
+        """``obj`` the one selected, active object, in Object Mode (an object left in Edit Mode is taken out)."""
+        if context.mode != "OBJECT" and context.view_layer.objects.active is not None:
+            bpy.ops.object.mode_set(mode="OBJECT")
         for other in context.view_layer.objects:
             other.select_set(False)
         obj.select_set(True)

@@ -313,3 +313,13 @@ def test_import_panel_shows_the_button_and_the_active_beat(blender, dev_addon, s
 def test_operators_are_undoable(blender, dev_addon):
     for name in (OPERATOR,):
         assert {"REGISTER", "UNDO"} <= set(getattr(blender.bpy.types, name).bl_options)
+
+
+def test_importing_from_edit_mode_leaves_no_object_in_edit_mode(blender, dev_addon, shared_data):
+    bpy = blender.bpy
+    bpy.ops.mesh.primitive_cube_add()
+    cube = bpy.context.active_object
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.rv_parcellation.import_beat(filepath=str(shared_data.joinpath(*TOMTEC_ZIP))) == {"FINISHED"}
+    assert bpy.context.mode == "OBJECT" and cube.mode == "OBJECT"
+    assert bpy.context.active_object.name == "synthetic" and not cube.select_get()

@@ -173,20 +173,22 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
                                  total=entry.delta_total_ml))
 
     def _show(self, context, obj, key) -> None:
-        """Key the value 0 -> 1 from the current frame (the scene's end moved if needed), or set it to 1."""
+        """Key the value 0 -> 1 from the current frame, within the scene's range (a beat's timeline is not
+        stretched: the animation ends at the scene's end at the latest), or set it to 1."""
         obj.active_shape_key_index = obj.data.shape_keys.key_blocks.find(key.name)
         if not self.animate:
             key.value = 1.0
             return
         scene = context.scene
-        start = scene.frame_current
-        end = start + max(1, round(self.seconds * scene.render.fps / scene.render.fps_base))
+        start = scene.frame_current if scene.frame_start <= scene.frame_current < scene.frame_end else scene.frame_start
+        end = min(start + max(1, round(self.seconds * scene.render.fps / scene.render.fps_base)), scene.frame_end)
+        if end <= start:  # a range of one frame: nothing to animate over
+            key.value = 1.0
+            return
         for frame, value in ((start, 0.0), (end, 1.0)):
             key.value = value
             key.keyframe_insert("value", frame=frame)
-        if end > scene.frame_end:
-            scene.frame_end = end
-            self.report({"INFO"}, ui("scene end moved to frame {end} to show the remodelling", end=end))
+        self.report({"INFO"}, ui("remodelling keyed from frame {start} to {end}", start=start, end=end))
 
 
 def _store(obj, key_name: str, remodelled, method: str) -> RV_PARCELLATION_PG_remodel_result:

@@ -189,3 +189,13 @@ def test_remodel_of_a_shape_key_grows_out_of_that_key(blender, tomtec):
 
 def _key_vertices_or_mesh(obj):
     return importlib.import_module(f"{DEV_MODULE}.rv_addon.mesh_bridge").surface_from_object(obj)[0]
+
+
+def test_the_remodelling_animation_fits_a_beats_timeline_and_leaves_its_end(blender, tomtec):
+    """A beat of 25 frames: the remodelling is keyed within it, the scene's end stays (it was moved to 73)."""
+    bpy = blender.bpy
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end, scene.frame_current = 1, 25, 1
+    assert bpy.ops.rv_parcellation.remodel(preset="global_scaling", target="ML", target_value=1.0) == {"FINISHED"}
+    assert scene.frame_end == 25
+    assert _keyframes(tomtec.data.shape_keys, "Remodel global_scaling") == [(1.0, 0.0), (25.0, 1.0)]

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
@@ -165,6 +166,7 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
         self.select_only(context, obj)
         report_lines(self, prepared.report + timeline.report)
         self.adjust_scene(scene, timeline)
+        self.frame_camera(context, obj)
         scene.frame_current = int(timeline.scene_frames[prepared.ed])  # the viewport shows ED
         beat = obj.rv_beat
         if beat.es < 0:
@@ -184,6 +186,38 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
             other.select_set(False)
         obj.select_set(True)
         context.view_layer.objects.active = obj
+
+    def frame_camera(self, context, obj) -> None:
+        """A scene camera that sees the object (F12 rendered an empty frame): made if there is none, moved
+        only if the object is out of its view; the open 3D views' clip ranges fit a mm-scale object."""
+        from bpy_extras.object_utils import world_to_camera_view
+        from mathutils import Vector
+
+        from ..core.sidebar.framing import camera_framing, sees_box
+
+        scene = context.scene
+        corners = np.array([obj.matrix_world @ Vector(c) for c in obj.bound_box])
+        camera = scene.camera
+        if camera is not None and camera.type == "CAMERA":
+            view = np.array([world_to_camera_view(scene, camera, Vector(c)) for c in corners])
+            depth_ok = view[:, 2].max() < camera.data.clip_end and view[:, 2].min() > camera.data.clip_start
+            if sees_box(view) and depth_ok:
+                return
+        else:
+            data = bpy.data.cameras.new("RV Camera")
+            camera = bpy.data.objects.new("RV Camera", data)
+            scene.collection.objects.link(camera)
+            scene.camera = camera
+        framing = camera_framing(corners, min(camera.data.angle_x, camera.data.angle_y))
+        camera.location = Vector(framing.location_mm)
+        camera.rotation_euler = (Vector(framing.target_mm) - camera.location).to_track_quat("-Z", "Y").to_euler()
+        camera.data.clip_start, camera.data.clip_end = framing.clip_start_mm, framing.clip_end_mm
+        for area in (context.screen.areas if context.screen else []):
+            if area.type == "VIEW_3D":
+                area.spaces.active.clip_start = framing.clip_start_mm
+                area.spaces.active.clip_end = max(area.spaces.active.clip_end, framing.clip_end_mm)
+        self.report({"INFO"}, ui("camera '{name}' placed to frame {obj} (F12 renders it)", name=camera.name,
+                                 obj=obj.name))
 
     def adjust_scene(self, scene, timeline) -> None:
         """The frame range (if asked), and mm units if the scene is at its default (said in the report)."""

@@ -323,3 +323,24 @@ def test_importing_from_edit_mode_leaves_no_object_in_edit_mode(blender, dev_add
     assert bpy.ops.rv_parcellation.import_beat(filepath=str(shared_data.joinpath(*TOMTEC_ZIP))) == {"FINISHED"}
     assert bpy.context.mode == "OBJECT" and cube.mode == "OBJECT"
     assert bpy.context.active_object.name == "synthetic" and not cube.select_get()
+
+
+def test_after_import_the_scene_camera_sees_the_object_and_a_camera_that_does_is_left(blender, dev_addon,
+                                                                                      shared_data):
+    """F12 right after Import rendered an empty frame (no camera, or one 11 mm away with a 100 mm clip end)."""
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    bpy = blender.bpy
+    scene = bpy.context.scene
+    assert scene.camera is None  # the empty scene of the tests
+    assert bpy.ops.rv_parcellation.import_beat(filepath=str(shared_data.joinpath(*TOMTEC_ZIP))) == {"FINISHED"}
+    obj, camera = bpy.context.active_object, scene.camera
+    assert camera is not None and camera.name == "RV Camera"
+    bpy.context.view_layer.update()
+    view = np.array([world_to_camera_view(scene, camera, obj.matrix_world @ Vector(c)) for c in obj.bound_box])
+    assert np.all((view[:, :2] >= 0) & (view[:, :2] <= 1))
+    assert camera.data.clip_start < view[:, 2].min() and view[:, 2].max() < camera.data.clip_end
+    placed = camera.matrix_world.copy()
+    assert bpy.ops.rv_parcellation.import_beat(filepath=str(shared_data.joinpath(*TOMTEC_ZIP))) == {"FINISHED"}
+    assert camera.matrix_world == placed and len(bpy.data.cameras) == 1  # it sees the copy too: not moved

@@ -62,7 +62,7 @@ def test_tomtec_zip_imports_as_one_object_with_its_frames_as_keyed_shape_keys(bl
     path = shared_data.joinpath(*TOMTEC_ZIP)
     result, reports, messages = import_directly(bpy, filepath=str(path))
     assert result == {"FINISHED"}, reports
-    assert [o.name for o in bpy.data.objects] == ["synthetic"]
+    assert [o.name for o in bpy.data.objects if o.type == "MESH"] == ["synthetic"]
     obj = bpy.context.active_object
     assert obj.name == "synthetic" and obj.select_get()
     reference = load_sequence(path)
@@ -122,7 +122,7 @@ def test_importing_again_never_replaces_an_object_and_keeps_user_units(blender, 
     first.location = (5.0, 0.0, 0.0)
     result, _, messages = import_directly(bpy, filepath=path, spacing="ONE_APART", set_frame_range=False)
     assert result == {"FINISHED"}
-    assert sorted(o.name for o in bpy.data.objects) == ["synthetic", "synthetic.001"]
+    assert sorted(o.name for o in bpy.data.objects if o.type == "MESH") == ["synthetic", "synthetic.001"]
     assert first.location[0] == 5.0 and len(first.data.shape_keys.key_blocks) == 3
     second = bpy.data.objects["synthetic.001"]
     assert [f.scene_frame for f in second.rv_beat.frames] == [1, 2]

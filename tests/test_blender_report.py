@@ -164,7 +164,7 @@ def test_report_polls_for_a_parcellated_surface_and_unregisters(blender, dev_add
     panel = getattr(bpy.types, REPORT_PANEL)
     assert panel.bl_parent_id == "RV_PARCELLATION_PT_panel" and panel.poll(bpy.context)
     assert ("operator", "rv_parcellation.export_report", "EXPORT") in draw_panel(bpy, panel)
-    assert {"REGISTER", "UNDO"} <= set(bpy.types.RV_PARCELLATION_OT_export_report.bl_options)
+    assert set(bpy.types.RV_PARCELLATION_OT_export_report.bl_options) == {"REGISTER"}  # files only: no undo
     region = bpy.data.collections["open regions"].objects[0]
     make_active(bpy, region)
     assert not bpy.ops.rv_parcellation.export_report.poll() and not panel.poll(bpy.context)

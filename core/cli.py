@@ -156,6 +156,7 @@ def _add_validate(commands) -> None:
                    help="remesh each remodelled surface to edges of EDGE_MM mm before parcellating it, as the paper's "
                         "main table (landmarks and, for the registration column, the reference's distances carried "
                         "by closest point)")
+    v.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="meshes in parallel (local processes)")
     _add_output_options(v, required=True)
 
 
@@ -351,11 +352,14 @@ def _remodel_command(args) -> str:
 
 
 def _validate_command(args) -> str:
+    from .errors import OptionError
     from .jobs.remodel_job import VALIDATION_OUTPUTS, run_validation
 
+    if args.jobs < 1:
+        raise OptionError(f"-j {args.jobs}: give 1 or more worker processes")
     with _output_folder(args, VALIDATION_OUTPUTS) as folder:
         job = run_validation(args.meshes, folder.staging, args.landmarks, args.cases, args.method,
-                             args.local_target_ml, _progress, args.remesh)
+                             args.local_target_ml, _progress, args.remesh, args.jobs)
         written = folder.commit()
     return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
 

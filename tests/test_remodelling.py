@@ -357,3 +357,27 @@ def test_every_case_kind_measures_its_valves_on_two_meshes(phantom, shared_data,
             assert result.max_valve_stretch == pytest.approx(s - 1, rel=1e-4)
         else:
             assert result.max_valve_stretch < 2e-3
+
+
+def test_validate_in_two_processes_gives_the_figures_of_one(phantom, tmp_path, capsys):
+    """-j 2 validates the meshes in worker processes: the same remodelling, the tables in the given order."""
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    meshes = []
+    for name, scale in (("a", 1.0), ("b", 1.1)):
+        (tmp_path / name).mkdir()
+        write_vtk_polydata(tmp_path / name / "ref.vtk", scale * phantom.ed_vertices_mm, phantom.faces)
+        meshes.append(tmp_path / name / "ref.vtk")
+    tables = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        status = main(["validate", *map(str, meshes), "--cases", "global_scaling,rvot_longitudinal", "-j", str(jobs),
+                       "--local-target-ml", "1", "--landmarks", str(tmp_path / "lm.json"), "--out", str(out)])
+        assert status == 0, capsys.readouterr().err
+        tables[jobs] = json.loads((out / "validation.json").read_text())
+    assert list(tables[2]["meshes"]) == list(tables[1]["meshes"]) == ["a/ref", "b/ref"]
+    for mesh in tables[1]["meshes"]:
+        for case, one in tables[1]["meshes"][mesh]["cases"].items():
+            two = tables[2]["meshes"][mesh]["cases"][case]
+            assert two["lambda"] == pytest.approx(one["lambda"], rel=1e-9)  # the remodelling is deterministic
+            assert two["accuracy_percent"] == pytest.approx(one["accuracy_percent"], abs=1.0)  # fTetWild is not
+    assert main(["validate", str(meshes[0]), "-j", "0", "--out", str(tmp_path / "bad")]) == 2

@@ -20,7 +20,6 @@ import hashlib
 import json
 import os
 import re
-import sys
 import tempfile
 import threading
 import time
@@ -32,12 +31,12 @@ from pathlib import Path
 from .. import __version__ as TOOL_VERSION
 from ..errors import OptionError, RVParcellationError, quoted
 from ..io import READERS
-from ..mesh.cost import allow_large_here, large_allowed
 from ..outputs.folder_lock import FolderLock, sweep
 from ..outputs.output_folder import OutputFolder
 from ..parcellation.clipping import REGIONS
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
 from ..progress import Progress, teller
+from .workers import results_as_done
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
            "run_task", "run_batch", "COHORT_OUTPUTS"]
@@ -47,8 +46,6 @@ TOMTEC_KEYS = ("edv_ml", "esv_ml", "ef_percent")
 """TomTec's own figures, from a TomTec OBJ export's report, as ``tomtec_*`` columns of the cohort summary."""
 COHORT_OUTPUTS = ["cohort_volumes.csv", "cohort_summary.csv", "cohort_ef.png", "batch.json"]
 SUBJECTS = "subjects"
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
-                     "NUMEXPR_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -249,86 +246,22 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
                            time.perf_counter() - start)
 
 
-@contextlib.contextmanager
-def _one_thread_each():
-    """Worker processes inherit one BLAS thread each (set in the environment before they start)."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
 def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], None]) -> None:
     if jobs <= 1:
         for task in tasks:
             done(run_task(task, out, settings, force))
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
-    # Linux: a fork server, started clean (no threads: forking this process after fTetWild has run could
-    # deadlock); the workers import what they need in parallel. Elsewhere: spawn.
-    context = multiprocessing.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-    with _one_thread_each():
-        pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker, initargs=(large_allowed(),))
-    try:
-        futures = {pool.submit(run_task, task, str(out), settings, force): task for task in tasks}
-        # while the workers run, this process (idle) imports what the cohort plot at the end needs
-        threading.Thread(target=_import_plotting, daemon=True).start()
-        reported = set()
-        for future in as_completed(futures):
-            try:
-                outcome = future.result()
-            except BrokenProcessPool:  # a worker was killed (out of memory, kill -9): the rest are lost with it
-                for other in futures:
-                    if other not in reported:
-                        done(_lost(other, futures[other]))
-                break
-            reported.add(future)
-            done(outcome)
-    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now, not after the cohort
-        _stop_workers(pool)
-        raise
-    pool.shutdown()
+    # while the workers run, this process (idle) imports what the cohort plot at the end needs
+    threading.Thread(target=_import_plotting, daemon=True).start()
+    arguments = [(task, str(out), settings, force) for task in tasks]
+    for _, outcome in results_as_done(run_task, arguments, jobs, lambda k: _lost(tasks[k])):
+        done(outcome)
 
 
-def _lost(future, task: SubjectTask) -> TaskOutcome:
-    """A subject's outcome after the pool broke: its result if it had one, else failed."""
-    if future.done() and not future.cancelled() and future.exception() is None:
-        return future.result()
+def _lost(task: SubjectTask) -> TaskOutcome:
+    """A subject whose worker was killed (out of memory, kill -9) before it finished."""
     return TaskOutcome(task.subject, "failed", "its worker process ended abruptly (killed, or out of memory): run the "
                        "batch again to retry it, with fewer --jobs if memory is short")
-
-
-def _start_worker(allow_large: bool) -> None:
-    """Workers leave Ctrl-C to the batch process, which stops them (a terminal sends it to all), and take
-    its size policy (:mod:`.cost`)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    allow_large_here(allow_large)
-
-
-def _stop_workers(pool) -> None:
-    """Cancel what has not started, end the workers (terminate, then kill after 5 s), wait for them."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            process.terminate()
-    for process in processes:
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            process.join(5)
-            if process.is_alive():
-                process.kill()
-                process.join(5)
 
 
 def _import_plotting() -> None:

@@ -144,27 +144,61 @@ class ValidationJob:
     markdown: str
 
 
+def _validate_mesh(mesh, landmarks, cases: list[RemodellingCase], method: str, local_target_ml, remesh_mm,
+                   progress: Callable[[str], None] | None = None) -> tuple[dict, list[str]]:
+    """One mesh's reference volumes and case outcomes, and its progress lines (kept for a worker process)."""
+    lines = []
+
+    def say(line: str) -> None:
+        lines.append(line)
+        if progress is not None:
+            progress(line)
+
+    subject = load_subject(mesh, landmarks=landmarks)
+    for line in subject.report:
+        say(f"{subject.name}: {line}")
+    reference_ml, outcomes = validate_cases(subject.ed_vertices_mm, subject.faces, subject.landmarks, cases,
+                                            subject.valve_faces, method, local_target_ml,
+                                            progress=lambda line: say(f"{subject.name}: {line}"), remesh_mm=remesh_mm)
+    return {"reference_ml": reference_ml, "outcomes": outcomes}, lines
+
+
 def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "all", method: str = "log",
-                   local_target_ml: float | None = None,
-                   progress: Callable[[str], None] | None = None, remesh_mm: float | None = None) -> ValidationJob:
+                   local_target_ml: float | None = None, progress: Callable[[str], None] | None = None,
+                   remesh_mm: float | None = None, jobs: int = 1) -> ValidationJob:
     """Validate every case on every mesh; write :data:`VALIDATION_OUTPUTS` into ``folder``.
+
+    With ``jobs`` > 1 the meshes are validated in that many worker processes (:mod:`.workers`); each mesh's
+    lines are told when it is done.
 
     Returns
     -------
     ValidationJob
+
+    Raises
+    ------
+    OptionError
+        A worker process ended abruptly (killed, or out of memory).
     """
     say = teller(progress)
     chosen = select_cases(cases)
+    keys = _distinct_names(meshes)
     per_mesh = {}
-    for mesh, key in zip(meshes, _distinct_names(meshes)):
-        subject = load_subject(mesh, landmarks=landmarks)
-        for line in subject.report:
-            say(f"{subject.name}: {line}")
-        reference_ml, outcomes = validate_cases(subject.ed_vertices_mm, subject.faces, subject.landmarks, chosen,
-                                                subject.valve_faces, method, local_target_ml,
-                                                progress=lambda line, s=subject.name: say(f"{s}: {line}"),
-                                                remesh_mm=remesh_mm)
-        per_mesh[key] = {"reference_ml": reference_ml, "outcomes": outcomes}
+    if jobs <= 1 or len(meshes) <= 1:
+        for mesh, key in zip(meshes, keys):
+            per_mesh[key], _ = _validate_mesh(mesh, landmarks, chosen, method, local_target_ml, remesh_mm, say)
+    else:
+        from .workers import results_as_done
+
+        arguments = [(mesh, landmarks, chosen, method, local_target_ml, remesh_mm) for mesh in meshes]
+        for k, (figures, lines) in results_as_done(_validate_mesh, arguments, jobs, lambda k: (None, [])):
+            if figures is None:
+                raise OptionError(f"the worker validating {keys[k]} ended abruptly (killed, or out of memory): run "
+                                  "again with fewer -j")
+            for line in lines:
+                say(line)
+            per_mesh[keys[k]] = figures
+        per_mesh = {key: per_mesh[key] for key in keys}  # the given order, not the finishing one
     document = {"method": method, "local_target_ml": local_target_ml, "remesh_mm": remesh_mm,
                 "cases": {c.name: _mean_figures([m["outcomes"][k] for m in per_mesh.values()])
                           for k, c in enumerate(chosen)},

@@ -21,18 +21,7 @@ import numpy as np
 from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.io import write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
-
-
-def _split(vertices_mm: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each triangle into four at its edge midpoints (the old vertices keep their numbers)."""
-    edges = np.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
-    unique, index = np.unique(edges, axis=0, return_inverse=True)
-    middle = len(vertices_mm) + index.reshape(-1, 3)
-    v = np.vstack([vertices_mm, vertices_mm[unique].mean(axis=1)])
-    a, b, c = faces.T
-    ab, bc, ca = middle.T
-    f = np.vstack([np.column_stack(t) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    return v, f
+from rv_parcellation.core.mesh.surface_meshing import subdivide_midpoint
 
 
 def surface_of(vertices: int):
@@ -42,7 +31,7 @@ def surface_of(vertices: int):
     phantom = make_phantom(resolution=max(12, int(round(np.sqrt(target / 1.13)))))
     v, f = phantom.ed_vertices_mm, phantom.faces
     for _ in range(splits):
-        v, f = _split(v, f)
+        v, f = subdivide_midpoint(v, f)[:2]
     return v, f, phantom.landmarks
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
 from rv_parcellation.core.io import write_obj, write_vtk_polydata
 from rv_parcellation.core.landmarks import save_landmarks_json
+from rv_parcellation.core.mesh.surface_meshing import subdivide_midpoint
 
 COMMANDS = ("parcellate", "cycle", "strain", "remodel", "validate", "compare", "remesh", "reproducibility",
             "template", "batch", "demo")
@@ -116,19 +117,9 @@ def make_inputs(folder: Path, huge: bool = True) -> None:
     big = make_phantom(resolution=96)  # 10k vertices, split once: 40k, and again: 160k
     bv, bf = big.ed_vertices_mm, big.faces
     for _ in range(2):
-        bv, bf = _split(bv, bf)
+        bv, bf = subdivide_midpoint(bv, bf)[:2]
     write_vtk_polydata(folder / "huge.vtk", bv, bf)
     save_landmarks_json(folder / "huge_lm.json", big.landmarks)
-
-
-def _split(vertices_mm, faces):
-    edges = np.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
-    unique, index = np.unique(edges, axis=0, return_inverse=True)
-    middle = len(vertices_mm) + index.reshape(-1, 3)
-    v = np.vstack([vertices_mm, vertices_mm[unique].mean(axis=1)])
-    a, b, c = faces.T
-    ab, bc, ca = middle.T
-    return v, np.vstack([np.column_stack(t) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
 
 
 def _strain_reads_as_stretch(inputs: Path, out: Path, stdout: str) -> None:

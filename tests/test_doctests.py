@@ -4,8 +4,8 @@ import importlib
 
 import pytest
 
-MODULES = ["mesh.repair", "mesh.volume", "mesh.surface_checks", "inputs.prepare", "parcellation.single_frame",
-           "parcellation.cycle", "strain.surface_strain", "landmarks"]
+MODULES = ["mesh.repair", "mesh.volume", "mesh.surface_checks", "mesh.stretch", "inputs.prepare",
+           "parcellation.single_frame", "parcellation.cycle", "strain.surface_strain", "landmarks"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -14,14 +14,15 @@ from __future__ import annotations
 import bpy
 
 from ..core.parcellation.clipping import REGION_LABELS, REGIONS
+from .running import REGION_OBJECT_KEY, SOURCE_OBJECT_KEY
 
 REGION_COLOURS = {
     "inlet": (0.10, 0.30, 0.90, 1.0),    # blue
     "outflow": (0.95, 0.40, 0.05, 1.0),  # orange (RVOT)
     "apical": (0.15, 0.70, 0.20, 1.0),   # green
 }
-SOURCE_KEY = "rv_parcellation_source"
-REGION_KEY = "rv_region"
+SOURCE_KEY = SOURCE_OBJECT_KEY
+REGION_KEY = REGION_OBJECT_KEY
 VOLUMES_KEY = "rv_volumes_ml"
 SUMMARY_KEY = "rv_parcellation"
 

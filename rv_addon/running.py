@@ -81,6 +81,10 @@ def progress(context, steps: int):
 
 
 
+REGION_OBJECT_KEY, SOURCE_OBJECT_KEY = "rv_region", "rv_parcellation_source"
+"""The custom properties Parcellate puts on its region objects (:mod:`.results`: the same names)."""
+
+
 def poll_active_mesh(cls, context, mode: str | None = "OBJECT") -> bool:
     """An operator's poll: the active object is a mesh (in ``mode``, unless None); else say what to do.
 
@@ -95,6 +99,10 @@ def poll_active_mesh(cls, context, mode: str | None = "OBJECT") -> bool:
     obj = context.active_object
     if obj is None or obj.type != "MESH":
         cls.poll_message_set("Make the right-ventricle surface mesh the active object")
+        return False
+    if obj.get(REGION_OBJECT_KEY) is not None:  # a region Parcellate made, not a surface to work on
+        cls.poll_message_set(f"This is a region of '{obj.get(SOURCE_OBJECT_KEY, 'a parcellation')}': make its "
+                             "source surface the active object")
         return False
     if mode is not None and obj.mode != mode:
         cls.poll_message_set("Switch to Edit Mode and select the vertices first" if mode == "EDIT"

@@ -142,7 +142,13 @@ class RV_PARCELLATION_OT_strain(bpy.types.Operator):
 
     def _run(self, context, obj) -> None:
         component = self.component.lower()
-        outcome = compute_strain(obj, self._deformed(context, obj), component, self.colour_range_percent / 100.0)
+        deformed = self._deformed(context, obj)
+        if deformed == reference_frame(obj):
+            from ..core.errors import FrameError
+
+            raise FrameError(f"frame {deformed} is the reference (ED): strain against itself is zero everywhere; "
+                             "choose another frame (the map shown is kept)")
+        outcome = compute_strain(obj, deformed, component, self.colour_range_percent / 100.0)
         store_strain(obj, outcome, component)
         beat_bridge.show_colour_attributes(context)
         report_lines(self, outcome.report)

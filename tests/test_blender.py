@@ -633,3 +633,19 @@ def test_run_reported_tells_a_missing_wheel_from_a_bug_and_a_user_error(blender,
 def test_the_wheels_the_error_policy_knows_are_the_ones_the_build_bundles(blender, dev_addon):
     running = importlib.import_module(f"{DEV_MODULE}.rv_addon.running")
     assert sorted(running.WHEELS) == sorted(_build_tool().REQUIRED)
+
+
+def test_a_region_object_offers_no_surface_tools(blender, dev_addon):
+    """Parcellate, Repair and Detect Landmarks on a region Parcellate made were offered (and refused later)."""
+    bpy = blender.bpy
+    vertices, faces, sets = rv_surface("sphere")
+    source = mesh_object(bpy, "RV source", vertices, faces, landmark_groups(sets))
+    make_active(bpy, source)
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    region = next(o for o in bpy.data.objects if o.get("rv_region") is not None)
+    make_active(bpy, region)
+    for name in ("RV_PARCELLATION_OT_parcellate", "RV_PARCELLATION_OT_repair_surface",
+                 "RV_PARCELLATION_OT_detect_landmarks", "RV_PARCELLATION_OT_distance_maps"):
+        assert not getattr(bpy.types, name).poll(bpy.context), name
+    make_active(bpy, source)
+    assert bpy.types.RV_PARCELLATION_OT_parcellate.poll(bpy.context)

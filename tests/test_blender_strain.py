@@ -173,6 +173,10 @@ def test_strain_polls_for_a_beat_with_ed_and_refuses_a_frame_it_does_not_have(bl
     assert result == {"CANCELLED"} and reports == [({"ERROR"}, "frame 5: the beat has frames 0..1")]
     assert "rv_strain_ll" not in obj.data.attributes and obj.rv_strain.deformed == -1
     assert {"REGISTER", "UNDO"} <= set(getattr(bpy.types, OPERATOR).bl_options)
+    # strain of the reference (ED) against itself is refused: it gave a zero colour range over the map shown
+    result, reports = _run(bpy, frame_choice="CHOSEN", frame=0)
+    assert result == {"CANCELLED"} and "is the reference (ED)" in reports[0][1]
+    assert "rv_strain_ll" not in obj.data.attributes and obj.rv_strain.deformed == -1
 
 
 def test_disable_removes_the_strain_classes(blender, dev_addon):

@@ -255,7 +255,7 @@ def _add_output_options(p: argparse.ArgumentParser, required: bool = False) -> N
 
 
 def _add_mesh_options(p: argparse.ArgumentParser) -> None:
-    from .parcellation.tetrahedralise import BEAT_MESH  # light: numpy only
+    from .parcellation.mesh_settings import BEAT_MESH  # light: no numpy
 
     p.add_argument("--edge-length", type=float, metavar="F", default=BEAT_MESH.edge_length_fraction,
                    help="fTetWild's edge length for the ED volume mesh, as a fraction of the surface's bounding-box "
@@ -267,7 +267,7 @@ def _mesh_settings(args):
     from dataclasses import replace
 
     from .errors import OptionError
-    from .parcellation.tetrahedralise import BEAT_MESH
+    from .parcellation.mesh_settings import BEAT_MESH
 
     if not 0.002 <= args.edge_length <= 0.5:
         raise OptionError(f"--edge-length {args.edge_length:g} is not a fraction of the diagonal between 0.002 and 0.5")

@@ -45,6 +45,14 @@ def test_console_command_runs():
     assert done.returncode == 0 and "parcellate" in done.stdout and "demo" in done.stdout
 
 
+def test_the_help_of_every_command_loads_no_numpy():
+    """``rvparc --help`` took 0.30 s, half of it importing numpy for one default; it loads none of it now."""
+    code = ("import sys\nfrom rv_parcellation.core.cli import _parser\n"
+            "parser = _parser()\nassert 'numpy' not in sys.modules, sorted(m for m in sys.modules if 'numpy' in m)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
 def test_public_names_resolve_and_load_lazily():
     code = ("import sys, rv_parcellation.core as core, rv_parcellation.core.parcellation.clipping\n"
             "assert 'scipy' not in sys.modules, 'importing one step loaded scipy'\n"

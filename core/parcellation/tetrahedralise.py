@@ -147,7 +147,8 @@ def _signal_handlers_kept():
 @contextmanager
 def _quiet_stdout():
     """Native code's prints to file descriptor 1 go nowhere."""
-    sys.stdout.flush()
+    if sys.stdout is not None:  # None in a GUI process without a console (Blender on Windows)
+        sys.stdout.flush()
     try:
         saved = os.dup(1)
     except OSError:  # no standard output to silence

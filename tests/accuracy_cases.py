@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from shapes import SHARED_DATA
 
 from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom
 from rv_parcellation.core.inputs.prepare import PreparedSurface, prepare_surface
@@ -15,7 +16,7 @@ from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.single_frame import parcellate
 
 OUTPUT = Path(__file__).resolve().parent / "data" / "accuracy_references.json"
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
+SHARED = SHARED_DATA / "tomtec_synthetic"
 PHANTOM_CASES = ["phantom", "phantom, anisotropic", "phantom, jittered", "phantom, open two patches"]
 TOMTEC_CASES = ["shared TomTec frame", "shared TomTec frame, fan-capped valves"]
 

@@ -4,8 +4,8 @@ import socket
 from pathlib import Path
 
 import pytest
+from shapes import SHARED_DATA  # one definition of where ../shared/data is
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 PACKAGE_INDEX = ("pypi.org", 443)
 
 

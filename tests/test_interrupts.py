@@ -20,7 +20,7 @@ pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 @pytest.fixture(scope="module")
 def pair(tmp_path_factory):
     folder = tmp_path_factory.mktemp("pair")
-    return write_phantom_pair(folder, make_phantom(resolution=28))
+    return write_phantom_pair(folder, make_phantom(resolution=48))  # about 4 s a pair: time to interrupt it
 
 
 def _start(args, **options):
@@ -60,7 +60,7 @@ def test_an_interrupted_run_says_so_keeps_the_old_results_and_leaves_no_staging(
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     process = _start(["parcellate", ed, es, "--landmarks", lm, "--out", out, "--overwrite"])
     _wait_for(lambda: any(p.name.startswith(".rvparc-staging-") for p in out.iterdir()))
-    time.sleep(1.5)  # into the meshing (fTetWild's library has started by now)
+    time.sleep(1.0)  # into the work (a pair takes about 4 s here)
     process.send_signal(kind)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err

@@ -2,7 +2,7 @@
 
 Sources: a JSON file (vertex indices or points in mm snapped to the nearest vertex), a preset for a known
 topology (``presets/landmarks/<name>.json``), or detection from the two valve holes that
-:func:`rv_parcellation.core.repair.repair_surface` capped (:mod:`.landmark_detection`). This module imports
+:func:`.mesh.repair.repair_surface` capped (:mod:`.inputs.landmark_detection`). This module imports
 nothing else of the project's but its error type, so every step can use the :class:`Landmarks` type.
 """
 from __future__ import annotations
@@ -336,6 +336,22 @@ def load_landmarks_json(
     ------
     LandmarkError
         One line naming the file and the key, for any malformed, missing or out-of-range value.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from pathlib import Path
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "landmarks.json"
+    >>> _ = path.write_text(json.dumps({"apex": [0], "tricuspid": [5, 6], "pulmonary": [9]}))
+    >>> landmarks = load_landmarks_json(path, n_vertices=10)
+    >>> landmarks.apex.tolist(), landmarks.tricuspid.tolist(), landmarks.pulmonary.tolist()
+    ([0], [5, 6], [9])
+    >>> load_landmarks_json(path, n_vertices=8)                 # vertex 9 is not on an 8-vertex mesh
+    Traceback (most recent call last):
+    ...
+    rv_parcellation.core.errors.LandmarkError: landmark set 'pulmonary' has index 9 out of range ...
+    >>> folder.cleanup()
     """
     return read_landmarks_json(path, vertices_mm, n_vertices, max_snap_mm).landmarks
 

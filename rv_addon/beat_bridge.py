@@ -3,7 +3,7 @@
 Frame ``i`` of the beat is the shape key ``rv_beat.frames[i].key_name`` (world-space mm, as
 :mod:`.shape_keys` reads it). Per-face results come back from core on the prepared surface's faces and
 are written on the mesh's polygons (FACE domain) through the polygon -> prepared face map of
-:func:`core.face_transfer.polygon_faces`; colours go to a CORNER colour attribute (flat per polygon),
+:func:`core.sidebar.face_transfer.polygon_faces`; colours go to a CORNER colour attribute (flat per polygon),
 which Solid shading shows with Color: Attribute.
 """
 from __future__ import annotations
@@ -68,7 +68,7 @@ def triangle_polygons(obj: bpy.types.Object) -> np.ndarray:
 
 
 def polygon_face_map(obj: bpy.types.Object, face_map: np.ndarray, vertices_mm: np.ndarray) -> np.ndarray:
-    """(polygons,) the prepared face standing for each polygon (core.face_transfer.polygon_faces)."""
+    """(polygons,) the prepared face standing for each polygon (core.sidebar.face_transfer.polygon_faces)."""
     from ..core.sidebar.face_transfer import polygon_faces
 
     _, triangles = mesh_bridge.surface_from_object(obj)

@@ -113,7 +113,7 @@ def _plain(value: float):
 
 
 def cycle_rows(obj: bpy.types.Object) -> list[dict]:
-    """The stored cycle as the rows of ``rvparc cycle``'s volumes.csv (:data:`core.cycle_job.CYCLE_COLUMNS`).
+    """The stored cycle as the rows of ``rvparc cycle``'s volumes.csv (:data:`core.jobs.cycle_job.CYCLE_COLUMNS`).
 
     ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml`` and the
     error estimates (None for a frame left out), ``mesh`` and the strain columns (None where a region has no

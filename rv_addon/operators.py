@@ -2,7 +2,7 @@
 
 The geometry is the basis (default), a named shape key or the current shape-key mix
 (:mod:`.geometry_source`); the report says which was used and what was not (other shape keys,
-modifiers). The surface is prepared by core's :func:`prepare_surface`, exactly as the command line
+modifiers). The surface is prepared by core's :func:`.inputs.prepare.prepare_surface`, exactly as the command line
 prepares a file: the same repairs (seams merged, windings fixed, open valves capped), reported the same
 way. Landmarks come from the vertex groups rv_apex, rv_tricuspid and rv_pulmonary, or, when the object
 has none of them, are found automatically (two open valve holes, or a known topology). The object itself

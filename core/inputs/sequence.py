@@ -159,6 +159,23 @@ def read_sequence(inputs) -> FrameSequence:
         No frames, or a frame whose vertex count or faces differ from the first frame's (named).
     MeshFileError
         A file that cannot be read.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> sequence = read_sequence(folder)
+    >>> sequence.names, sequence.frames_mm.shape == (3, len(p.ed_vertices_mm), 3)
+    (('frame_00.obj', 'frame_01.obj', 'frame_02.obj'), True)
+    >>> tmp.cleanup()
     """
     items = [inputs] if isinstance(inputs, (str, Path)) else list(inputs)
     if not items:
@@ -242,6 +259,23 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
         Files, frames, surface or landmarks that do not fit, in one line.
     OSError
         A file that cannot be opened.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> sequence = load_sequence(folder, landmarks=p.landmarks)
+    >>> sequence.ed, sequence.es                               # chosen by volume: the largest and the smallest
+    (0, 1)
+    >>> tmp.cleanup()
     """
     seq = read_sequence(inputs)
     name = seq.source.split(".")[0] or "sequence"

@@ -96,6 +96,23 @@ def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int |
         Any problem with the files, surface, frames or landmarks, in one line.
     OSError
         A file that cannot be opened.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> subject = load_subject(folder / "frame_00.obj", es_mesh=folder / "frame_01.obj", landmarks=p.landmarks)
+    >>> subject.name, subject.ed_vertices_mm.shape == subject.es_vertices_mm.shape
+    ('frame_00', True)
+    >>> tmp.cleanup()
     """
     mesh = require_file(mesh)
     es_mesh = require_file(es_mesh) if es_mesh is not None else None

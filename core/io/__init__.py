@@ -67,6 +67,25 @@ def read_mesh(path) -> MeshData:
         the file cannot be read as a surface.
     OSError
         The file cannot be opened.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = Path(tmp.name) / "ed.ply"
+    >>> write_surface(path, p.ed_vertices_mm, p.faces)
+    >>> mesh = read_mesh(path)
+    >>> import numpy as np
+    >>> bool(np.array_equal(mesh.faces, p.faces) and np.allclose(mesh.vertices_mm, p.ed_vertices_mm))
+    True
+    >>> read_mesh(Path(tmp.name) / "ed.xyz")
+    Traceback (most recent call last):
+    ...
+    rv_parcellation.core.errors.MeshFileError: ed.xyz: extension '.xyz' is not supported; ...
+    >>> tmp.cleanup()
     """
     path = Path(path)
     reader = READERS.get(path.suffix.lower())

@@ -377,6 +377,23 @@ def read_tomtec_zip(path) -> TomtecSequence:
         number.
     OSError
         The file cannot be opened.
+
+    Examples
+    --------
+    >>> import tempfile, zipfile
+    >>> from pathlib import Path
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = Path(tmp.name) / "subject.UCD.data.zip"
+    >>> tetrahedron = ["4 4 0 0 0", "1 0 0 0", "2 10 0 0", "3 0 10 0", "4 0 0 10",
+    ...                "1 0 tri 1 3 2", "2 0 tri 1 2 4", "3 0 tri 1 4 3", "4 0 tri 2 3 4"]
+    >>> with zipfile.ZipFile(path, "w") as z:
+    ...     z.writestr("subject_header.txt", "# Timestamps\\n0\\n40\\n")
+    ...     for k in (0, 1):
+    ...         z.writestr(f"subject_{k:02d}.ucd", "\\n".join(tetrahedron) + "\\n")
+    >>> sequence = read_tomtec_zip(path)
+    >>> sequence.frames_mm.shape, sequence.faces.shape, sequence.times_ms.tolist()
+    ((2, 4, 3), (4, 3), [0.0, 40.0])
+    >>> tmp.cleanup()
     """
     path = Path(path)
     with open(path, "rb") as f, _open_zip(f, path.name) as z:  # OSError for a path that cannot be opened

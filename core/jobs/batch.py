@@ -324,6 +324,29 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     ------
     OutputError
         Another batch is writing ``out``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> import json
+    >>> landmarks = folder / "landmarks.json"
+    >>> names = ("apex", "tricuspid", "pulmonary")
+    >>> _ = landmarks.write_text(json.dumps({k: getattr(p.landmarks, k).tolist() for k in names}))
+    >>> result = run_batch([SubjectTask("s1", (str(folder),), landmarks=str(landmarks))], folder / "cohort")
+    >>> [(o.subject, o.status) for o in result.outcomes]
+    [('s1', 'done')]
+    >>> sorted(f.name for f in result.files)
+    ['batch.json', 'cohort_ef.png', 'cohort_summary.csv', 'cohort_volumes.csv']
+    >>> tmp.cleanup()
     """
     tasks, say = list(tasks), teller(say)
     names = [_safe_name(t.subject) for t in tasks]

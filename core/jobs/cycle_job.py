@@ -230,6 +230,23 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
     ------
     RVParcellationError
         Any problem with the input, in one line.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> job = run_cycle(folder, landmarks=p.landmarks)
+    >>> job.cycle.volumes_ml().shape, job.sequence.ed, job.sequence.es
+    ((3, 3), 0, 1)
+    >>> tmp.cleanup()
     """
     say = teller(progress)
     sequence = load_sequence(inputs, landmarks, ed=ed, es=es)

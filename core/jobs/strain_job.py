@@ -91,6 +91,23 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     ------
     RVParcellationError
         Any problem with the input, in one line.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    >>> from rv_parcellation.core.io import write_surface
+    >>> p = make_phantom(resolution=16)
+    >>> frames, times = phantom_sequence(p, 3)
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> for k, frame in enumerate(frames):
+    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> job = run_strain(folder, landmarks=p.landmarks)
+    >>> job.reference, job.deformed                             # ED and ES, chosen by volume
+    (0, 1)
+    >>> tmp.cleanup()
     """
     say = teller(progress)
     if reference is not None and reference == deformed:

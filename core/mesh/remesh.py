@@ -22,8 +22,9 @@ edge length L (mm). Each iteration:
 All of it is vectorised over the mesh (the topology is rebuilt as :class:`.topology.HalfEdges` after each
 round), with no randomness: two runs give identical arrays.
 
-Landmarks: :func:`transfer_landmarks` (a point to the nearest new vertex; a ring to the chain of new vertices
-nearest to it; an area to the new vertices inside it; a whole open rim to the new rim).
+Landmarks are carried to the new mesh by :func:`.landmark_transfer.transfer_landmarks` (a point to the
+nearest new vertex; a ring to the chain of new vertices nearest to it; an area to the new vertices inside
+it; a whole open rim to the new rim).
 """
 from __future__ import annotations
 

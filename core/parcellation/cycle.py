@@ -5,7 +5,7 @@ by vertex correspondence, and so is its volume mesh (:mod:`.mesh_motion`), refin
 the estimated discretisation error is below :data:`ACCURACY_TARGET`. A frame on which the carried mesh
 would turn over more than a negligible volume is meshed afresh, and the report says so. Regional volume curves,
 regional and total EF between the ED and ES frames, warnings and timings come back in a
-:class:`CycleResult`; only the ED and ES frames keep their full :class:`.parcellation.Parcellation`
+:class:`CycleResult`; only the ED and ES frames keep their full :class:`.single_frame.Parcellation`
 (region meshes), the others their volumes.
 """
 from __future__ import annotations

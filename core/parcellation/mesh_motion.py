@@ -9,7 +9,7 @@ reported, so that the caller meshes it afresh.
 
 The carried mesh keeps each boundary point on the frame's surface where the ED point was on the ED
 surface, so the surface distances carried by correspondence give the same boundary values on every
-frame (:attr:`MeshAnchors.boundary_values`).
+frame (the ED fields at the boundary points, :meth:`.cycle._Beat.boundary_values`).
 """
 from __future__ import annotations
 

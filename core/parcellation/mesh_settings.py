@@ -20,7 +20,7 @@ class MeshSettings:
     triangles are well shaped: its unoptimised mesh follows the surface and is accurate, if coarse.
     So by default it optimises only when the input's triangles are poor (median aspect ratio above
     :data:`POOR_TRIANGLES`), and any mesh coarser than the target is then split uniformly
-    (:func:`refine_tetrahedra`, each tetrahedron into 8), which costs little.
+    (:func:`.tetrahedralise.refine_tetrahedra`, each tetrahedron into 8), which costs little.
 
     Attributes
     ----------

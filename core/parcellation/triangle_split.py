@@ -25,6 +25,18 @@ def region_area_fractions(distances_mm: np.ndarray, faces: np.ndarray) -> np.nda
         d_t, d_p, d_a per vertex (mm), columns in :data:`.clipping.REGIONS` order.
     faces : (m, 3) int array
         Triangles.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.parcellation.geodesics import landmark_distances
+    >>> d = landmark_distances(p.ed_vertices_mm, p.faces, p.landmarks)
+    >>> shares = region_area_fractions(d.as_columns(), p.faces)
+    >>> shares.shape == (len(p.faces), 3), bool(np.allclose(shares.sum(axis=1), 1))
+    (True, True)
+    >>> region_area_fractions(np.array([[0.0, 1, 1], [1, 0, 1], [1, 1, 0]]), np.array([[0, 1, 2]])).round(3)
+    array([[0.333, 0.333, 0.333]])
     """
     d = np.asarray(distances_mm, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]  # (m, 3 corners, 3 fields)
     m = len(d)

@@ -110,6 +110,16 @@ def load_case(name_or_path) -> RemodellingCase:
     ------
     OptionError
         No such preset or file, a file that is not JSON, or a wrong case.
+
+    Examples
+    --------
+    >>> case = load_case("apex_circumferential")
+    >>> case.kind, case.direction, case.landmark, case.target_ml
+    ('local', 'circumferential', 'apex', 5.0)
+    >>> load_case("no_such_case")
+    Traceback (most recent call last):
+    ...
+    rv_parcellation.core.errors.OptionError: no remodelling preset or case file 'no_such_case': ...
     """
     text = str(name_or_path)
     if text in available_cases():

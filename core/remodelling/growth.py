@@ -155,7 +155,7 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     landmarks : Landmarks
         Apex and valve sets.
     case : RemodellingCase
-        The prescription (:mod:`.remodelling_presets`).
+        The prescription (:mod:`.remodelling.cases`).
     valve_faces : (m,) bool array, optional
         Faces labelled as valve (never strained).
     target_ml, target_percent : float, optional
@@ -180,6 +180,18 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
     SurfaceError
         The target cannot be reached within plausible strains (λ g h beyond −0.5 or 1), or the surface
         cannot be described (open, zero-area faces).
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.remodelling.cases import load_case
+    >>> grown = remodel(p.ed_vertices_mm, p.faces, p.landmarks, load_case("apex_circumferential"),
+    ...                 p.valve_faces, target_ml=1.0)
+    >>> round(grown.volume_after_ml - grown.volume_before_ml, 1)
+    1.0
+    >>> grown.max_valve_stretch < 1e-3                          # the valves keep their shape
+    True
     """
     clock = time.perf_counter()
     if method not in METHODS:

@@ -151,6 +151,17 @@ def describe(vertices_mm: np.ndarray, faces: np.ndarray) -> LocalDescription:
     ------
     SurfaceError
         Zero-area faces, or edges not shared by exactly two faces.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> d = describe(p.ed_vertices_mm, p.faces)
+    >>> d.coords_mm.shape[0] == len(p.faces)
+    True
+    >>> twice = describe(2 * p.ed_vertices_mm, p.faces)        # lengths scale, angles do not
+    >>> bool(np.allclose(twice.coords_mm, 2 * d.coords_mm) and np.allclose(twice.dihedral_rad, d.dihedral_rad))
+    True
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)

@@ -160,6 +160,15 @@ def reconstruct_linear(description: LocalDescription, reference_mm: np.ndarray, 
     Returns
     -------
     Reconstruction
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.remodelling.local_description import describe
+    >>> rebuilt = reconstruct_linear(describe(p.ed_vertices_mm, p.faces), p.ed_vertices_mm)
+    >>> float(np.abs(rebuilt.vertices_mm - p.ed_vertices_mm).max()) < 1e-6    # a description rebuilds its surface
+    True
     """
     start = time.perf_counter()
     reference_mm = np.asarray(reference_mm, dtype=np.float64)
@@ -404,6 +413,17 @@ def reconstruct_log(description: LocalDescription, reference_mm: np.ndarray, anc
     ------
     SurfaceError
         More than :data:`VERTEX_LIMIT` vertices.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.mesh.volume import enclosed_volume_ml
+    >>> from rv_parcellation.core.remodelling.local_description import describe
+    >>> grown = reconstruct_log(describe(1.1 * p.ed_vertices_mm, p.faces), p.ed_vertices_mm)
+    >>> ratio = enclosed_volume_ml(grown.vertices_mm, p.faces) / enclosed_volume_ml(p.ed_vertices_mm, p.faces)
+    >>> round(ratio, 4)                                          # every length 1.1 times: the volume 1.1³ times
+    1.331
     """
     clock = time.perf_counter()
     reference_mm = np.asarray(reference_mm, dtype=np.float64)

@@ -140,7 +140,7 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     vertices_mm, faces, landmarks, valve_faces
         The reference surface (closed, outward; mm) and its landmarks.
     cases : list of RemodellingCase
-        The cases (:data:`.remodelling_presets.PAPER_CASES` for the paper's tables).
+        The cases (:data:`.cases.PAPER_CASES` for the paper's tables).
     method : 'log' or 'linear'
         The reconstruction of local cases.
     local_target_ml : float, optional
@@ -157,6 +157,18 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     -------
     (reference regional volumes in ml, list of CaseOutcome)
         A case that cannot be run (its target out of reach, say) has ``error`` set; the others go on.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.remodelling.cases import load_case
+    >>> summary, outcomes = validate_cases(p.ed_vertices_mm, p.faces, p.landmarks, [load_case("inlet_longitudinal")],
+    ...                                    p.valve_faces, local_target_ml=1.0)
+    >>> [(o.case.name, o.error, round(o.delta_ml["total"], 1)) for o in outcomes]
+    [('inlet_longitudinal', None, 1.0)]
+    >>> sorted(summary)                                         # the reference's regional volumes (ml)
+    ['apical', 'inlet', 'outflow']
     """
     say = teller(progress)
     reference = parcellate(vertices_mm, faces, landmarks, mesh_settings=mesh_settings)

@@ -257,7 +257,7 @@ def template_partition(vertices_mm: np.ndarray, faces: np.ndarray, template: Sur
     landmarks : Landmarks, optional
         The subject's landmarks, needed for a registration.
     **parcellate_options
-        Passed to :func:`.parcellation.parcellate`.
+        Passed to :func:`.single_frame.parcellate`.
 
     Raises
     ------

@@ -32,7 +32,7 @@ class RegionalRemodel:
         The remodelled surface in the numbering of the input (before the repair): vertex ``i`` is input
         vertex ``i`` moved; a vertex the repair dropped keeps its input position (mm).
     outcome : CaseOutcome
-        The validation of the case: ``result`` (the :class:`.remodelling.RemodelResult`, repaired
+        The validation of the case: ``result`` (the :class:`.growth.RemodelResult`, repaired
         numbering), ``delta_ml`` (per region and ``total``, ml), ``accuracy_percent`` and the strain
         reconstruction error.
     reference_ml : dict of str to float
@@ -51,7 +51,7 @@ def case_with_target(case: str | RemodellingCase, target_ml: float | None = None
     Parameters
     ----------
     case : str or RemodellingCase
-        A shipped preset (:func:`.remodelling_presets.available_cases`), a case file path, or a case.
+        A shipped preset (:func:`.cases.available_cases`), a case file path, or a case.
     target_ml, target_percent : float, optional
         The volume change (ml, or % of the enclosed volume); at most one. None keeps the case's.
 

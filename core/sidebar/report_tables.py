@@ -1,7 +1,7 @@
 """The tables of a report, written as the command line writes them, from volumes a front end has stored.
 
 The Blender extension keeps a parcellation's figures (regional volumes, enclosed volume, their relative
-difference) rather than the :class:`.parcellation.Parcellation` itself; :class:`StoredFrame` holds them as
+difference) rather than the :class:`.single_frame.Parcellation` itself; :class:`StoredFrame` holds them as
 :func:`.results.frame_rows` reads them (the function ``rvparc parcellate`` uses, so the columns and numbers
 are the same), and :func:`write_report_tables` writes ``volumes.csv`` and
 ``result.json`` the way :func:`.results.write_outputs` does.

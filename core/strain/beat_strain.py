@@ -31,7 +31,7 @@ class BeatStrain:
     reference : int
         The reference frame (ED); its row is zero.
     curves : (F, 4, 4) float64 array
-        Mean strain per frame, component (:data:`.strain.COMPONENTS` order) and region
+        Mean strain per frame, component (:data:`.surface_strain.COMPONENTS` order) and region
         (:data:`CURVE_REGIONS` order); NaN where a region has no myocardial area.
     frame : AnatomicalFrame
         The reference's anatomical frame.
@@ -89,6 +89,24 @@ def strain_over_beat(frames_mm: np.ndarray, faces: np.ndarray, frame: Anatomical
     ------
     FrameError
         ``reference`` is not a frame of the sequence.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.inputs.phantom import phantom_sequence
+    >>> from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+    >>> from rv_parcellation.core.parcellation.triangle_split import region_area_fractions
+    >>> from rv_parcellation.core.parcellation.geodesics import landmark_distances
+    >>> frames, _ = phantom_sequence(p, 4)
+    >>> frame = anatomical_frame(frames[0], p.faces, p.landmarks, p.valve_faces)
+    >>> d = landmark_distances(frames[0], p.faces, p.landmarks)
+    >>> shares = region_area_fractions(d.as_columns(), p.faces)
+    >>> beat = strain_over_beat(frames, p.faces, frame, shares, reference=0)
+    >>> beat.curves.shape                                        # frames, components, regions
+    (4, 4, 4)
+    >>> bool(np.all(beat.curves[0] == 0))                       # the reference against itself
+    True
     """
     frames_mm = np.asarray(frames_mm, dtype=np.float64)
     if not 0 <= reference < len(frames_mm):

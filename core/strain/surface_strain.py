@@ -102,6 +102,16 @@ def strain_between(reference_mm: np.ndarray, deformed_mm: np.ndarray, faces: np.
     ------
     FrameError
         Frames of another vertex count, or a frame computed for other faces.
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> p = make_phantom(resolution=16)
+    >>> from rv_parcellation.core.strain.anatomical_frame import anatomical_frame
+    >>> frame = anatomical_frame(p.ed_vertices_mm, p.faces, p.landmarks, p.valve_faces)
+    >>> field = strain_between(p.ed_vertices_mm, 1.1 * p.ed_vertices_mm, p.faces, frame)
+    >>> bool(np.allclose(field.area_ratio[field.defined], 1.21))     # 1.1 in every direction of the wall
+    True
     """
     x, y = np.asarray(reference_mm, dtype=np.float64), np.asarray(deformed_mm, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)

@@ -1,4 +1,7 @@
 """The method on analytic cases: symmetry, scaling law, rigid invariance (METHOD.md §2-4)."""
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 from shapes import equator_landmarks, uv_sphere
@@ -95,6 +98,40 @@ def test_tetrahedralisation_leaves_the_working_folder_alone(tmp_path, monkeypatc
     assert mesh.volume_ml > 0
     assert list(tmp_path.iterdir()) == []  # fTetWild's own '__tracked_surface.stl' went to a scratch folder
     assert np.all(np.isin(np.arange(len(mesh.points_mm)), mesh.tets))  # no unused points
+
+
+@pytest.mark.skipif(not Path("/proc/self/cwd").exists(), reason="reads the process's folder from /proc (Linux)")
+def test_tetrahedralisation_never_moves_the_process_working_folder(tmp_path, monkeypatch):
+    """fTetWild writes its scratch file into the working folder; only the meshing thread's may change.
+
+    Before, the whole process (every thread's relative paths) was moved into a scratch folder for the call.
+    """
+    import pytetwild
+
+    monkeypatch.chdir(tmp_path)
+    seen = {}
+    original = pytetwild.tetrahedralize
+
+    def watched(*args, **kwargs):
+        seen["thread"], seen["process"] = os.getcwd(), os.readlink("/proc/self/cwd")
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(pytetwild, "tetrahedralize", watched)
+    mesh = tetrahedralise(*uv_sphere(10.0, 12, 6))
+    assert mesh.volume_ml > 0
+    assert seen["thread"] != str(tmp_path) and "rvparc-tetwild-" in seen["thread"]
+    assert seen["process"] == str(tmp_path), "the process's working folder moved during the meshing"
+    assert os.getcwd() == str(tmp_path) and list(tmp_path.iterdir()) == []
+
+
+def test_tetrahedralisation_where_a_thread_cannot_have_its_own_folder(tmp_path, monkeypatch):
+    """macOS, Windows and sandboxes that refuse ``unshare``: the folder is changed for the call and put back."""
+    from rv_parcellation.core.parcellation import tetrahedralise as module
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(module, "_own_working_folder", lambda: False)
+    same = module.tetrahedralise(*uv_sphere(10.0, 12, 6))
+    assert same.volume_ml > 0 and os.getcwd() == str(tmp_path) and list(tmp_path.iterdir()) == []
 
 
 def test_bad_landmarks_and_mismatched_distances_are_refused(sphere):

@@ -185,16 +185,52 @@ def _ftetwild():
     return pytetwild
 
 
-@contextmanager
-def _in_scratch_folder():
-    """Run in a temporary working folder: fTetWild writes '__tracked_surface.stl' into the current one."""
-    with _CWD_LOCK, tempfile.TemporaryDirectory(prefix="rvparc-tetwild-") as scratch:
-        previous = os.getcwd()
-        os.chdir(scratch)
-        try:
-            yield
-        finally:
-            os.chdir(previous)
+def _own_working_folder() -> bool:
+    """Give the calling thread a working folder of its own (Linux ``unshare(CLONE_FS)``); False elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).unshare(0x00000200) == 0  # CLONE_FS; refused under some sandboxes
+    except (OSError, AttributeError):
+        return False
+
+
+def _in_scratch_folder(call):
+    """``call()`` run in a temporary working folder: fTetWild writes '__tracked_surface.stl' into the current one.
+
+    On Linux the call runs in a thread with a working folder of its own, so the process's (every other
+    thread's relative paths, Blender's) never moves. Where a thread cannot have one (macOS, Windows, a
+    sandbox that refuses ``unshare``) the process's folder is changed for the call, under a lock, and put back.
+    """
+    with tempfile.TemporaryDirectory(prefix="rvparc-tetwild-") as scratch:
+        outcome: dict = {}
+
+        def in_own_folder():
+            if not _own_working_folder():
+                outcome["shared"] = True
+                return
+            os.chdir(scratch)
+            try:
+                outcome["value"] = call()
+            except BaseException as error:  # handed to the caller's thread below
+                outcome["error"] = error
+
+        worker = threading.Thread(target=in_own_folder, name="rvparc-ftetwild", daemon=True)
+        worker.start()
+        worker.join()
+        if "error" in outcome:
+            raise outcome["error"]
+        if "shared" not in outcome:
+            return outcome["value"]
+        with _CWD_LOCK:
+            previous = os.getcwd()
+            os.chdir(scratch)
+            try:
+                return call()
+            finally:
+                os.chdir(previous)
 
 
 def median_triangle_aspect(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
@@ -216,8 +252,8 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
 
     fTetWild does not keep the input vertices. Its surface simplification is off: on finely subdivided
     surfaces it takes minutes (158 s of 171 s on a 40k-vertex surface) and it is slower on 1k-vertex ones
-    too. It runs in a temporary working folder (it writes a scratch file into the current one), so calls
-    from several threads take turns.
+    too. It runs in a temporary working folder of its own thread (it writes a scratch file into the current
+    one; :func:`_in_scratch_folder`), so the process's working folder stays where it is.
 
     Parameters
     ----------
@@ -243,20 +279,23 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
     optimize = settings.optimize
     if optimize is None:
         optimize = median_triangle_aspect(vertices_mm, faces) > POOR_TRIANGLES
-    with _in_scratch_folder(), _signal_handlers_kept():
+    def run():
+        return pytetwild.tetrahedralize(
+            np.ascontiguousarray(vertices_mm, dtype=np.float64),
+            np.ascontiguousarray(faces, dtype=np.int32),
+            edge_length_fac=settings.edge_length_fraction,
+            epsilon=settings.envelope_fraction,
+            optimize=optimize,
+            stop_energy=settings.stop_energy,
+            num_opt_iter=settings.max_iterations,
+            num_threads=settings.threads,
+            simplify=False,
+            quiet=True,
+        )
+
+    with _signal_handlers_kept():
         try:
-            points, tets = pytetwild.tetrahedralize(
-                np.ascontiguousarray(vertices_mm, dtype=np.float64),
-                np.ascontiguousarray(faces, dtype=np.int32),
-                edge_length_fac=settings.edge_length_fraction,
-                epsilon=settings.envelope_fraction,
-                optimize=optimize,
-                stop_energy=settings.stop_energy,
-                num_opt_iter=settings.max_iterations,
-                num_threads=settings.threads,
-                simplify=False,
-                quiet=True,
-            )
+            points, tets = _in_scratch_folder(run)
         except RuntimeError as error:  # fTetWild's own failures come back as RuntimeError
             raise MeshingError(f"fTetWild could not tetrahedralise the surface ({quoted(error)}): check that it is "
                                "closed and does not intersect itself") from error

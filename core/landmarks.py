@@ -430,6 +430,7 @@ def landmarks_preset(name: str, n_vertices: int | None = None) -> Landmarks:
     ------
     LandmarkError
         No preset of that name, or a mesh of another vertex count.
+
     Examples
     --------
     >>> lm = landmarks_preset("tomtec_rv_938", n_vertices=938)

@@ -46,12 +46,15 @@ def assert_cube(mesh, tris=TRIS):
 
 # --- VTK ---------------------------------------------------------------------------------------------------
 
-def test_vtk_polydata_round_trip(tmp_path):
+@pytest.mark.parametrize("binary", [False, True])
+def test_vtk_polydata_round_trip(tmp_path, binary):
     rng = np.random.default_rng(0)
     v = rng.normal(size=(8, 3)) * 30
-    pd = {"distance mm": rng.random(8), "label": np.arange(8) % 3, "frame": rng.random((8, 3))}
+    pd = {"distance mm": rng.random(8), "label": np.arange(8) % 3, "frame": rng.random((8, 3)),
+          "large": np.arange(8) * 2**40}
     cd = {"region": np.arange(12) % 4, "area": rng.random(12)}
-    write_vtk_polydata(tmp_path / "s.vtk", v, TRIS, pd, cd)
+    write_vtk_polydata(tmp_path / "s.vtk", v, TRIS, pd, cd, binary=binary)
+    assert (tmp_path / "s.vtk").read_bytes().split(b"\n")[2] == (b"BINARY" if binary else b"ASCII")
     mesh = read_mesh(tmp_path / "s.vtk")
     np.testing.assert_array_equal(mesh.vertices_mm, v)
     np.testing.assert_array_equal(mesh.faces, TRIS)
@@ -63,10 +66,12 @@ def test_vtk_polydata_round_trip(tmp_path):
     assert mesh.source == str(tmp_path / "s.vtk")
 
 
-def test_vtk_tetra_round_trip(tmp_path):
+@pytest.mark.parametrize("binary", [False, True])
+def test_vtk_tetra_round_trip(tmp_path, binary):
     points = np.vstack([CUBE, CUBE.mean(axis=0)])
     tets = np.column_stack([TRIS, np.full(12, 8)])
-    write_vtk_tetra(tmp_path / "t.vtk", points, tets, {"u": np.linspace(0, 1, 9)}, {"region": np.arange(12) % 3})
+    write_vtk_tetra(tmp_path / "t.vtk", points, tets, {"u": np.linspace(0, 1, 9)}, {"region": np.arange(12) % 3},
+                    binary=binary)
     cells = read_vtk_cells(tmp_path / "t.vtk")
     np.testing.assert_array_equal(cells.points_mm, points)
     np.testing.assert_array_equal(cells.connectivity.reshape(-1, 4), tets)
@@ -77,13 +82,42 @@ def test_vtk_tetra_round_trip(tmp_path):
         read_mesh(tmp_path / "t.vtk")
 
 
-def test_vtk_tetra_reads_in_meshio(tmp_path):
+@pytest.mark.parametrize("binary", [False, True])
+def test_vtk_tetra_reads_in_meshio(tmp_path, binary):
     meshio = pytest.importorskip("meshio", reason="meshio (an independent reader) is not installed")
-    write_vtk_tetra(tmp_path / "t.vtk", CUBE, [[0, 1, 3, 4], [1, 2, 3, 6]], cell_data={"region": [1, 2]})
+    write_vtk_tetra(tmp_path / "t.vtk", CUBE, [[0, 1, 3, 4], [1, 2, 3, 6]], cell_data={"region": [1, 2]},
+                    binary=binary)
     m = meshio.read(tmp_path / "t.vtk")
     np.testing.assert_array_equal(m.points, CUBE)
     np.testing.assert_array_equal(m.cells_dict["tetra"], [[0, 1, 3, 4], [1, 2, 3, 6]])
     np.testing.assert_array_equal(m.cell_data["region"][0].ravel(), [1, 2])
+
+
+def test_vtk_binary_tetra_has_the_legacy_layout(tmp_path):
+    """Read back by hand, not by our reader: big-endian doubles, int32 cells and types, block by block."""
+    points = np.vstack([CUBE, CUBE.mean(axis=0)])
+    tets = np.column_stack([TRIS, np.full(12, 8)])
+    write_vtk_tetra(tmp_path / "t.vtk", points, tets, cell_data={"region": np.arange(12) % 3}, binary=True)
+    data = (tmp_path / "t.vtk").read_bytes()
+    head = b"# vtk DataFile Version 4.2\nrv_parcellation\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS 9 double\n"
+    assert data.startswith(head)
+    at = len(head)
+    np.testing.assert_array_equal(np.frombuffer(data, ">f8", 27, at).reshape(9, 3), points)
+    at += 27 * 8
+    cells_head = b"\nCELLS 12 60\n"
+    assert data[at:at + len(cells_head)] == cells_head
+    at += len(cells_head)
+    cells = np.frombuffer(data, ">i4", 60, at).reshape(12, 5)
+    np.testing.assert_array_equal(cells, np.column_stack([np.full(12, 4), tets]))
+    at += 60 * 4
+    types_head = b"\nCELL_TYPES 12\n"
+    assert data[at:at + len(types_head)] == types_head
+    np.testing.assert_array_equal(np.frombuffer(data, ">i4", 12, at + len(types_head)), np.full(12, 10))
+    tail = b"\nCELL_DATA 12\nSCALARS region int 1\nLOOKUP_TABLE default\n"
+    at += len(types_head) + 48
+    assert data[at:at + len(tail)] == tail
+    np.testing.assert_array_equal(np.frombuffer(data, ">i4", 12, at + len(tail)), np.arange(12) % 3)
+    assert data.endswith(b"\n") and len(data) == at + len(tail) + 48 + 1
 
 
 def vtk_binary_4x() -> bytes:

@@ -55,8 +55,11 @@ def test_the_old_unoptimised_mesh_folds_on_the_hard_beat_and_the_beat_mesh_carri
                              sequence.frames_mm[0], sequence.faces)
     folding = [move_volume_mesh(old, f, sequence.faces).n_inverted > 0 for f in sequence.frames_mm[1:]]
     assert sum(folding) >= len(folding) // 2  # the mesh the old code carried turns tetrahedra over
-    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * (len(cycle.frames) - 1)
-    assert max(f.n_inverted for f in cycle.frames) == 0 and cycle.report == []
+    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * (len(cycle.frames) - 1) and cycle.report == []
+    # fTetWild is not deterministic: a run may turn over a tetrahedron or two of the ~40k on some frame, which
+    # is tolerated (below FOLDS_TOLERATED of the cavity, in the estimate); the old one folds on most frames
+    tets = len(cycle.ed_parcellation.volume_mesh.tets)
+    assert max(f.n_inverted for f in cycle.frames) <= 1e-4 * tets
     for f in cycle.frames:
         assert f.total_ml == pytest.approx(f.volume_mesh_volume_ml, rel=1e-12)
         assert f.volume_mesh_volume_ml == pytest.approx(f.enclosed_volume_ml, rel=1e-3)

@@ -96,6 +96,7 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
     SurfaceError, LandmarkError
         What cannot be repaired, landmarks that are missing or do not fit, or a surface past the size limit
         (:func:`.cost.check_surface_size`).
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

@@ -167,6 +167,7 @@ def repair_surface(
     ------
     SurfaceError
         What cannot be repaired safely, with where and what to do.
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

@@ -165,6 +165,7 @@ def check_surface(vertices_mm: np.ndarray, faces: np.ndarray, name: str = "the s
     intersections : bool
         Look for faces that cross each other (a frame parcellated on a carried mesh whose folds were
         measured instead skips this: :mod:`.cycle`).
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

@@ -20,6 +20,7 @@ def enclosed_volume_ml(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     -------
     float
         Volume (ml); positive when the faces are oriented outward.
+
     Examples
     --------
     >>> cube = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],

@@ -159,7 +159,7 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
         for label, name in enumerate(REGIONS):
             region = r.region(name)
             write_vtk_tetra(out_dir / f"{frame}_{name}.vtk", region.points_mm, region.tets,
-                            cell_data={"region": np.full(len(region.tets), label)})
+                            cell_data={"region": np.full(len(region.tets), label)}, binary=True)
     (out_dir / "result.json").write_text(json.dumps(summary, indent=2, default=json_plain) + "\n")
     return [out_dir / n for n in names]
 

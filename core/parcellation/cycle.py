@@ -312,6 +312,7 @@ def parcellate_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: La
     Parcellation
         With ``error_ml`` filled; on a surface of more than :data:`LARGE_SURFACE_FACES` faces, the
         default single-frame mesh (:data:`.tetrahedralise.DEFAULT_MESH`, no optimisation) and no estimate.
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom
@@ -377,6 +378,7 @@ def parcellate_cycle(
     SurfaceError, MeshingError
         The ED or ES frame is not a valid surface, or cannot be meshed (other frames are left out, with
         a warning in the report).
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
@@ -486,6 +488,7 @@ def parcellate_ed_es(
     Returns
     -------
     EjectionResult
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

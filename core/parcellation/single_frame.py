@@ -142,6 +142,7 @@ def parcellate(
         Landmarks or carried distances that do not fit; both or neither given.
     MeshingError
         The volume mesh could not be made or does not fill the surface (within :data:`MAX_VOLUME_MISMATCH`).
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

@@ -236,6 +236,7 @@ def regional_strain(reference_mm: np.ndarray, deformed_mm: np.ndarray, faces: np
     ------
     FrameError, LandmarkError
         Frames that do not correspond; landmarks that leave no myocardium.
+
     Examples
     --------
     >>> from rv_parcellation.core.inputs.phantom import make_phantom

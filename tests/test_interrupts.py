@@ -23,9 +23,26 @@ def pair(tmp_path_factory):
     return write_phantom_pair(folder, make_phantom(resolution=48))  # about 4 s a pair: time to interrupt it
 
 
+def _as_from_a_terminal():
+    """In the child: Ctrl-C and SIGTERM at their defaults, as a terminal starts a command (a child inherits
+    an ignored signal, and the command rightly leaves an ignored SIGINT ignored: a background job)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _start(args, **options):
     return subprocess.Popen([sys.executable, "-m", "rv_parcellation.core.cli", *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **options)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_as_from_a_terminal, **options)
+
+
+def _ignored_here(kind) -> bool:
+    """Whether this process ignores ``kind`` at the C level (Linux /proc; False elsewhere)."""
+    status = Path("/proc/self/status")
+    if not status.exists():
+        return False
+    mask = next(int(line.split()[1], 16) for line in status.read_text().splitlines() if line.startswith("SigIgn"))
+    return bool(mask >> (int(kind) - 1) & 1)
 
 
 def _wait_for(predicate, seconds=120.0):
@@ -58,12 +75,13 @@ def test_an_interrupted_run_says_so_keeps_the_old_results_and_leaves_no_staging(
     out = tmp_path / "out"
     assert main(["parcellate", str(ed), "--landmarks", str(lm), "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN or _ignored_here(signal.SIGINT)
     process = _start(["parcellate", ed, es, "--landmarks", lm, "--out", out, "--overwrite"])
     _wait_for(lambda: any(p.name.startswith(".rvparc-staging-") for p in out.iterdir()))
     time.sleep(1.0)  # into the work (a pair takes about 4 s here)
     process.send_signal(kind)
     _, err = process.communicate(timeout=120)
-    assert process.returncode == 130, err
+    assert process.returncode == 130, f"(SIGINT ignored in the test's process: {ignored})\n{err}"
     assert err.strip().splitlines()[-1] == "rvparc: interrupted"
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no staging, no lock, nothing new
 

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from shapes import write_tomtec_zip  # noqa: E402
+from support.shapes import write_tomtec_zip  # noqa: E402
 
 from rv_parcellation.core.inputs.phantom import PhantomShape, make_phantom, phantom_sequence  # noqa: E402
 from rv_parcellation.core.io import write_vtk_polydata  # noqa: E402

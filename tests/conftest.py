@@ -4,7 +4,7 @@ import socket
 from pathlib import Path
 
 import pytest
-from shapes import SHARED_DATA  # one definition of where ../shared/data is
+from support.shapes import SHARED_DATA  # one definition of where ../shared/data is
 
 PACKAGE_INDEX = ("pypi.org", 443)
 
@@ -40,9 +40,9 @@ def blender(tmp_path_factory):
     """bpy (Blender as a module), imported once per session with its user folders in a temporary folder.
 
     Shared by every tests/test_blender*.py file (bpy can be imported once per process); see
-    tests/blender_support.py.
+    tests/support/blender.py.
     """
-    from blender_support import start_blender, stop_blender
+    from support.blender import start_blender, stop_blender
 
     session = start_blender(tmp_path_factory.mktemp("blender_user"))
     yield session
@@ -60,7 +60,7 @@ def empty_scene(request):
 @pytest.fixture
 def dev_addon(blender):
     """The extension enabled from the source folder (and the installed copy, if any, disabled)."""
-    from blender_support import DEV_MODULE, INSTALLED_MODULE, disable, enable
+    from support.blender import DEV_MODULE, INSTALLED_MODULE, disable, enable
 
     disable(blender.bpy, INSTALLED_MODULE)
     return enable(blender.bpy, DEV_MODULE)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from accuracy_cases import PHANTOM_CASES, TOMTEC_CASES, phantom_case, regional, stored_reference, tomtec_case
+from support.accuracy_cases import PHANTOM_CASES, TOMTEC_CASES, phantom_case, regional, stored_reference, tomtec_case
 
 from rv_parcellation.core.parcellation.tetrahedralise import DEFAULT_MESH
 

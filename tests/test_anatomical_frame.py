@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shapes import cap_landmarks, capsule, rotation, sphere_with_polar_landmarks
+from support.shapes import cap_landmarks, capsule, rotation, sphere_with_polar_landmarks
 
 from rv_parcellation.core.errors import LandmarkError
 from rv_parcellation.core.inputs.phantom import make_phantom

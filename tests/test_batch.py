@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from shapes import write_tomtec_zip
+from support.shapes import write_tomtec_zip
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError

@@ -1,6 +1,6 @@
 """The Blender extension (rv_addon, blender_manifest.toml, tools/build_extension.py) under bpy, headless.
 
-The session's ``blender`` fixture and the test objects are in tests/blender_support.py (shared by every
+The session's ``blender`` fixture and the test objects are in tests/support/blender.py (shared by every
 tests/test_blender*.py file).
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from blender_support import (
+from support.blender import (
     DEV_MODULE,
     INSTALLED_MODULE,
     OPERATOR_CLASS,

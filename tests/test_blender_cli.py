@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from blender_support import DEV_MODULE, ROOT, disable, enable, replay_first_volume_mesh, skip_without_bpy
+from support.blender import DEV_MODULE, ROOT, disable, enable, replay_first_volume_mesh, skip_without_bpy
 
 skip_without_bpy()
 

@@ -1,6 +1,6 @@
 """Parcellate any shape key, and the whole beat (rv_addon/operators.py, cycle_tools.py, cycle_properties.py).
 
-Beats are made here as the importer makes them (tests/beat_support.py). Every number is compared with
+Beats are made here as the importer makes them (tests/support/beat.py). Every number is compared with
 core run on the same frames and, since fTetWild is not deterministic, on the same volume meshes.
 """
 from __future__ import annotations
@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 import pytest
-from beat_support import VolumeMeshReplay, as_blender_floats, beat_object, reference_landmarks
-from blender_support import (
+from support.beat import VolumeMeshReplay, as_blender_floats, beat_object, reference_landmarks
+from support.blender import (
     DEV_MODULE,
     disable,
     draw_panel,

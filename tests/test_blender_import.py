@@ -1,6 +1,6 @@
 """The Import operator (rv_addon/importer.py) under bpy, headless: a beat as one object with keyed shape keys.
 
-The session's ``blender`` fixture and the test objects are in tests/blender_support.py.
+The session's ``blender`` fixture and the test objects are in tests/support/blender.py.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from blender_support import (
+from support.blender import (
     DEV_MODULE,
     TOMTEC_ZIP,
     as_float32,
@@ -250,7 +250,7 @@ def test_open_two_patch_obj_folder_imports_repaired_and_parcellates_as_the_comma
 
 
 def test_a_tomtec_obj_export_imports_with_its_times_and_tomtecs_ed_and_es(blender, dev_addon, tmp_path):
-    from shapes import write_tomtec_obj_export
+    from support.shapes import write_tomtec_obj_export
 
     from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
     from rv_parcellation.core.inputs.sequence import load_sequence

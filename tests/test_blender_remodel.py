@@ -9,7 +9,7 @@ import importlib
 
 import numpy as np
 import pytest
-from blender_support import (
+from support.blender import (
     DEV_MODULE,
     active_empty,
     disable,

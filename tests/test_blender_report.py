@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from blender_support import (
+from support.blender import (
     DEV_MODULE,
     disable,
     draw_panel,

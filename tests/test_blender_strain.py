@@ -2,7 +2,7 @@
 
 Blender stores attributes in single precision: each attribute is core's per-face value rounded to the
 nearest float32 (so within 1e-9 of core's value rounded that way, and within half a float32 step of core's
-double). Beats are made as the importer makes them (tests/beat_support.py).
+double). Beats are made as the importer makes them (tests/support/beat.py).
 """
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import importlib
 import types
 
 import numpy as np
-from beat_support import beat_object, reference_landmarks
-from blender_support import DEV_MODULE, disable, draw_panel, enable, skip_without_bpy
+from support.beat import beat_object, reference_landmarks
+from support.blender import DEV_MODULE, disable, draw_panel, enable, skip_without_bpy
 
 skip_without_bpy()
 

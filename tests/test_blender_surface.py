@@ -5,7 +5,7 @@ import importlib
 
 import numpy as np
 import pytest
-from blender_support import (
+from support.blender import (
     DEV_MODULE,
     disable,
     draw_panel,
@@ -19,7 +19,7 @@ from blender_support import (
 
 skip_without_bpy()
 
-from blender_support import (  # noqa: E402  (after the skip: it imports bpy helpers)
+from support.blender import (  # noqa: E402  (after the skip: it imports bpy helpers)
     TOMTEC_ZIP,
     as_float32,
     execute_directly,
@@ -305,7 +305,7 @@ def test_a_core_warning_is_reported_once_as_a_warning(blender, dev_addon):
     """Blender prefixes a WARNING report with 'Warning:' itself: core's own 'warning: ' is not repeated."""
     import importlib
 
-    from blender_support import DEV_MODULE
+    from support.blender import DEV_MODULE
 
     running = importlib.import_module(f"{DEV_MODULE}.rv_addon.running")
 

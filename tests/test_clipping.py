@@ -1,7 +1,7 @@
 """Exactness of the region clipping (METHOD.md §4) on single tetrahedra and on a real volume mesh."""
 import numpy as np
 import pytest
-from shapes import uv_sphere
+from support.shapes import uv_sphere
 
 from rv_parcellation.core.mesh.volume import enclosed_volume_ml, tetra_volumes_mm3
 from rv_parcellation.core.parcellation.clipping import REGIONS, partition_volume

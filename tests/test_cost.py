@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import pytest
-from shapes import write_phantom_pair
+from support.shapes import write_phantom_pair
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import SurfaceError

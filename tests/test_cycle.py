@@ -122,7 +122,7 @@ def test_an_open_two_patch_sequence_is_repaired_once_into_one_topology(phantom, 
 
 def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
     frames, times = phantom_sequence(phantom, 8)
-    from shapes import write_tomtec_zip
+    from support.shapes import write_tomtec_zip
 
     path = write_tomtec_zip(tmp_path / "p.UCD.data.zip", frames, phantom.faces, times, ed_ms=0, es_ms=times[3])
     save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)

@@ -1,7 +1,7 @@
 """Harmonic extension (METHOD.md §3): P1 patch test, closest-point boundary values."""
 import numpy as np
 import pytest
-from shapes import uv_sphere
+from support.shapes import uv_sphere
 
 from rv_parcellation.core.mesh.closest_points import closest_points, surface_values_at
 from rv_parcellation.core.parcellation.harmonic import harmonic_extension

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from shapes import equator_landmarks, uv_sphere
+from support.shapes import equator_landmarks, uv_sphere
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import MeshingError, RVParcellationError, SurfaceError

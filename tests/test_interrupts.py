@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from shapes import write_phantom_pair
+from support.shapes import write_phantom_pair
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.inputs.phantom import make_phantom

@@ -9,7 +9,7 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.transform import Rotation
-from shapes import uv_sphere
+from support.shapes import uv_sphere
 
 from rv_parcellation.core.errors import SurfaceError
 from rv_parcellation.core.inputs.phantom import make_phantom, subdivide_midpoint, subdivide_phantom

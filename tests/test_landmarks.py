@@ -25,7 +25,7 @@ from rv_parcellation.core.parcellation.geodesics import geodesic_distance_mm
 try:  # the surface builders live in the sibling test module
     from .test_repair import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
 except ImportError:
-    from shapes import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
+    from support.shapes import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
 
 TOMTEC_PRESET = "tomtec_rv_938"
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shapes import uv_sphere
+from support.shapes import uv_sphere
 
 from rv_parcellation.core.errors import LandmarkError
 from rv_parcellation.core.inputs.phantom import make_phantom, open_two_patch_export

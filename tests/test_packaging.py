@@ -157,3 +157,19 @@ def test_core_is_built_in_floors_each_importing_only_lower_ones():
     assert not upward, "\n".join(upward)
     mesh = {t for s, t, _ in _all_core_imports() if s.startswith("core.mesh.") and not t.startswith("core.mesh")}
     assert mesh <= {"core.errors"}, mesh  # geometry with no anatomy
+
+
+def test_tests_share_helpers_only_through_the_support_package():
+    """No test module imports another test module or a helper outside ``tests/support``."""
+    import ast
+
+    tests = ROOT / "tests"
+    local = {p.stem for p in tests.glob("*.py")} | {p.name for p in tests.iterdir() if p.is_dir()}
+    offenders = []
+    for path in tests.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module and not node.level else [])
+            offenders += [f"{path.name}: {name}" for name in names
+                          if name.split(".")[0] in local and name.split(".")[0] != "support"]
+    assert offenders == []

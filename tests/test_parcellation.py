@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shapes import equator_landmarks, uv_sphere
+from support.shapes import equator_landmarks, uv_sphere
 
 from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.single_frame import parcellate

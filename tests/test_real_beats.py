@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import write_tomtec_obj_export
+from support.shapes import write_tomtec_obj_export
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.inputs.phantom import hard_beat, make_phantom, phantom_sequence

@@ -13,7 +13,7 @@ REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
 
 @pytest.fixture(scope="module")
 def tomtec(request):
-    from conftest import SHARED_DATA
+    from support.shapes import SHARED_DATA
 
     folder = SHARED_DATA / "tomtec_synthetic"
     if not folder.is_dir():
@@ -59,7 +59,7 @@ def test_es_uses_the_ed_distances_by_correspondence(tomtec):
 
 
 def test_loading_the_zip_picks_frames_landmarks_and_valve_faces_from_the_preset(tomtec):
-    from conftest import SHARED_DATA
+    from support.shapes import SHARED_DATA
 
     from rv_parcellation.core.inputs.subject import load_subject
     from rv_parcellation.core.landmarks import preset_valve_vertices, valve_faces_from_vertices

@@ -3,7 +3,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import uv_sphere
+from support.shapes import uv_sphere
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import LandmarkError, RVParcellationError, SurfaceError

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from shapes import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
+from support.shapes import HOLES, RADIUS_MM, cube_patches, read_shared_mesh, sphere, sphere_with_holes
 
 from rv_parcellation.core.mesh.repair import (
     SurfaceError,

@@ -4,7 +4,7 @@ from __future__ import annotations
 import csv
 
 import pytest
-from shapes import rotation
+from support.shapes import rotation
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import OptionError

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import equator_landmarks, uv_sphere, write_phantom_pair
+from support.shapes import equator_landmarks, uv_sphere, write_phantom_pair
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.inputs.phantom import make_phantom
@@ -88,7 +88,7 @@ def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys
 
 
 def test_compare_align_undoes_a_rigid_motion_by_the_landmarks(tmp_path):
-    from shapes import rotation
+    from support.shapes import rotation
 
     from rv_parcellation.core.jobs.compare_job import run_compare
 

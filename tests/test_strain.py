@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from shapes import cap_landmarks, capsule, rotation, sphere_with_polar_landmarks, write_phantom_pair
+from support.shapes import cap_landmarks, capsule, rotation, sphere_with_polar_landmarks, write_phantom_pair
 
 from rv_parcellation.core.cli import main
 from rv_parcellation.core.errors import FrameError

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from shapes import rotation
+from support.shapes import rotation
 
 from rv_parcellation.core.errors import LandmarkError, SurfaceError
 from rv_parcellation.core.inputs.phantom import make_phantom
@@ -114,7 +114,7 @@ def test_a_remeshed_subject_is_registered_within_the_remeshing(template):
 def test_rvparc_template_and_parcellate_with_it(phantom, tmp_path, capsys):
     import json
 
-    from shapes import write_phantom_pair
+    from support.shapes import write_phantom_pair
 
     from rv_parcellation.core.cli import main
     from rv_parcellation.core.reproducibility.template import read_template_distances
@@ -162,7 +162,7 @@ def test_a_template_of_a_surface_and_its_mirror_image_is_refused(phantom):
 
 
 def test_a_template_whose_apex_distance_is_nowhere_zero_is_refused(phantom, tmp_path, capsys):
-    from shapes import write_phantom_pair
+    from support.shapes import write_phantom_pair
 
     from rv_parcellation.core.cli import main
     from rv_parcellation.core.io import write_vtk_polydata

@@ -18,7 +18,7 @@ from pathlib import Path
 TESTS = Path(__file__).resolve().parents[1] / "tests"
 sys.path.insert(0, str(TESTS))
 
-from accuracy_cases import OUTPUT, accuracy_cases, fingerprint, reference_settings, regional  # noqa: E402
+from support.accuracy_cases import OUTPUT, accuracy_cases, fingerprint, reference_settings, regional  # noqa: E402
 
 from rv_parcellation.core.parcellation.tetrahedralise import REFINED_REFERENCE_MESH  # noqa: E402
 

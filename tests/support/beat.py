@@ -6,7 +6,8 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
-from blender_support import DEV_MODULE, landmark_groups, make_active, mesh_object
+
+from support.blender import DEV_MODULE, landmark_groups, make_active, mesh_object
 
 
 def key_name(k: int) -> str:

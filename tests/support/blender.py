@@ -17,9 +17,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from shapes import uv_sphere
 
-ROOT = Path(__file__).resolve().parents[1]
+from support.shapes import uv_sphere
+
+ROOT = Path(__file__).resolve().parents[2]
 DEV_REPO = "rv_dev"  # user extension repository whose folder holds rv_parcellation -> this checkout
 DEV_MODULE = f"bl_ext.{DEV_REPO}.rv_parcellation"
 INSTALLED_MODULE = "bl_ext.user_default.rv_parcellation"

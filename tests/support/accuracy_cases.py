@@ -7,15 +7,15 @@ import json
 from pathlib import Path
 
 import numpy as np
-from shapes import SHARED_DATA
 
 from rv_parcellation.core.inputs.phantom import irregular_variants, make_phantom
 from rv_parcellation.core.inputs.prepare import PreparedSurface, prepare_surface
 from rv_parcellation.core.io import read_mesh
 from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.single_frame import parcellate
+from support.shapes import SHARED_DATA
 
-OUTPUT = Path(__file__).resolve().parent / "data" / "accuracy_references.json"
+OUTPUT = Path(__file__).resolve().parents[1] / "data" / "accuracy_references.json"
 SHARED = SHARED_DATA / "tomtec_synthetic"
 PHANTOM_CASES = ["phantom", "phantom, anisotropic", "phantom, jittered", "phantom, open two patches"]
 TOMTEC_CASES = ["shared TomTec frame", "shared TomTec frame, fan-capped valves"]

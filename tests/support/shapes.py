@@ -152,7 +152,7 @@ def sphere_with_polar_landmarks(n_lon=96, n_lat=48, valve_polar_deg=20.0):
     return v, f, cap_landmarks(v, 30.0 * np.cos(np.radians(valve_polar_deg)))
 
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
 RADIUS_MM = 30.0

@@ -282,10 +282,13 @@ def _output_folder(args, names: list[str]):
     """The output folder of a run, checked before any work: a context that discards it on failure (it
     gives None without --out)."""
     from .outputs.output_folder import OutputFolder
+    from .outputs.plots import NOT_DRAWN, drawable
 
     if args.out is None:
         return contextlib.nullcontext()
-    return OutputFolder(args.out, names, args.overwrite, progress=_progress)
+    if left_out := [name for name in names if name not in drawable(names)]:
+        _progress(NOT_DRAWN.format(files=" and ".join(left_out)))
+    return OutputFolder(args.out, drawable(names), args.overwrite, progress=_progress)
 
 
 def _parcellate_command(args) -> str:
@@ -322,7 +325,13 @@ def _cycle_command(args) -> str:
         job = run_cycle(args.inputs if len(args.inputs) > 1 else args.inputs[0], folder.staging,
                         args.landmarks, args.ed, args.es, settings, args.check_convergence, _progress)
         written = folder.commit()
-    return format_cycle_table(job.cycle) + f"\nwrote {len(written)} files to {folder.target} (volumes.png: the curves)"
+    return format_cycle_table(job.cycle) + _wrote(written, folder, "volumes.png", "the curves")
+
+
+def _wrote(written: list, folder, picture: str, what: str) -> str:
+    """The last line of a run: how many files went where, and what the plot shows if it was drawn."""
+    shown = f" ({picture}: {what})" if any(p.name == picture for p in written) else ""
+    return f"\nwrote {len(written)} files to {folder.target}{shown}"
 
 
 def _strain_command(args) -> str:
@@ -334,8 +343,8 @@ def _strain_command(args) -> str:
         if folder is None:
             return format_strain_table(job)
         written = folder.commit()
-    return format_strain_table(job) + (f"\nwrote {len(written)} files to {folder.target} "
-                                       "(strain.png: circumferential and longitudinal strain maps)")
+    return format_strain_table(job) + _wrote(written, folder, "strain.png",
+                                             "circumferential and longitudinal strain maps")
 
 
 def _remodel_command(args) -> str:
@@ -384,7 +393,7 @@ def _compare_command(args) -> str:
         if folder is None:
             return format_compare(job)
         written = folder.commit()
-    return format_compare(job) + f"\nwrote {len(written)} files to {folder.target} (compare.png: distance to B)"
+    return format_compare(job) + _wrote(written, folder, "compare.png", "distance to B")
 
 
 def _remesh_command(args) -> str:
@@ -419,6 +428,10 @@ def _batch_command(args) -> str:
         tasks = read_manifest(args.cohort)
     else:
         raise FileNotFoundError(2, "does not exist: give a manifest (CSV) or a folder of subjects", str(args.cohort))
+    from .outputs.plots import NOT_DRAWN, can_plot
+
+    if not can_plot():
+        _progress(NOT_DRAWN.format(files="volumes.png, strain.png and cohort_ef.png"))
     bar = _progress_bar(len(tasks))
 
     def progress(outcome, finished, total):
@@ -431,7 +444,7 @@ def _batch_command(args) -> str:
                            lambda line: bar.write(line, file=sys.stderr))
     counts = {s: sum(o.status == s for o in result.outcomes) for s in ("done", "skipped", "failed")}
     text = (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} "
-            f"failed; cohort tables in {args.out} (cohort_summary.csv, cohort_volumes.csv, cohort_ef.png)")
+            f"failed; cohort tables in {args.out} ({', '.join(sorted(f.name for f in result.files))})")
     return text, 3 if counts["failed"] else 0  # 3: some subjects failed
 
 

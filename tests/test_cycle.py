@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -194,3 +195,30 @@ def test_a_collapsed_or_broken_middle_frame_is_not_taken_as_es_and_the_beat_is_w
         summary = json.loads((out / "result.json").read_text())
         assert summary["es_frame"] != where and f"frame {where} is left out" in err
         assert (out / "volumes.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_without_matplotlib_cycle_strain_and_batch_write_everything_but_the_plots(phantom, tmp_path, capsys,
+                                                                                   monkeypatch):
+    """Blender ships no matplotlib: ``blender --command rv_parcellation cycle`` stopped with "plots need
+    matplotlib" and wrote nothing. Now the tables and region pictures are written and the plots named."""
+    from support.shapes import write_tomtec_zip
+
+    frames, times = phantom_sequence(phantom, 4)
+    path = write_tomtec_zip(tmp_path / "p.UCD.data.zip", frames, phantom.faces, times, ed_ms=0, es_ms=times[2])
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as in Blender: import matplotlib fails
+    lm = ["--landmarks", str(tmp_path / "lm.json")]
+    assert main(["cycle", str(path), *lm, "--out", str(tmp_path / "cycle")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("volumes.png and strain.png not drawn: plots need matplotlib") == 1
+    summary = json.loads((tmp_path / "cycle" / "result.json").read_text())
+    written = sorted(p.name for p in (tmp_path / "cycle").iterdir())
+    assert written == sorted(summary["files"]) == ["ed_regions.png", "es_regions.png", "result.json", "volumes.csv"]
+    assert main(["strain", str(path), *lm, "--out", str(tmp_path / "strain")]) == 0
+    assert sorted(p.name for p in (tmp_path / "strain").iterdir()) == ["strain.json", "strain.vtk"]
+    manifest = tmp_path / "cohort.csv"
+    manifest.write_text(f"subject,input,landmarks,ed,es\ns1,{path},{tmp_path / 'lm.json'},,\n")
+    assert main(["batch", str(manifest), "--out", str(tmp_path / "batch")]) == 0
+    assert "cohort_ef.png" not in capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "batch").iterdir() if p.is_file()) == [
+        "batch.json", "cohort_summary.csv", "cohort_volumes.csv"]

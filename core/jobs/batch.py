@@ -218,6 +218,7 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         'skipped' when the folder holds results of the same inputs and options (unless ``force``),
         'done', or 'failed' with a one-line message (a bug says so).
     """
+    from ..outputs.plots import drawable
     from .cycle_job import CYCLE_OUTPUTS, run_cycle
 
     start = time.perf_counter()
@@ -226,7 +227,7 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         digest = task_hash(task, settings)
         if not force and _previous_hash(folder) == digest:
             return TaskOutcome(task.subject, "skipped", "unchanged since the last run", 0.0)
-        with OutputFolder(folder, CYCLE_OUTPUTS, overwrite=True, root=out_root) as output:
+        with OutputFolder(folder, drawable(CYCLE_OUTPUTS), overwrite=True, root=out_root) as output:
             inputs = list(task.inputs) if len(task.inputs) > 1 else task.inputs[0]
             run_cycle(inputs, output.staging, task.landmarks, task.ed, task.es, settings,
                       extra={"subject": task.subject, "input_hash": digest, "inputs": list(task.inputs)})
@@ -444,7 +445,7 @@ def _summary_row(subject: str, status: str, document: dict) -> dict:
 
 def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[TaskOutcome]) -> list[Path]:
     """cohort_volumes.csv, cohort_summary.csv, cohort_ef.png and batch.json from the subjects' folders."""
-    from ..outputs.plots import plot_cohort_ef
+    from ..outputs.plots import can_plot, plot_cohort_ef
     from .cycle_job import CYCLE_COLUMNS, PEAK_COLUMNS
 
     volume_rows, summary_rows, ef_rows = [], [], []
@@ -471,12 +472,13 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
                 writer.writerows(rows)
         return write
 
-    names = ["cohort_volumes.csv", "cohort_summary.csv"] + (["cohort_ef.png"] if ef_rows else []) + ["batch.json"]
+    plotted = ["cohort_ef.png"] if ef_rows and can_plot() else []
+    names = ["cohort_volumes.csv", "cohort_summary.csv", *plotted, "batch.json"]
     record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION}
     with OutputFolder(out, names, overwrite=True) as folder:  # links in the cohort folder are replaced, not followed
         table(volume_rows, volume_columns)(folder.path("cohort_volumes.csv"))
         table(summary_rows, summary_columns)(folder.path("cohort_summary.csv"))
-        if ef_rows:
+        if plotted:
             subjects, ef_values = zip(*ef_rows)
             plot_cohort_ef(folder.path("cohort_ef.png"), list(subjects), ef_values)
         folder.path("batch.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..errors import FrameError
 from ..inputs.sequence import PreparedSequence, load_sequence
-from ..outputs.plots import STRAIN_PANELS
+from ..outputs.plots import STRAIN_PANELS, can_plot, drawable
 from ..outputs.results import error_rows, json_finite, json_plain, write_table
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
@@ -158,7 +158,7 @@ def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatS
                     strain=strain_summary, frame_names=list(sequence.names),
                     ejection_fraction_percent=cycle.ejection_fraction_percent,
                     warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
-                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS,
+                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=drawable(CYCLE_OUTPUTS),
                     tomtec_report=tomtec_comparison(sequence, cycle),
                     volume_mesh={"tetrahedra_per_level": list(cycle.mesh_levels),
                                  "frames": {kind: [f.frame for f in cycle.frames if f.mesh == kind]
@@ -185,17 +185,19 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
 
     folder, sequence, cycle = Path(folder), job.sequence, job.cycle
     write_table(folder / "volumes.csv", job.document["frames"], CYCLE_COLUMNS)
-    plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
-                       title=f"{sequence.name}: regional volumes over the beat")
-    plot_strain_curves(folder / "strain.png", {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
-                       cycle.ed, cycle.es, sequence.times_ms,
-                       title=f"{sequence.name}: regional strain against ED (circles: peaks)")
+    if can_plot():
+        plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
+                           title=f"{sequence.name}: regional volumes over the beat")
+        plot_strain_curves(folder / "strain.png",
+                           {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
+                           cycle.ed, cycle.es, sequence.times_ms,
+                           title=f"{sequence.name}: regional strain against ED (circles: peaks)")
     for label, result, frame in (("ed", cycle.ed_parcellation, cycle.ed), ("es", cycle.es_parcellation, cycle.es)):
         image = render_regions(sequence.frames_mm[frame], sequence.faces, result.distances.as_columns(),
                                sequence.valve_faces)
         write_png(folder / f"{label}_regions.png", image)
     (folder / "result.json").write_text(json.dumps(job.document, indent=1) + "\n")
-    return [folder / name for name in CYCLE_OUTPUTS]
+    return [folder / name for name in drawable(CYCLE_OUTPUTS)]
 
 
 def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: int | None = None,

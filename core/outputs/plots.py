@@ -12,9 +12,30 @@ from ..errors import OptionError
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from .figure import REGION_RGB, VALVE_RGB, render_face_colours
 
-__all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_strain_maps"]
+__all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_strain_maps", "PLOT_FILES",
+           "can_plot", "drawable", "NOT_DRAWN"]
 
 TOTAL_RGB = (60, 60, 60)
+PLOT_FILES = frozenset({"volumes.png", "strain.png", "compare.png", "cohort_ef.png"})
+"""The output files drawn with matplotlib (the region pictures are drawn by :mod:`.figure`, with numpy)."""
+NOT_DRAWN = ("warning: {files} not drawn: plots need matplotlib, which this Python does not have (Blender ships "
+             "none); the tables and the other files are written. pip install matplotlib, or run rvparc outside "
+             "Blender, for the plots")
+
+
+def can_plot() -> bool:
+    """Whether matplotlib can be imported here (it is a dependency of the package, but not in Blender)."""
+    from importlib.util import find_spec
+
+    try:
+        return find_spec("matplotlib") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def drawable(names: list[str]) -> list[str]:
+    """``names`` without the :data:`PLOT_FILES` when matplotlib is missing (the files a run will write)."""
+    return list(names) if can_plot() else [name for name in names if name not in PLOT_FILES]
 
 
 def _pyplot():

@@ -105,6 +105,17 @@ def read_face_attribute(obj: bpy.types.Object, name: str) -> np.ndarray:
     return out.reshape(-1, 3)
 
 
+def polygon_regions(obj: bpy.types.Object, face_regions: np.ndarray, repair, valve_faces: np.ndarray,
+                    input_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(region of each polygon, its sRGBA colour; valves grey): the prepared faces' regions moved onto the
+    object's polygons through the repair's face map (``input_mm``: the vertices the repair was made on)."""
+    from ..core.sidebar.face_transfer import NO_FACE, region_rgba, take_faces
+
+    polygons = polygon_face_map(obj, repair.face_map, input_mm)
+    regions = take_faces(face_regions, polygons, NO_FACE)
+    return regions, region_rgba(regions, take_faces(valve_faces, polygons, True))
+
+
 def write_face_colours(obj: bpy.types.Object, name: str, polygon_rgba: np.ndarray) -> None:
     """(p, 4) sRGB colours (0..1), one per polygon, as the CORNER colour attribute ``name``, made active."""
     mesh = obj.data

@@ -69,19 +69,10 @@ def compute_cycle(obj: bpy.types.Object, step=lambda k: None) -> CycleOutcome:
                             names=tuple(obj.rv_beat.key_names()), name=obj.name,
                             valve_faces=mesh_bridge.valve_triangles(obj), step=step)
     cycle = measured.cycle
-    polygon_regions, rgba = _polygon_regions(obj, measured, frames_mm[cycle.ed])
+    polygon_regions, rgba = beat_bridge.polygon_regions(obj, measured.face_regions, measured.beat.surface.repair,
+                                                        measured.beat.sequence.valve_faces, frames_mm[cycle.ed])
     return CycleOutcome(measured.rows, cycle.ed, cycle.es, cycle.ejection_fraction_percent, measured.report,
                         polygon_regions, rgba, time.perf_counter() - start)
-
-
-def _polygon_regions(obj: bpy.types.Object, measured, ed_input_mm: np.ndarray):
-    """(region of each polygon, its sRGBA colour; valves grey): the prepared faces' regions moved onto the
-    object's polygons."""
-    from ..core.sidebar.face_transfer import NO_FACE, region_rgba, take_faces
-
-    polygons = beat_bridge.polygon_face_map(obj, measured.beat.surface.repair.face_map, ed_input_mm)
-    polygon_regions = take_faces(measured.face_regions, polygons, NO_FACE)
-    return polygon_regions, region_rgba(polygon_regions, take_faces(measured.beat.sequence.valve_faces, polygons, True))
 
 
 def _float(value) -> float:

@@ -1,6 +1,7 @@
 """Write a parcellation into the scene: region objects, materials, custom properties on the source.
 
-Outputs of the tool live in the collection "<source> regions" and carry the custom property
+Outputs of the tool live in the collection "<source> regions" (hidden in the viewport and in renders
+when it is made: the source shows its regions as colours) and carry the custom property
 ``rv_parcellation_source`` (the source object's name). Running Parcellate again on the same object
 deletes the region objects in that collection that carry the mark, and makes new ones: they are
 outputs, not user data (move one out of the collection to keep it). The source object, objects
@@ -82,6 +83,8 @@ def output_collection(source: bpy.types.Object, scene: bpy.types.Scene) -> bpy.t
     if collection is None:
         collection = bpy.data.collections.new(collection_name(source))
         collection[SOURCE_KEY] = source.name
+        # hidden when made (the source shows the regions as colours); the user may show it, and it stays so
+        collection.hide_viewport = collection.hide_render = True
     if collection not in scene.collection.children_recursive:
         scene.collection.children.link(collection)
     return collection

@@ -144,6 +144,39 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
     assert set(g.name for g in source.vertex_groups) == set(landmark_groups(sets))
 
 
+def test_the_source_shows_its_regions_and_no_region_object_lies_on_it(blender, dev_addon):
+    """Before, the region objects were shown on the source, where they flickered through it (z-fighting) and,
+    static, hid the beat playing under them; now the source is coloured by region and they are hidden."""
+    from rv_parcellation.core.inputs.prepare import prepare_surface
+    from rv_parcellation.core.parcellation.triangle_split import region_area_fractions
+
+    bpy = blender.bpy
+    vertices, faces, sets = rv_surface("phantom")
+    source = mesh_object(bpy, "RV shown", vertices, faces, landmark_groups(sets))
+    make_active(bpy, source)
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    collection = bpy.data.collections["RV shown regions"]
+    assert collection.hide_viewport and collection.hide_render and len(collection.objects) == 3
+    regions = np.empty(len(source.data.polygons), dtype=np.int32)
+    source.data.attributes["rv_parcellate_region"].data.foreach_get("value", regions)
+    assert source.data.color_attributes.active_color.name == "rv_parcellate_regions"
+    # every polygon's region is the one holding most of its area in core's exact split of the same surface
+    from rv_parcellation.core.landmarks import Landmarks
+
+    prepared = prepare_surface(vertices.astype(np.float32).astype(np.float64), faces, Landmarks(**sets))
+    from rv_parcellation.core.parcellation.cycle import parcellate_surface
+
+    exact = region_area_fractions(parcellate_surface(prepared.vertices_mm, prepared.faces,
+                                                     prepared.landmarks).distances.as_columns(), prepared.faces)
+    clear = exact.max(axis=1) > 0.6  # faces split near a border may go either way between two fTetWild runs
+    assert clear.mean() > 0.9
+    np.testing.assert_array_equal(regions[clear], exact.argmax(axis=1)[clear])
+    # shown again by the user, the collection stays shown when Parcellate runs again
+    collection.hide_viewport = False
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    assert not bpy.data.collections["RV shown regions"].hide_viewport
+
+
 def test_mirrored_object_keeps_the_surface_outward(blender, dev_addon):
     from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 
@@ -276,12 +309,12 @@ def test_a_bug_is_reported_as_one_and_leaves_the_scene_unchanged(blender, dev_ad
     vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
     obj = mesh_object(bpy, "bug", vertices, faces, landmark_groups(sets))
     make_active(bpy, obj)
-    ext_cycle = importlib.import_module(f"{DEV_MODULE}.core.parcellation.cycle")
+    ext_measures = importlib.import_module(f"{DEV_MODULE}.core.sidebar.beat_measures")
 
     def broken(*args, **kwargs):
         raise TypeError("a programming error")
 
-    monkeypatch.setattr(ext_cycle, "parcellate_surface", broken)
+    monkeypatch.setattr(ext_measures, "parcellate_surface", broken)
     before = _state(bpy)
     result, reports = _execute_directly(bpy)
     assert result == {"CANCELLED"} and reports[0][0] == {"ERROR"}

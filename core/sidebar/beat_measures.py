@@ -1,5 +1,6 @@
-"""The sidebar's Cycle and Strain, each one call: a beat held in memory measured as ``rvparc cycle`` measures
-a file's, and one frame's strain against the reference as ``rvparc strain`` does.
+"""The sidebar's Parcellate, Cycle and Strain, each one call: a surface parcellated as ``rvparc parcellate``
+does, with the region of each face to colour it; a beat held in memory measured as ``rvparc cycle`` measures
+a file's; and one frame's strain against the reference as ``rvparc strain`` does.
 
 Blender only moves the frames in and the results out (per polygon); the pipeline is defined here and in
 :mod:`..jobs.cycle_job`, and tested without bpy.
@@ -12,14 +13,48 @@ import numpy as np
 
 from ..inputs.prepare import LandmarkSpec, PreparedSurface, prepare_surface
 from ..jobs.cycle_job import cycle_rows, cycle_strain
-from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
+from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle, parcellate_surface
+from ..parcellation.single_frame import Parcellation
 from ..parcellation.triangle_split import region_area_fractions
 from ..strain.beat_strain import BeatStrain
 from ..strain.surface_strain import RegionalStrain, regional_strain
 from .beat_preparation import PreparedBeat, prepare_beat
 from .face_transfer import face_regions
 
-__all__ = ["MeasuredBeat", "measure_beat", "FrameStrain", "frame_strain"]
+__all__ = ["MeasuredSurface", "measure_surface", "MeasuredBeat", "measure_beat", "FrameStrain", "frame_strain"]
+
+
+@dataclass(frozen=True)
+class MeasuredSurface:
+    """One prepared surface parcellated, with the region of each of its faces.
+
+    Attributes
+    ----------
+    result : Parcellation
+        As :func:`..parcellation.cycle.parcellate_surface` gives it (regional volumes and their estimate).
+    face_regions : (m,) int array
+        The region of each prepared face (its largest share), in :data:`..parcellation.clipping.REGIONS` order.
+    """
+
+    result: Parcellation
+    face_regions: np.ndarray
+
+
+def measure_surface(prepared: PreparedSurface, name: str = "the surface") -> MeasuredSurface:
+    """Parcellate a prepared surface as ``rvparc parcellate`` does, and give each face its region (to colour
+    the surface itself, so that no region object has to lie on it).
+
+    Examples
+    --------
+    >>> from rv_parcellation.core.inputs.phantom import make_phantom
+    >>> from rv_parcellation.core.inputs.prepare import prepare_surface
+    >>> p = make_phantom(resolution=16)
+    >>> measured = measure_surface(prepare_surface(p.ed_vertices_mm, p.faces, p.landmarks))
+    >>> measured.face_regions.shape == (len(p.faces),), sorted(set(measured.face_regions.tolist()))
+    (True, [0, 1, 2])
+    """
+    result = parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks, name=name)
+    return MeasuredSurface(result, face_regions(region_area_fractions(result.distances.as_columns(), prepared.faces)))
 
 
 @dataclass(frozen=True)

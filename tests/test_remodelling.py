@@ -313,7 +313,23 @@ def test_validation_markdown_keeps_a_refusal_whole_and_the_table_intact():
                "errors": [reason]}
     text = validation_markdown({"meshes": {"m": {}}, "method": "log", "cases": {case.name: figures}}, [case])
     row = next(line for line in text.splitlines() if line.startswith("| apex_circumferential |") and "goal" in line)
-    assert "or a wider ω" in row and row.count(" | ") == 6  # 7 cells: the pipe in the message is escaped
+    assert "or a wider ω" in row and row.count(" | ") == 7  # 8 cells: the pipe in the message is escaped
+
+
+def test_validation_markdown_of_a_cohort_says_how_many_meshes_each_mean_is_over():
+    """On ten real meshes the note cell held ten refusals end to end, and nothing said a mean was over 3."""
+    from rv_parcellation.core.jobs.remodel_job import validation_markdown
+
+    case = load_case("apex_circumferential")
+    figures = {"accuracy_percent": 66.9, "registration_accuracy_percent": 90.0, "strain_error_mean": 0.007,
+               "strain_error_relative_percent": 1.03, "max_imposed_strain": 0.69,
+               "delta_ml": {"inlet": 1.2, "outflow": 0.5, "apical": 3.3, "total": 5.0},
+               "errors": ["the target volume cannot be reached"] * 7, "meshes_run": 3, "meshes": 10}
+    meshes = {f"m{k}": {} for k in range(10)}
+    text = validation_markdown({"meshes": meshes, "method": "log", "cases": {case.name: figures}}, [case])
+    row = next(line for line in text.splitlines() if line.startswith("| apex_circumferential | 3 of 10 |"))
+    assert row.endswith("| not reached on 7 of 10: validation.csv says why, per mesh |")
+    assert row.count("cannot be reached") == 0 and row.count(" | ") == 7
 
 
 def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):

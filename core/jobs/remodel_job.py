@@ -283,15 +283,20 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
                      f"{_cell(case.paper.get('strain_error_relative_percent'))} | "
                      f"{_cell(figures['max_imposed_strain'], 3)} | {_cell(figures.get('max_valve_stretch'), 4)} |")
     lines += ["", "## Parcellation accuracy", "",
-              "| case | geodesic (%) | paper, geodesic (%) | registration (%) | paper, registration (%) | "
-              "ΔV inlet / outflow / apical / total (ml) | note |",
-              "|---|---|---|---|---|---|---|"]
+              "| case | meshes reached | geodesic (%) | paper, geodesic (%) | registration (%) | "
+              "paper, registration (%) | ΔV inlet / outflow / apical / total (ml) | note |",
+              "|---|---|---|---|---|---|---|---|"]
     for case in cases:
         figures = document["cases"][case.name]
         delta = figures["delta_ml"]
         shown = " / ".join(_cell(delta[r]) for r in (*REGIONS, "total")) if delta else "–"
-        note = "; ".join(figures["errors"]).replace("|", "\\|")  # whole (one line each), pipes escaped
-        lines.append(f"| {case.name} | {_cell(figures['accuracy_percent'], 1)} | "
+        errors = figures["errors"]
+        ran, total = figures.get("meshes_run", n - len(errors)), figures.get("meshes", n)
+        if n == 1:  # one mesh: its refusal whole, pipes escaped
+            note = "; ".join(errors).replace("|", "\\|")
+        else:  # the means are over the meshes that reached the target; each refusal is in validation.csv
+            note = f"not reached on {len(errors)} of {total}: validation.csv says why, per mesh" if errors else ""
+        lines.append(f"| {case.name} | {ran} of {total} | {_cell(figures['accuracy_percent'], 1)} | "
                      f"{_cell(case.paper.get('accuracy_percent'), 1)} | "
                      f"{_cell(figures['registration_accuracy_percent'], 1)} | "
                      f"{_cell(case.paper.get('registration_accuracy_percent'), 1)} | {shown} | {note} |")

@@ -16,6 +16,7 @@ base.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -623,6 +624,43 @@ def phantom_sequence(phantom: Phantom, n_frames: int = 25, beat_ms: float = 800.
     s = 0.5 * (1.0 - np.cos(np.pi * np.clip(phase, 0.0, 1.0)))
     frames = phantom.ed_vertices_mm[None] + s[:, None, None] * (phantom.es_vertices_mm - phantom.ed_vertices_mm)[None]
     return frames, t * beat_ms
+
+
+def write_phantom_beat(folder, n_frames: int = 3, resolution: int = 16) -> tuple[Phantom, Path]:
+    """A small phantom beat written as a folder of frames (``frame_00.obj``, ...), to try the readers and
+    jobs on (the docstring Examples use it).
+
+    Parameters
+    ----------
+    folder : str or Path
+        An existing folder.
+    n_frames : int
+        Frames of the beat (:func:`phantom_sequence`; ED first, ES at 40% of it).
+    resolution : int
+        As for :func:`make_phantom`.
+
+    Returns
+    -------
+    (Phantom, Path)
+        The phantom (its faces and landmarks fit every frame) and the folder.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> p, folder = write_phantom_beat(tmp.name, 4)
+    >>> sorted(f.name for f in folder.iterdir())
+    ['frame_00.obj', 'frame_01.obj', 'frame_02.obj', 'frame_03.obj']
+    >>> tmp.cleanup()
+    """
+    from ..io import write_surface
+
+    phantom = make_phantom(resolution=resolution)
+    frames, _ = phantom_sequence(phantom, n_frames)
+    folder = Path(folder)
+    for k, frame in enumerate(frames):
+        write_surface(folder / f"frame_{k:02d}.obj", frame, phantom.faces)
+    return phantom, folder
 
 
 HARD_BEAT_SHAPE = PhantomShape(radial_contraction_inlet=0.40, radial_contraction_outflow=0.25,

@@ -163,15 +163,9 @@ def read_sequence(inputs) -> FrameSequence:
     Examples
     --------
     >>> import tempfile
-    >>> from pathlib import Path
-    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
-    >>> from rv_parcellation.core.io import write_surface
-    >>> p = make_phantom(resolution=16)
-    >>> frames, times = phantom_sequence(p, 3)
+    >>> from rv_parcellation.core.inputs.phantom import write_phantom_beat
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> folder = Path(tmp.name)
-    >>> for k, frame in enumerate(frames):
-    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> p, folder = write_phantom_beat(tmp.name, 3)          # frame_00.obj ... frame_02.obj
     >>> sequence = read_sequence(folder)
     >>> sequence.names, sequence.frames_mm.shape == (3, len(p.ed_vertices_mm), 3)
     (('frame_00.obj', 'frame_01.obj', 'frame_02.obj'), True)
@@ -263,15 +257,9 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     Examples
     --------
     >>> import tempfile
-    >>> from pathlib import Path
-    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
-    >>> from rv_parcellation.core.io import write_surface
-    >>> p = make_phantom(resolution=16)
-    >>> frames, times = phantom_sequence(p, 3)
+    >>> from rv_parcellation.core.inputs.phantom import write_phantom_beat
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> folder = Path(tmp.name)
-    >>> for k, frame in enumerate(frames):
-    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> p, folder = write_phantom_beat(tmp.name, 3)          # frame_00.obj ... frame_02.obj
     >>> sequence = load_sequence(folder, landmarks=p.landmarks)
     >>> sequence.ed, sequence.es                               # chosen by volume: the largest and the smallest
     (0, 1)

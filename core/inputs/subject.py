@@ -100,15 +100,9 @@ def load_subject(mesh, es_mesh=None, landmarks: LandmarkSpec = "auto", ed: int |
     Examples
     --------
     >>> import tempfile
-    >>> from pathlib import Path
-    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
-    >>> from rv_parcellation.core.io import write_surface
-    >>> p = make_phantom(resolution=16)
-    >>> frames, times = phantom_sequence(p, 3)
+    >>> from rv_parcellation.core.inputs.phantom import write_phantom_beat
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> folder = Path(tmp.name)
-    >>> for k, frame in enumerate(frames):
-    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> p, folder = write_phantom_beat(tmp.name, 3)          # frame_00.obj ... frame_02.obj
     >>> subject = load_subject(folder / "frame_00.obj", es_mesh=folder / "frame_01.obj", landmarks=p.landmarks)
     >>> subject.name, subject.ed_vertices_mm.shape == subject.es_vertices_mm.shape
     ('frame_00', True)

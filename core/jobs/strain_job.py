@@ -96,15 +96,9 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     Examples
     --------
     >>> import tempfile
-    >>> from pathlib import Path
-    >>> from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
-    >>> from rv_parcellation.core.io import write_surface
-    >>> p = make_phantom(resolution=16)
-    >>> frames, times = phantom_sequence(p, 3)
+    >>> from rv_parcellation.core.inputs.phantom import write_phantom_beat
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> folder = Path(tmp.name)
-    >>> for k, frame in enumerate(frames):
-    ...     write_surface(folder / f"frame_{k:02d}.obj", frame, p.faces)
+    >>> p, folder = write_phantom_beat(tmp.name, 3)          # frame_00.obj ... frame_02.obj
     >>> job = run_strain(folder, landmarks=p.landmarks)
     >>> job.reference, job.deformed                             # ED and ES, chosen by volume
     (0, 1)

@@ -286,9 +286,10 @@ def _output_folder(args, names: list[str]):
 
     if args.out is None:
         return contextlib.nullcontext()
-    if left_out := [name for name in names if name not in drawable(names)]:
+    written = drawable(names)
+    if left_out := [name for name in names if name not in written]:
         _progress(NOT_DRAWN.format(files=" and ".join(left_out)))
-    return OutputFolder(args.out, drawable(names), args.overwrite, progress=_progress)
+    return OutputFolder(args.out, written, args.overwrite, progress=_progress)
 
 
 def _parcellate_command(args) -> str:

@@ -327,9 +327,10 @@ def test_validation_markdown_of_a_cohort_says_how_many_meshes_each_mean_is_over(
                "errors": ["the target volume cannot be reached"] * 7, "meshes_run": 3, "meshes": 10}
     meshes = {f"m{k}": {} for k in range(10)}
     text = validation_markdown({"meshes": meshes, "method": "log", "cases": {case.name: figures}}, [case])
-    row = next(line for line in text.splitlines() if line.startswith("| apex_circumferential | 3 of 10 |"))
+    strain_row, row = [line for line in text.splitlines() if line.startswith("| apex_circumferential | 3 of 10 |")]
     assert row.endswith("| not reached on 7 of 10: validation.csv says why, per mesh |")
     assert row.count("cannot be reached") == 0 and row.count(" | ") == 7
+    assert strain_row.count(" | ") == 6 and " 1.03 | 1.05 " in strain_row
 
 
 def test_a_surface_beyond_the_log_domain_limit_is_refused(phantom, monkeypatch):

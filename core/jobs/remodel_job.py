@@ -264,6 +264,11 @@ def _cell(value, digits: int = 2) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _reached(figures: dict, n: int) -> str:
+    """'k of n': on how many meshes the case reached its target (the means are over those)."""
+    return f"{figures.get('meshes_run', n - len(figures['errors']))} of {figures.get('meshes', n)}"
+
+
 def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
     """Both tables of the paper (strain reconstruction, parcellation accuracy), ours beside its figures."""
     n = len(document["meshes"])
@@ -271,14 +276,14 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
     remeshed = f"; remodelled surfaces remeshed to {document['remesh_mm']:g} mm" if document.get("remesh_mm") else ""
     lines = [f"# Validation by synthetic remodelling ({where}; {document['method']} reconstruction{remeshed})", "",
              "## Strain reconstruction (local cases)", "",
-             "| case | mean abs error | relative to max imposed (%) | paper (%) | max imposed strain | "
-             "valves: max abs(stretch - 1) |",
-             "|---|---|---|---|---|---|"]
+             "| case | meshes reached | mean abs error | relative to max imposed (%) | paper (%) | "
+             "max imposed strain | valves: max abs(stretch - 1) |",
+             "|---|---|---|---|---|---|---|"]
     for case in cases:
         figures = document["cases"][case.name]
         if case.kind != "local":
             continue
-        lines.append(f"| {case.name} | {_cell(figures['strain_error_mean'], 4)} | "
+        lines.append(f"| {case.name} | {_reached(figures, n)} | {_cell(figures['strain_error_mean'], 4)} | "
                      f"{_cell(figures['strain_error_relative_percent'])} | "
                      f"{_cell(case.paper.get('strain_error_relative_percent'))} | "
                      f"{_cell(figures['max_imposed_strain'], 3)} | {_cell(figures.get('max_valve_stretch'), 4)} |")
@@ -291,12 +296,11 @@ def validation_markdown(document: dict, cases: list[RemodellingCase]) -> str:
         delta = figures["delta_ml"]
         shown = " / ".join(_cell(delta[r]) for r in (*REGIONS, "total")) if delta else "–"
         errors = figures["errors"]
-        ran, total = figures.get("meshes_run", n - len(errors)), figures.get("meshes", n)
         if n == 1:  # one mesh: its refusal whole, pipes escaped
             note = "; ".join(errors).replace("|", "\\|")
         else:  # the means are over the meshes that reached the target; each refusal is in validation.csv
-            note = f"not reached on {len(errors)} of {total}: validation.csv says why, per mesh" if errors else ""
-        lines.append(f"| {case.name} | {ran} of {total} | {_cell(figures['accuracy_percent'], 1)} | "
+            note = f"not reached on {len(errors)} of {n}: validation.csv says why, per mesh" if errors else ""
+        lines.append(f"| {case.name} | {_reached(figures, n)} | {_cell(figures['accuracy_percent'], 1)} | "
                      f"{_cell(case.paper.get('accuracy_percent'), 1)} | "
                      f"{_cell(figures['registration_accuracy_percent'], 1)} | "
                      f"{_cell(case.paper.get('registration_accuracy_percent'), 1)} | {shown} | {note} |")

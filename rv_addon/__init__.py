@@ -16,8 +16,8 @@ import importlib
 
 import bpy
 
-MODULES = ("properties", "cycle_properties", "importer", "landmark_tools", "surface_tools", "operators", "panel",
-           "cycle_tools", "strain_tools", "remodel_tools", "report", "cli_command")
+MODULES = ("preferences", "properties", "cycle_properties", "importer", "landmark_tools", "surface_tools",
+           "operators", "panel", "cycle_tools", "strain_tools", "remodel_tools", "report", "cli_command")
 
 
 def _modules():

@@ -42,9 +42,12 @@ def run_reported(operator, work) -> set[str]:
     work first, write to Blender last).
     """
     from ..core.errors import RVParcellationError
+    from ..core.mesh.cost import size_policy
+    from .preferences import HOW_TO_ALLOW, allow_large
 
     try:
-        work()
+        with size_policy(allow_large(), how_to_allow=HOW_TO_ALLOW):
+            work()
     except ImportError as error:
         if (error.name or "").partition(".")[0] not in WHEELS:
             report_bug(operator, error)  # our own import failed: a bug, not a missing wheel

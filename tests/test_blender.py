@@ -304,6 +304,29 @@ def test_core_error_is_reported_and_cancels(blender, dev_addon):
     assert _state(bpy) == before and "rv_volumes_ml" not in obj
 
 
+def test_a_large_surface_is_refused_with_where_to_allow_it_and_the_preference_allows_it(blender, dev_addon,
+                                                                                         monkeypatch):
+    """Blender users could not act on the refusal: it said "add --allow-large", a command-line flag."""
+    bpy = blender.bpy
+    cost = importlib.import_module(f"{DEV_MODULE}.core.mesh.cost")
+    monkeypatch.setattr(cost, "LARGE_SURFACE_VERTICES", 50)  # the sphere's 62 vertices are "large" now
+    vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)
+    obj = mesh_object(bpy, "large", vertices, faces, landmark_groups(sets))
+    make_active(bpy, obj)
+    preferences = bpy.context.preferences.addons[DEV_MODULE].preferences
+    assert preferences.allow_large is False
+    result, reports = _execute_directly(bpy)
+    assert result == {"CANCELLED"} and reports[0][0] == {"ERROR"}
+    assert "past the 50-vertex limit" in reports[0][1] and "--allow-large" not in reports[0][1]
+    assert "'Allow large surfaces' in the extension's preferences" in reports[0][1]
+    assert "rv_volumes_ml" not in obj
+    preferences.allow_large = True
+    try:
+        assert _execute_directly(bpy)[0] == {"FINISHED"} and "rv_volumes_ml" in obj
+    finally:
+        preferences.allow_large = False
+
+
 def test_a_bug_is_reported_as_one_and_leaves_the_scene_unchanged(blender, dev_addon, monkeypatch):
     bpy = blender.bpy
     vertices, faces, sets = uv_sphere_with_sets(n_lon=12, n_lat=6)

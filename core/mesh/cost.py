@@ -83,6 +83,7 @@ class _Policy:
     allow_large: bool = False
     say: Callable[[str], None] | None = None
     distances: str = "geodesic"
+    how_to_allow: str = "add --allow-large"
 
 
 _POLICY: contextvars.ContextVar[_Policy | None] = contextvars.ContextVar("rv_parcellation_size_policy", default=None)
@@ -90,11 +91,12 @@ _POLICY: contextvars.ContextVar[_Policy | None] = contextvars.ContextVar("rv_par
 
 @contextmanager
 def size_policy(allow_large: bool = False, say: Callable[[str], None] | None = None,
-                distances: str = "geodesic") -> Iterator[None]:
+                distances: str = "geodesic", how_to_allow: str = "add --allow-large") -> Iterator[None]:
     """Within this block: allow surfaces past the limit, say the estimate of long work through ``say``, and
     estimate for the ``distances`` method ('geodesic' or 'heat'; the heat method's limit is
-    :data:`LARGE_SURFACE_VERTICES_HEAT`)."""
-    token = _POLICY.set(_Policy(allow_large, say, distances))
+    :data:`LARGE_SURFACE_VERTICES_HEAT`); a refusal tells the user ``how_to_allow`` (the command line's
+    flag, or where Blender's preference is)."""
+    token = _POLICY.set(_Policy(allow_large, say, distances, how_to_allow))
     try:
         yield
     finally:
@@ -127,7 +129,7 @@ def check_surface_size(n_vertices: int, what: str = "the surface") -> CostEstima
         ways = "" if heat else f"use --distances heat (up to {LARGE_SURFACE_VERTICES_HEAT} vertices), or "
         raise SurfaceError(
             f"{what} has {estimate.line()}, past the {limit}-vertex limit: remesh it coarser "
-            f"(rvparc remesh MESH --edge-mm 2), or {ways}add --allow-large to run it as it is")
+            f"(rvparc remesh MESH --edge-mm 2), or {ways}{policy.how_to_allow} to run it as it is")
     if (estimate.heat_s if heat else estimate.geodesic_s) > SAY_ABOVE_S and policy.say is not None:
         policy.say(f"{what}: {estimate.line()}")
     return estimate

@@ -163,3 +163,14 @@ def test_a_bug_in_one_subject_is_reported_as_one_with_its_traceback(cohort, tmp_
     assert "TypeError: a programming error" in outcome.message
     assert "Traceback" in (tmp_path / "errors" / "s1.log").read_text()
     assert summary(tmp_path)["s1"]["error"] == outcome.message
+
+
+def test_workers_run_with_one_blas_thread_each():
+    """The variables were set in this process around the pool's construction only, and undone before the pool
+    started its workers (at the first task): they ran with every core's BLAS threads each."""
+    import os
+
+    from rv_parcellation.core.jobs.workers import THREAD_VARIABLES, results_as_done
+
+    seen = dict(results_as_done(os.getenv, [(name,) for name in THREAD_VARIABLES], 2, lambda k: None))
+    assert [seen[k] for k in range(len(THREAD_VARIABLES))] == ["1"] * len(THREAD_VARIABLES)

@@ -18,26 +18,16 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 """Set to 1 in the workers' environment: N workers on N cores, not N × cores threads."""
 
 
-@contextlib.contextmanager
-def _one_thread_each():
-    """Worker processes inherit one BLAS thread each (set in the environment before they start)."""
-    saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
-    os.environ.update({k: "1" for k in THREAD_VARIABLES})
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
 def _start_worker(allow_large: bool) -> None:
-    """Workers leave Ctrl-C to the parent, which stops them (a terminal sends it to all), and take its size
-    policy (:mod:`..mesh.cost`)."""
+    """A worker's start, before it imports numpy: one BLAS thread, Ctrl-C left to the parent (which stops
+    it; a terminal sends it to all), the parent's size policy (:mod:`..mesh.cost`).
+
+    The threads are set here, in the worker: the pool starts its processes at the first task, after any
+    change to the parent's environment around the pool's construction would have been undone.
+    """
     import signal
 
+    os.environ.update({k: "1" for k in THREAD_VARIABLES})
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     allow_large_here(allow_large)
 
@@ -52,8 +42,7 @@ def worker_pool(jobs: int):
     from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-    with _one_thread_each():
-        return ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker, initargs=(large_allowed(),))
+    return ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker, initargs=(large_allowed(),))
 
 
 def stop_workers(pool) -> None:

@@ -156,7 +156,8 @@ def _add_validate(commands) -> None:
                    help="remesh each remodelled surface to edges of EDGE_MM mm before parcellating it, as the paper's "
                         "main table (landmarks and, for the registration column, the reference's distances carried "
                         "by closest point)")
-    v.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="meshes in parallel (local processes)")
+    v.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="meshes in parallel (local processes); one mesh: its cases in parallel")
     _add_output_options(v, required=True)
 
 

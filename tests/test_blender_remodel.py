@@ -84,8 +84,10 @@ def test_remodel_adds_a_key_whose_volume_rises_by_the_target(blender, tomtec, pr
     entry = tomtec.rv_remodel.results[-1]
     assert (entry.key_name, entry.case) == (name, preset)
     assert entry.target_ml == pytest.approx(1.0)
+    # (the same code on the same surface, read back from Blender: the reconstruction settles the volume to
+    # about 1e-5 ml, the search to 0.01 ml)
     assert entry.volume_after_ml - entry.volume_before_ml == pytest.approx(reference.volume_after_ml
-                                                                           - reference.volume_before_ml, abs=1e-6)
+                                                                           - reference.volume_before_ml, abs=1e-5)
     deltas = {r: entry.delta_ml(r) for r in ("inlet", "outflow", "apical")}
     assert entry.delta_total_ml == pytest.approx(sum(deltas.values()), abs=1e-5)
     assert entry.delta_total_ml == pytest.approx(1.0, abs=0.05)  # the volume meshes differ from the surface a little

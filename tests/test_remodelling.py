@@ -398,3 +398,24 @@ def test_validate_in_two_processes_gives_the_figures_of_one(phantom, tmp_path, c
             assert two["lambda"] == pytest.approx(one["lambda"], rel=1e-9)  # the remodelling is deterministic
             assert two["accuracy_percent"] == pytest.approx(one["accuracy_percent"], abs=1.0)  # fTetWild is not
     assert main(["validate", str(meshes[0]), "-j", "0", "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_validate_one_mesh_in_two_processes_runs_its_cases_there_with_the_figures_of_one(phantom, tmp_path,
+                                                                                          capsys):
+    """-j 2 on one mesh: its cases in worker processes on one reference parcellation, the cases in their order."""
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    write_vtk_polydata(tmp_path / "ref.vtk", phantom.ed_vertices_mm, phantom.faces)
+    tables = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        status = main(["validate", str(tmp_path / "ref.vtk"), "--cases", "rvot_longitudinal,global_scaling,"
+                       "inlet_longitudinal", "-j", str(jobs), "--local-target-ml", "1", "--landmarks",
+                       str(tmp_path / "lm.json"), "--out", str(out)])
+        assert status == 0, capsys.readouterr().err
+        tables[jobs] = json.loads((out / "validation.json").read_text())
+    one, two = (tables[j]["meshes"]["ref"] for j in (1, 2))
+    assert list(two["cases"]) == list(one["cases"]) == ["rvot_longitudinal", "global_scaling", "inlet_longitudinal"]
+    for case, figures in one["cases"].items():
+        assert two["cases"][case]["lambda"] == pytest.approx(figures["lambda"], rel=1e-9)  # deterministic
+        assert two["cases"][case]["accuracy_percent"] == pytest.approx(figures["accuracy_percent"], abs=1.0)
+    assert two["reference_ml"]["inlet"] == pytest.approx(one["reference_ml"]["inlet"], rel=1e-3)

@@ -26,7 +26,7 @@ from ..parcellation.clipping import REGIONS
 from ..progress import teller
 from ..remodelling.cases import PAPER_CASES, RemodellingCase, available_cases, load_case
 from ..remodelling.growth import RemodelResult, remodel
-from ..remodelling.validation import CaseOutcome, validate_cases
+from ..remodelling.validation import CaseOutcome, validate_case, validate_cases, validation_reference
 
 __all__ = ["REMODEL_OUTPUTS", "VALIDATION_OUTPUTS", "run_remodel", "run_validation", "validation_markdown",
            "select_cases"]
@@ -144,6 +144,14 @@ class ValidationJob:
     markdown: str
 
 
+def _loaded(mesh, landmarks, say) -> Subject:
+    """The mesh loaded as a subject, its report told."""
+    subject = load_subject(mesh, landmarks=landmarks)
+    for line in subject.report:
+        say(f"{subject.name}: {line}")
+    return subject
+
+
 def _validate_mesh(mesh, landmarks, cases: list[RemodellingCase], method: str, local_target_ml, remesh_mm,
                    progress: Callable[[str], None] | None = None) -> tuple[dict, list[str]]:
     """One mesh's reference volumes and case outcomes, and its progress lines (kept for a worker process)."""
@@ -154,13 +162,37 @@ def _validate_mesh(mesh, landmarks, cases: list[RemodellingCase], method: str, l
         if progress is not None:
             progress(line)
 
-    subject = load_subject(mesh, landmarks=landmarks)
-    for line in subject.report:
-        say(f"{subject.name}: {line}")
+    subject = _loaded(mesh, landmarks, say)
     reference_ml, outcomes = validate_cases(subject.ed_vertices_mm, subject.faces, subject.landmarks, cases,
                                             subject.valve_faces, method, local_target_ml,
                                             progress=lambda line: say(f"{subject.name}: {line}"), remesh_mm=remesh_mm)
     return {"reference_ml": reference_ml, "outcomes": outcomes}, lines
+
+
+def _validate_one_case(reference, case) -> tuple:
+    """One case in a worker process: (its outcome, its progress lines)."""
+    lines = []
+    return validate_case(reference, case, lines.append), lines
+
+
+def _validate_cases_in_parallel(mesh, landmarks, cases: list[RemodellingCase], method: str, local_target_ml,
+                                remesh_mm, jobs: int, say) -> dict:
+    """One mesh's cases in ``jobs`` worker processes, the reference parcellated once here."""
+    from .workers import results_as_done
+
+    subject = _loaded(mesh, landmarks, say)
+    reference = validation_reference(subject.ed_vertices_mm, subject.faces, subject.landmarks, subject.valve_faces,
+                                     method, local_target_ml, remesh_mm=remesh_mm)
+    outcomes = [None] * len(cases)
+    arguments = [(reference, case) for case in cases]
+    for k, (outcome, lines) in results_as_done(_validate_one_case, arguments, jobs, lambda k: (None, [])):
+        if outcome is None:
+            raise OptionError(f"the worker validating {cases[k].name} on {subject.name} ended abruptly (killed, or "
+                              "out of memory): run again with fewer -j")
+        for line in lines:
+            say(f"{subject.name}: {line}")
+        outcomes[k] = outcome
+    return {"reference_ml": reference.reference_ml, "outcomes": outcomes}
 
 
 def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "all", method: str = "log",
@@ -168,8 +200,9 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
                    remesh_mm: float | None = None, jobs: int = 1) -> ValidationJob:
     """Validate every case on every mesh; write :data:`VALIDATION_OUTPUTS` into ``folder``.
 
-    With ``jobs`` > 1 the meshes are validated in that many worker processes (:mod:`.workers`); each mesh's
-    lines are told when it is done.
+    With ``jobs`` > 1 the meshes are validated in that many worker processes (:mod:`.workers`), each mesh's
+    lines told when it is done; a single mesh has its cases validated in parallel instead, its reference
+    parcellated once.
 
     Returns
     -------
@@ -184,9 +217,12 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
     chosen = select_cases(cases)
     keys = _distinct_names(meshes)
     per_mesh = {}
-    if jobs <= 1 or len(meshes) <= 1:
+    if jobs <= 1:
         for mesh, key in zip(meshes, keys):
             per_mesh[key], _ = _validate_mesh(mesh, landmarks, chosen, method, local_target_ml, remesh_mm, say)
+    elif len(meshes) == 1:  # one mesh: its cases in parallel, on one reference parcellation
+        per_mesh[keys[0]] = _validate_cases_in_parallel(meshes[0], landmarks, chosen, method, local_target_ml,
+                                                        remesh_mm, jobs, say)
     else:
         from .workers import results_as_done
 

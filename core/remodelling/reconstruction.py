@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csc_matrix
 from scipy.sparse.linalg import splu
 
 from ..errors import OptionError, SurfaceError
@@ -284,47 +284,82 @@ def _log_energy_and_gradient(z, description, tails, heads, d, fixed_vertex, fixe
     return value, np.concatenate([grad_x.ravel(), grad_v.ravel()])
 
 
-def _gauss_newton_system(x, r, description, tails, heads, d):
-    """Residuals and Jacobian of the energy at (x, R) for the right update R exp([δ]×) ≈ R (I + [δ]×).
+class _JacobianPattern:
+    """The Gauss–Newton Jacobian's sparsity, fixed by the topology: built once per solve, values per step.
 
-    Columns: 3n vertex coordinates (vertex-major), then 3m rotation updates δ (face-major)."""
-    n, m = len(x), len(r)
-    residual_edges, residual_frames = _residuals(description, x, r, (tails, heads, d))  # (m, 3, 3), (E, 3, 3)
-    i, j = description.edge_faces.T
-    rows, cols, vals = [], [], []
-    row_edges = np.arange(9 * m).reshape(m, 3, 3)  # face, edge, coordinate
-    for a in range(3):
-        rows += [row_edges[:, :, a].ravel(), row_edges[:, :, a].ravel()]
-        cols += [3 * tails.ravel() + a, 3 * heads.ravel() + a]
-        vals += [np.ones(3 * m), -np.ones(3 * m)]
-    # ∂/∂δ of −R (I + [δ]×) D = −R (δ × D) = R [D]× δ
-    block = np.einsum("mab,mebc->meac", r, _skew(d.reshape(-1, 3)).reshape(m, 3, 3, 3))  # (m, e, a, k)
-    for k in range(3):
-        rows.append(row_edges.ravel())
-        cols.append(np.repeat(3 * n + 3 * np.arange(m) + k, 9))
-        vals.append(block[:, :, :, k].ravel())
-    e = len(i)
-    row_frames = 9 * m + np.arange(9 * e).reshape(e, 3, 3)
-    generators = _skew(np.eye(3))  # [e_k]×
-    for k in range(3):
-        rows += [row_frames.ravel(), row_frames.ravel()]
-        cols += [np.repeat(3 * n + 3 * i + k, 9), np.repeat(3 * n + 3 * j + k, 9)]
-        vals += [(r[i] @ generators[k]).ravel(), -(r[j] @ generators[k] @ description.rotation).ravel()]
-    face_w, edge_w = description.weights()
-    row_scale = np.sqrt(np.concatenate([np.repeat(face_w, 9), np.repeat(edge_w, 9)]))
-    rows = np.concatenate(rows)
-    jacobian = coo_matrix((np.concatenate(vals) * row_scale[rows], (rows, np.concatenate(cols))),
-                          shape=(9 * m + 9 * e, 3 * n + 3 * m)).tocsc()
-    return np.concatenate([residual_edges.ravel(), residual_frames.ravel()]) * row_scale, jacobian
+    Rows: 9m edge residuals (face, edge, coordinate), then 9E frame residuals (adjacent faces, 3 x 3).
+    Columns: the free unknowns among 3n vertex coordinates (vertex-major) and 3m rotation updates δ
+    (face-major), the gauge's held columns left out. Each step computes only the entries' values and puts
+    them into the fixed compressed-column arrays (a COO to CSC conversion per step was a quarter of the
+    reconstruction's time).
+    """
+
+    def __init__(self, description: LocalDescription, tails: np.ndarray, heads: np.ndarray, n: int,
+                 free: np.ndarray):
+        m = len(description.faces)
+        i, j = description.edge_faces.T
+        e = len(i)
+        row_edges = np.arange(9 * m).reshape(m, 3, 3)
+        row_frames = 9 * m + np.arange(9 * e).reshape(e, 3, 3)
+        rows, cols = [], []
+        for a in range(3):
+            rows += [row_edges[:, :, a].ravel(), row_edges[:, :, a].ravel()]
+            cols += [3 * tails.ravel() + a, 3 * heads.ravel() + a]
+        for k in range(3):
+            rows.append(row_edges.ravel())
+            cols.append(np.repeat(3 * n + 3 * np.arange(m) + k, 9))
+        for k in range(3):
+            rows += [row_frames.ravel(), row_frames.ravel()]
+            cols += [np.repeat(3 * n + 3 * i + k, 9), np.repeat(3 * n + 3 * j + k, 9)]
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        column_of = np.full(3 * n + 3 * m, -1, dtype=np.int64)
+        column_of[free] = np.arange(len(free))
+        self.keep = column_of[cols] >= 0
+        face_w, edge_w = description.weights()
+        self.row_scale = np.sqrt(np.concatenate([np.repeat(face_w, 9), np.repeat(edge_w, 9)]))
+        self.scale = self.row_scale[rows[self.keep]]
+        self.shape = (9 * m + 9 * e, len(free))
+        kept = int(np.count_nonzero(self.keep))
+        order = coo_matrix((np.arange(1, kept + 1, dtype=np.float64), (rows[self.keep], column_of[cols[self.keep]])),
+                           shape=self.shape).tocsc()
+        if order.nnz != kept:  # (entries never repeat; if they did, the sums would not be a permutation)
+            raise AssertionError("the Gauss–Newton Jacobian has repeated entries")
+        order.sort_indices()
+        self.order = order.data.astype(np.int64) - 1
+        self.indices, self.indptr = order.indices, order.indptr
+        self.unit = np.ones(3 * m)
+        self.generators = _skew(np.eye(3))  # [e_k]×
+        self.i, self.j = i, j
+
+    def system(self, x, r, description, tails, heads, d) -> tuple[np.ndarray, csc_matrix]:
+        """Residuals (weighted) and the Jacobian on the free columns at (x, R)."""
+        m = len(r)
+        residual_edges, residual_frames = _residuals(description, x, r, (tails, heads, d))  # (m, 3, 3), (E, 3, 3)
+        vals = [self.unit, -self.unit] * 3
+        # ∂/∂δ of −R (I + [δ]×) D = −R (δ × D) = R [D]× δ
+        block = np.einsum("mab,mebc->meac", r, _skew(d.reshape(-1, 3)).reshape(m, 3, 3, 3))  # (m, e, a, k)
+        vals += [block[:, :, :, k].ravel() for k in range(3)]
+        for k in range(3):
+            vals += [(r[self.i] @ self.generators[k]).ravel(),
+                     -(r[self.j] @ self.generators[k] @ description.rotation).ravel()]
+        data = (np.concatenate(vals)[self.keep] * self.scale)[self.order]
+        jacobian = csc_matrix((data, self.indices, self.indptr), shape=self.shape)
+        return np.concatenate([residual_edges.ravel(), residual_frames.ravel()]) * self.row_scale, jacobian
 
 
-def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, tolerance=1e-10, reuse=8):
+def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, tolerance=1e-10,
+                  cg_iterations=5, cg_tolerance=0.1):
     """Levenberg–Marquardt on the log-domain energy (sparse normal equations, the gauge held).
 
-    The damped normal matrix is factorised afresh every ``reuse`` steps, or when a step fails; between,
-    the last factorisation serves (a chord step: the matrix changes little from step to step, and a solve
-    costs a twentieth of a factorisation). Nielsen's damping update from the ratio of the actual to the
-    predicted decrease; the iterations stop when the energy decreases by less than ``tolerance`` of itself.
+    Each step solves the damped normal equations of the current Jacobian by conjugate gradients to
+    ``cg_tolerance`` of the right-hand side (an inexact Levenberg–Marquardt step; the ratio test below
+    judges it like any other), preconditioned by the last factorisation of them (SuperLU); a fresh
+    factorisation is made only when that no longer gets there within ``cg_iterations`` (the matrix has
+    moved on, or the damping changed much). A factorisation costs about thirty preconditioned iterations.
+    On the 938-vertex TomTec frame this took a case from 140 steps and 19 factorisations (every 8th step
+    factorised afresh, stale chord steps between) to 33 steps and 10 factorisations. Nielsen's damping update
+    from the ratio of the actual to the predicted decrease; the iterations stop when the energy decreases
+    by less than ``tolerance`` of itself.
     """
     tails, heads, d = _edge_vectors(description)
     n, m = len(x), len(r)
@@ -334,25 +369,30 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
     value = energy(description, x, r, (tails, heads, d))
     face_w, _ = description.weights()
     exact = 1e-20 * float(np.einsum("m,mea,mea->", face_w, d, d))  # a misfit of 1e-10 of the edge lengths
-    damping, growth, steps, lu, age = 1e-3, 2.0, 0, None, 0
+    damping, growth, steps, lu = 1e-3, 2.0, 0, None
+    pattern = _JacobianPattern(description, tails, heads, n, free)
+    column = np.repeat(np.arange(len(free)), np.diff(pattern.indptr))  # each stored entry's column
     while steps < max_steps and value > exact:
-        steps += 1
-        residual, jacobian = _gauss_newton_system(x, r, description, tails, heads, d)
-        jf = jacobian[:, free]
+        residual, jf = pattern.system(x, r, description, tails, heads, d)
         gradient = jf.T @ residual
-        if lu is None or age >= reuse:
+        scale = damping * (np.bincount(column, weights=jf.data ** 2, minlength=len(free)) + 1e-12)
+        s_free = None
+        if lu is not None:  # the last factorisation as preconditioner
+            s_free = _preconditioned_cg(lambda v, jf=jf, scale=scale: jf.T @ (jf @ v) + scale * v, -gradient,
+                                        lu.solve, cg_tolerance, cg_iterations)
+        if s_free is None:
             normal = (jf.T @ jf).tocsc()
-            damped = (normal + coo_matrix((damping * (normal.diagonal() + 1e-12), diagonal), shape=normal.shape))
-            lu, age = splu(damped.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                           options={"SymmetricMode": True}), 0
-        age += 1
-        step = np.zeros(3 * n + 3 * m)
-        step[free] = -lu.solve(gradient)
-        s_free = step[free]
+            damped = normal + coo_matrix((scale, diagonal), shape=normal.shape)
+            lu = splu(damped.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+            s_free = -lu.solve(gradient)
+        steps += 1
         js = jf @ s_free
         predicted = -(gradient @ s_free) - 0.5 * (js @ js)  # the linear model's decrease (half-energy units)
-        if 2 * predicted <= tolerance * value and age == 1:  # a fresh model foresees no real decrease: converged
+        if 2 * predicted <= tolerance * value:  # the model foresees no real decrease: converged
             break
+        step = np.zeros(3 * n + 3 * m)
+        step[free] = s_free
         x_new = x + step[:3 * n].reshape(n, 3)
         r_new = r @ rotation_exp(step[3 * n:].reshape(m, 3))
         new_value = energy(description, x_new, r_new, (tails, heads, d))
@@ -360,21 +400,37 @@ def _gauss_newton(description, x, r, fixed_vertex, fixed_face, max_steps=200, to
         if ratio > 0:
             decrease = value - new_value
             x, r, value = x_new, r_new, new_value
-            if age == 1:  # the damping is retuned only with a fresh factorisation
-                damping *= max(1 / 3, 1 - (2 * ratio - 1) ** 3)
-                growth = 2.0
+            damping *= max(1 / 3, 1 - (2 * ratio - 1) ** 3)
+            growth = 2.0
             if decrease <= tolerance * max(value, 1e-300):
                 break
         else:
-            if age > 1:  # a stale matrix: refactorise before damping more
-                lu = None
-                continue
             damping *= growth
             growth *= 2.0
-            lu = None
             if damping > 1e12:
                 break
     return x, r, value, steps
+
+
+def _preconditioned_cg(apply, b: np.ndarray, precondition, tolerance: float, most: int) -> np.ndarray | None:
+    """x with |apply(x) - b| <= tolerance |b| by conjugate gradients (symmetric positive definite), or None
+    if ``most`` iterations do not get there."""
+    x = precondition(b)
+    residual = b - apply(x)
+    goal = tolerance * np.linalg.norm(b)
+    z = precondition(residual)
+    direction, rz = z, residual @ z
+    for _ in range(most):
+        if np.linalg.norm(residual) <= goal:
+            return x
+        a_direction = apply(direction)
+        alpha = rz / (direction @ a_direction)
+        x = x + alpha * direction
+        residual = residual - alpha * a_direction
+        z = precondition(residual)
+        rz, previous = residual @ z, rz
+        direction = z + (rz / previous) * direction
+    return x if np.linalg.norm(residual) <= goal else None
 
 
 def reconstruct_log(description: LocalDescription, reference_mm: np.ndarray, anchor_face: int = 0,

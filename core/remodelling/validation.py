@@ -43,7 +43,8 @@ from ..strain.surface_strain import strain_between
 from .cases import RemodellingCase
 from .growth import RemodelResult, remodel
 
-__all__ = ["CaseOutcome", "strain_reconstruction_error", "parcellation_accuracy", "validate_cases"]
+__all__ = ["CaseOutcome", "strain_reconstruction_error", "parcellation_accuracy", "validate_cases",
+           "ValidationReference", "validation_reference", "validate_case"]
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,35 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
     >>> sorted(summary)                                         # the reference's regional volumes (ml)
     ['apical', 'inlet', 'outflow']
     """
-    say = teller(progress)
+    reference = validation_reference(vertices_mm, faces, landmarks, valve_faces, method, local_target_ml,
+                                     mesh_settings, remesh_mm)
+    return reference.reference_ml, [validate_case(reference, case, progress) for case in cases]
+
+
+@dataclass(frozen=True)
+class ValidationReference:
+    """What every case of one reference surface shares: the surface, its parcellation's volumes and
+    distances, its anatomical frame and the options (small enough to send to a worker process)."""
+
+    vertices_mm: np.ndarray
+    faces: np.ndarray
+    landmarks: Landmarks
+    valve_faces: np.ndarray | None
+    distances: SurfaceDistances
+    frame: AnatomicalFrame
+    reference_ml: dict
+    registration_ml: dict
+    method: str = "log"
+    local_target_ml: float | None = None
+    mesh_settings: MeshSettings = DEFAULT_MESH
+    remesh_mm: float | None = None
+
+
+def validation_reference(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks,
+                         valve_faces: np.ndarray | None = None, method: str = "log",
+                         local_target_ml: float | None = None, mesh_settings: MeshSettings = DEFAULT_MESH,
+                         remesh_mm: float | None = None) -> ValidationReference:
+    """Parcellate the reference surface once for all its cases (parameters as :func:`validate_cases`)."""
     reference = parcellate(vertices_mm, faces, landmarks, mesh_settings=mesh_settings)
     reference_ml = registration_ml = dict(reference.volumes_ml)
     if remesh_mm is not None:  # the reference is meshed independently too: its own remeshing
@@ -181,37 +210,44 @@ def validate_cases(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landma
         registration_ml = dict(parcellate(surface[0], surface[1], distances=carried_distances,
                                           volume_mesh=remeshed.volume_mesh, mesh_settings=mesh_settings).volumes_ml)
     frame = anatomical_frame(vertices_mm, faces, landmarks, valve_faces)
-    outcomes = []
-    for case in cases:
-        clock = time.perf_counter()
-        try:
-            target = local_target_ml if case.kind == "local" else None
-            result = remodel(vertices_mm, faces, landmarks, case, valve_faces, target_ml=target, method=method,
-                             distances=reference.distances, frame=frame,
-                             progress=lambda line, name=case.name: say(f"{name}: {line}"))
-            surface, carried_distances = _remodelled_surface(vertices_mm, faces, landmarks, reference.distances,
-                                                             result.vertices_mm, remesh_mm)
-            remodelled = parcellate(*surface, mesh_settings=mesh_settings)
-        except RVParcellationError as error:
-            outcomes.append(CaseOutcome(case, None, None, None, None, None, None, None,
-                                        time.perf_counter() - clock, str(error)))
-            say(f"{case.name}: not run: {error}")
-            continue
-        delta = {r: remodelled.volumes_ml[r] - reference_ml[r] for r in REGIONS}
-        accuracy, expected = parcellation_accuracy(delta, reference_ml, case)
-        delta["total"] = sum(delta[r] for r in REGIONS)
-        carried = parcellate(surface[0], surface[1], distances=carried_distances,
-                             volume_mesh=remodelled.volume_mesh, mesh_settings=mesh_settings)
-        carried_delta = {r: carried.volumes_ml[r] - registration_ml[r] for r in REGIONS}
-        carried_accuracy, _ = parcellation_accuracy(carried_delta, registration_ml, case)
-        carried_delta["total"] = sum(carried_delta[r] for r in REGIONS)
-        mean_error = relative = largest = None  # a global case is affine: no reconstruction to score
-        if case.kind == "local":
-            mean_error, relative, largest = strain_reconstruction_error(vertices_mm, result, faces, frame)
-        outcome = CaseOutcome(case, result, delta, expected, accuracy, mean_error, relative, largest,
-                              time.perf_counter() - clock, None, carried_delta, carried_accuracy)
-        outcomes.append(outcome)
-        strain_note = f", strain error {relative:.2f}% of {largest:.3f}" if relative is not None else ""
-        say(f"{case.name}: {delta['total']:+.2f} ml, accuracy {accuracy:.1f}% (registration {carried_accuracy:.1f}%)"
-            f"{strain_note} ({outcome.seconds:.1f} s)")
-    return reference_ml, outcomes
+    return ValidationReference(vertices_mm, faces, landmarks, valve_faces, reference.distances, frame, reference_ml,
+                               registration_ml, method, local_target_ml, mesh_settings, remesh_mm)
+
+
+def validate_case(reference: ValidationReference, case: RemodellingCase,
+                  progress: Callable[[str], None] | None = None) -> CaseOutcome:
+    """Remodel the reference by one case, parcellate the result both ways and score it (a case that cannot
+    be run has ``error`` set)."""
+    say = teller(progress)
+    vertices_mm, faces, landmarks = reference.vertices_mm, reference.faces, reference.landmarks
+    mesh_settings, reference_ml, registration_ml = reference.mesh_settings, reference.reference_ml, \
+        reference.registration_ml
+    clock = time.perf_counter()
+    try:
+        target = reference.local_target_ml if case.kind == "local" else None
+        result = remodel(vertices_mm, faces, landmarks, case, reference.valve_faces, target_ml=target,
+                         method=reference.method, distances=reference.distances, frame=reference.frame,
+                         progress=lambda line: say(f"{case.name}: {line}"))
+        surface, carried_distances = _remodelled_surface(vertices_mm, faces, landmarks, reference.distances,
+                                                         result.vertices_mm, reference.remesh_mm)
+        remodelled = parcellate(*surface, mesh_settings=mesh_settings)
+    except RVParcellationError as error:
+        say(f"{case.name}: not run: {error}")
+        return CaseOutcome(case, None, None, None, None, None, None, None, time.perf_counter() - clock, str(error))
+    delta = {r: remodelled.volumes_ml[r] - reference_ml[r] for r in REGIONS}
+    accuracy, expected = parcellation_accuracy(delta, reference_ml, case)
+    delta["total"] = sum(delta[r] for r in REGIONS)
+    carried = parcellate(surface[0], surface[1], distances=carried_distances,
+                         volume_mesh=remodelled.volume_mesh, mesh_settings=mesh_settings)
+    carried_delta = {r: carried.volumes_ml[r] - registration_ml[r] for r in REGIONS}
+    carried_accuracy, _ = parcellation_accuracy(carried_delta, registration_ml, case)
+    carried_delta["total"] = sum(carried_delta[r] for r in REGIONS)
+    mean_error = relative = largest = None  # a global case is affine: no reconstruction to score
+    if case.kind == "local":
+        mean_error, relative, largest = strain_reconstruction_error(vertices_mm, result, faces, reference.frame)
+    outcome = CaseOutcome(case, result, delta, expected, accuracy, mean_error, relative, largest,
+                          time.perf_counter() - clock, None, carried_delta, carried_accuracy)
+    strain_note = f", strain error {relative:.2f}% of {largest:.3f}" if relative is not None else ""
+    say(f"{case.name}: {delta['total']:+.2f} ml, accuracy {accuracy:.1f}% (registration {carried_accuracy:.1f}%)"
+        f"{strain_note} ({outcome.seconds:.1f} s)")
+    return outcome

@@ -30,6 +30,7 @@ from .surface_checks import (
     check_single_component,
 )
 from .topology import HalfEdges, boundary_loops, row_keys
+from .volume import face_areas_mm2
 
 __all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", "to_input_numbering",
            "DEFAULT_MERGE_TOLERANCE"]
@@ -187,7 +188,7 @@ def repair_surface(
         raise SurfaceError(f"merge_tolerance_mm is {merge_tolerance_mm}: give a distance >= 0 mm or None")
     report: list[str] = []
 
-    representative = _merge_coincident(v, tol)
+    representative = merge_coincident_vertices(v, tol)
     n_merged = int(np.count_nonzero(representative != np.arange(n_in)))
     if n_merged:
         report.append(
@@ -250,7 +251,7 @@ def repair_surface(
     )
 
 
-def _merge_coincident(v: np.ndarray, tol: float) -> np.ndarray:
+def merge_coincident_vertices(v: np.ndarray, tol: float) -> np.ndarray:
     """For each vertex, the lowest index of the cluster of vertices linked by distances <= tol.
 
     Exact duplicates are merged first (cheaply, however many copies); SurfaceError if the remaining
@@ -287,7 +288,7 @@ def _clean_faces(v: np.ndarray, f: np.ndarray, tol: float, report: list[str]) ->
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
     origin = np.flatnonzero(~repeated)
     f = f[~repeated]
-    f, origin, n_split, n_dropped = _retriangulate_flat(v, f, origin, tol)
+    f, origin, n_split, n_dropped = retriangulate_flat_faces(v, f, origin, tol)
     _, first = np.unique(row_keys(np.sort(f, axis=1)), return_index=True)
     unique = np.zeros(f.shape[0], dtype=bool)
     unique[first] = True
@@ -305,17 +306,18 @@ def _clean_faces(v: np.ndarray, f: np.ndarray, tol: float, report: list[str]) ->
 
 
 def _flat(v: np.ndarray, f: np.ndarray, tol: float) -> np.ndarray:
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    return area <= 0.5 * tol**2
+    return face_areas_mm2(v, f) <= 0.5 * tol**2
 
 
-def _retriangulate_flat(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: float, max_rounds: int = 20):
+def retriangulate_flat_faces(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: float, max_rounds: int = 20,
+                             refuse_many: bool = True):
     """Remove zero-area faces (a, b, c), b on the segment ac, without opening a hole.
 
     The face G across the long edge ac is split at b into two faces with G's winding, so the edges ab and
     bc of the removed face are still shared by two faces and the surface does not change. Rounds of
     independent splits (each G used once per round) until no zero-area face is left; a zero-area face
-    whose long edge has no other face (a hole's border) or two (an extra sliver) is dropped.
+    whose long edge has no other face (a hole's border) or two (an extra sliver) is dropped. With
+    ``refuse_many`` (an input surface), so many flat faces that the surface is degenerate are refused.
     Returns (faces, origin, number split, number dropped).
     """
     n_split = n_dropped = 0
@@ -323,7 +325,7 @@ def _retriangulate_flat(v: np.ndarray, f: np.ndarray, origin: np.ndarray, tol: f
         flat = np.flatnonzero(_flat(v, f, tol))
         if flat.size == 0:
             break
-        if flat.size > max(MAX_FLAT_FACES, MAX_FLAT_FRACTION * len(f)):
+        if refuse_many and flat.size > max(MAX_FLAT_FACES, MAX_FLAT_FRACTION * len(f)):
             raise SurfaceError(f"{flat.size} of {len(f)} faces have zero area (collinear vertices): the surface is "
                                "degenerate, not a ventricle; re-export it")
         tri = v[f[flat]]

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .topology import HalfEdges, edge_keys
+from .volume import face_areas_mm2
 
 __all__ = ["Subdivision", "subdivide_midpoint", "Refinement", "bisect_edges", "refine_along", "jitter_tangentially",
            "delaunay_flips", "centroid_targets", "drop_valence3",
@@ -219,7 +220,7 @@ def centroid_targets(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
         Smoothing target of each vertex (mm); (0, 0, 0) for a vertex no face uses.
     """
     tri = x[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    area = face_areas_mm2(x, faces)
     idx = faces.ravel()
     weighted = np.repeat(area[:, None] * tri.mean(axis=1), 3, axis=0)
     den = np.bincount(idx, weights=np.repeat(area, 3), minlength=len(x))

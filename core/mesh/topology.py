@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import SurfaceError
 
-__all__ = ["row_keys", "edge_keys", "HalfEdges", "boundary_loops", "compact"]
+__all__ = ["row_keys", "edge_keys", "HalfEdges", "boundary_loops", "compact", "tetrahedra_boundary"]
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
@@ -201,3 +201,13 @@ def first_occurrence_order(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rank = np.empty(int(distinct.max(initial=-1)) + 1, dtype=np.int64)
     rank[used] = np.arange(len(used))
     return used, rank[cells]
+
+
+def tetrahedra_boundary(tets: np.ndarray) -> np.ndarray:
+    """The triangles of positively oriented tetrahedra (t, 4) that belong to one of them only, oriented
+    outward: (f, 3) int64."""
+    t = np.asarray(tets, dtype=np.int64)
+    # Faces opposite each vertex, ordered so that their normals point away from that vertex.
+    faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
+    _, inverse, counts = np.unique(row_keys(np.sort(faces, axis=1)), return_inverse=True, return_counts=True)
+    return faces[counts[inverse.reshape(-1)] == 1]

@@ -71,9 +71,14 @@ def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     float
         Sum of the triangle areas (mm²).
     """
+    return float(face_areas_mm2(vertices_mm, faces).sum())
+
+
+def face_areas_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) float64: each triangle's area (mm²)."""
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
-    return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
 
 
 def volume_centroid_mm(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:

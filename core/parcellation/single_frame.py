@@ -68,6 +68,16 @@ class Parcellation:
         used, tets = compact(self.partition.tets[self.partition.region == REGIONS.index(name)])
         return RegionMesh(name, self.partition.points_mm[used], tets)
 
+    def display_surface(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices_mm, faces) of one region's surface for display: closed, every edge on two faces, every
+        vertex one fan, without slivers (:func:`.manifold.solid_surface`; Blender's region objects). Its
+        volume can differ from the region's by a few tetrahedra at pinches: measure with :meth:`region`."""
+        from ..mesh.manifold import solid_surface
+
+        clean = solid_surface(self.partition.points_mm, self.partition.tets,
+                              self.partition.region == REGIONS.index(name))
+        return clean.vertices_mm, clean.faces
+
 
 class _Stopwatch:
     def __init__(self):

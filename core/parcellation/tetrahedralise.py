@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import MeshingError, quoted
-from ..mesh.topology import compact, row_keys
+from ..mesh.topology import compact, tetrahedra_boundary
 from ..mesh.volume import MM3_PER_ML, tetra_volumes_mm3
 from .mesh_settings import (  # noqa: F401  (re-exported: the settings are used from here too)
     BEAT_MESH,
@@ -76,11 +76,7 @@ class VolumeMesh:
         (f, 3) int64 array
             0-based point indices of the boundary triangles, normals pointing out of the mesh.
         """
-        t = self.tets
-        # Faces opposite each vertex, ordered so that their normals point away from that vertex.
-        faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
-        _, inverse, counts = np.unique(row_keys(np.sort(faces, axis=1)), return_inverse=True, return_counts=True)
-        return faces[counts[inverse.reshape(-1)] == 1]
+        return tetrahedra_boundary(self.tets)
 
     def boundary_nodes(self) -> np.ndarray:
         """Indices of the points on the boundary surface.

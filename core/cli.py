@@ -283,14 +283,10 @@ def _output_folder(args, names: list[str]):
     """The output folder of a run, checked before any work: a context that discards it on failure (it
     gives None without --out)."""
     from .outputs.output_folder import OutputFolder
-    from .outputs.plots import NOT_DRAWN, drawable
 
     if args.out is None:
         return contextlib.nullcontext()
-    written = drawable(names)
-    if left_out := [name for name in names if name not in written]:
-        _progress(NOT_DRAWN.format(files=" and ".join(left_out)))
-    return OutputFolder(args.out, written, args.overwrite, progress=_progress)
+    return OutputFolder(args.out, names, args.overwrite, progress=_progress)
 
 
 def _parcellate_command(args) -> str:
@@ -430,10 +426,6 @@ def _batch_command(args) -> str:
         tasks = read_manifest(args.cohort)
     else:
         raise FileNotFoundError(2, "does not exist: give a manifest (CSV) or a folder of subjects", str(args.cohort))
-    from .outputs.plots import NOT_DRAWN, can_plot
-
-    if not can_plot():
-        _progress(NOT_DRAWN.format(files="volumes.png, strain.png and cohort_ef.png"))
     bar = _progress_bar(len(tasks))
 
     def progress(outcome, finished, total):

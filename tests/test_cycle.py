@@ -197,11 +197,15 @@ def test_a_collapsed_or_broken_middle_frame_is_not_taken_as_es_and_the_beat_is_w
         assert (out / "volumes.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_without_matplotlib_cycle_strain_and_batch_write_everything_but_the_plots(phantom, tmp_path, capsys,
-                                                                                   monkeypatch):
-    """Blender ships no matplotlib: ``blender --command rv_parcellation cycle`` stopped with "plots need
-    matplotlib" and wrote nothing. Now the tables and region pictures are written and the plots named."""
+def test_without_matplotlib_cycle_strain_and_batch_write_every_file_figures_included(phantom, tmp_path, capsys,
+                                                                                      monkeypatch):
+    """Blender ships no matplotlib: ``blender --command rv_parcellation cycle`` wrote no curves (volumes.png,
+    strain.png), strain no maps and batch no cohort_ef.png. The figures are now drawn with numpy, so every
+    file is written without it, as in Blender."""
+    from support.png import read_png
     from support.shapes import write_tomtec_zip
+
+    from rv_parcellation.core.outputs.figure import REGION_RGB
 
     frames, times = phantom_sequence(phantom, 4)
     path = write_tomtec_zip(tmp_path / "p.UCD.data.zip", frames, phantom.faces, times, ed_ms=0, es_ms=times[2])
@@ -209,16 +213,18 @@ def test_without_matplotlib_cycle_strain_and_batch_write_everything_but_the_plot
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # as in Blender: import matplotlib fails
     lm = ["--landmarks", str(tmp_path / "lm.json")]
     assert main(["cycle", str(path), *lm, "--out", str(tmp_path / "cycle")]) == 0
-    err = capsys.readouterr().err
-    assert err.count("volumes.png and strain.png not drawn: plots need matplotlib") == 1
+    assert "not drawn" not in capsys.readouterr().err
     summary = json.loads((tmp_path / "cycle" / "result.json").read_text())
     written = sorted(p.name for p in (tmp_path / "cycle").iterdir())
-    assert written == sorted(summary["files"]) == ["ed_regions.png", "es_regions.png", "result.json", "volumes.csv"]
+    assert written == sorted(summary["files"]) == ["ed_regions.png", "es_regions.png", "result.json", "strain.png",
+                                                   "volumes.csv", "volumes.png"]
+    curves = read_png(tmp_path / "cycle" / "volumes.png")
+    for rgb in REGION_RGB.values():  # each region's curve is drawn in its colour
+        assert (np.abs(curves.astype(int) - rgb).max(axis=-1) < 12).sum() > 200, rgb
     assert main(["strain", str(path), *lm, "--out", str(tmp_path / "strain")]) == 0
-    assert sorted(p.name for p in (tmp_path / "strain").iterdir()) == ["strain.json", "strain.vtk"]
+    assert sorted(p.name for p in (tmp_path / "strain").iterdir()) == ["strain.json", "strain.png", "strain.vtk"]
     manifest = tmp_path / "cohort.csv"
     manifest.write_text(f"subject,input,landmarks,ed,es\ns1,{path},{tmp_path / 'lm.json'},,\n")
     assert main(["batch", str(manifest), "--out", str(tmp_path / "batch")]) == 0
-    assert "cohort_ef.png" not in capsys.readouterr().out
     assert sorted(p.name for p in (tmp_path / "batch").iterdir() if p.is_file()) == [
-        "batch.json", "cohort_summary.csv", "cohort_volumes.csv"]
+        "batch.json", "cohort_ef.png", "cohort_summary.csv", "cohort_volumes.csv"]

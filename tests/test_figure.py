@@ -1,28 +1,10 @@
 """The region picture: a valid PNG, the regions where the method puts them, apex at the bottom."""
-import struct
-import zlib
-
 import numpy as np
+from support.png import read_png
 
 from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.outputs.figure import REGION_RGB, VALVE_RGB, render_regions, write_png
 from rv_parcellation.core.parcellation.geodesics import landmark_distances
-
-
-def read_png(path):
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    chunks, at = {}, 8
-    while at < len(data):
-        (length,), kind = struct.unpack(">I", data[at:at + 4]), data[at + 4:at + 8]
-        body = data[at + 8:at + 8 + length]
-        assert struct.unpack(">I", data[at + 8 + length:at + 12 + length])[0] == zlib.crc32(kind + body)
-        chunks[kind] = chunks.get(kind, b"") + body
-        at += 12 + length
-    w, h = struct.unpack(">II", chunks[b"IHDR"][:8])
-    rows = np.frombuffer(zlib.decompress(chunks[b"IDAT"]), dtype=np.uint8).reshape(h, 1 + 3 * w)
-    assert np.all(rows[:, 0] == 0)
-    return rows[:, 1:].reshape(h, w, 3)
 
 
 def hue_mask(image, rgb):

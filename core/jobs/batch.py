@@ -21,7 +21,6 @@ import json
 import os
 import re
 import tempfile
-import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -218,7 +217,6 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         'skipped' when the folder holds results of the same inputs and options (unless ``force``),
         'done', or 'failed' with a one-line message (a bug says so).
     """
-    from ..outputs.plots import drawable
     from .cycle_job import CYCLE_OUTPUTS, run_cycle
 
     start = time.perf_counter()
@@ -227,7 +225,7 @@ def run_task(task: SubjectTask, out_root, settings: MeshSettings = BEAT_MESH, fo
         digest = task_hash(task, settings)
         if not force and _previous_hash(folder) == digest:
             return TaskOutcome(task.subject, "skipped", "unchanged since the last run", 0.0)
-        with OutputFolder(folder, drawable(CYCLE_OUTPUTS), overwrite=True, root=out_root) as output:
+        with OutputFolder(folder, CYCLE_OUTPUTS, overwrite=True, root=out_root) as output:
             inputs = list(task.inputs) if len(task.inputs) > 1 else task.inputs[0]
             run_cycle(inputs, output.staging, task.landmarks, task.ed, task.es, settings,
                       extra={"subject": task.subject, "input_hash": digest, "inputs": list(task.inputs)})
@@ -252,8 +250,6 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
         for task in tasks:
             done(run_task(task, out, settings, force))
         return
-    # while the workers run, this process (idle) imports what the cohort plot at the end needs
-    threading.Thread(target=_import_plotting, daemon=True).start()
     arguments = [(task, str(out), settings, force) for task in tasks]
     for _, outcome in results_as_done(run_task, arguments, jobs, lambda k: _lost(tasks[k])):
         done(outcome)
@@ -263,13 +259,6 @@ def _lost(task: SubjectTask) -> TaskOutcome:
     """A subject whose worker was killed (out of memory, kill -9) before it finished."""
     return TaskOutcome(task.subject, "failed", "its worker process ended abruptly (killed, or out of memory): run the "
                        "batch again to retry it, with fewer --jobs if memory is short")
-
-
-def _import_plotting() -> None:
-    from ..outputs import plots
-
-    with contextlib.suppress(RVParcellationError):
-        plots._pyplot()
 
 
 def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOutcome], None]) -> None:
@@ -439,7 +428,7 @@ def _summary_row(subject: str, status: str, document: dict) -> dict:
 
 def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[TaskOutcome]) -> list[Path]:
     """cohort_volumes.csv, cohort_summary.csv, cohort_ef.png and batch.json from the subjects' folders."""
-    from ..outputs.plots import can_plot, plot_cohort_ef
+    from ..outputs.plots import plot_cohort_ef
     from .cycle_job import CYCLE_COLUMNS, PEAK_COLUMNS
 
     volume_rows, summary_rows, ef_rows = [], [], []
@@ -466,7 +455,7 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
                 writer.writerows(rows)
         return write
 
-    plotted = ["cohort_ef.png"] if ef_rows and can_plot() else []
+    plotted = ["cohort_ef.png"] if ef_rows else []
     names = ["cohort_volumes.csv", "cohort_summary.csv", *plotted, "batch.json"]
     record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION}
     with OutputFolder(out, names, overwrite=True) as folder:  # links in the cohort folder are replaced, not followed

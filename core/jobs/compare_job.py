@@ -17,7 +17,6 @@ import numpy as np
 from ..errors import LandmarkError, OptionError
 from ..inputs.subject import Subject, load_subject
 from ..io import require_file
-from ..outputs.plots import drawable
 from ..outputs.results import json_finite
 from ..parcellation.clipping import REGIONS
 from ..parcellation.cycle import parcellate_ed_es
@@ -146,7 +145,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
                 "regional_volumes": regional, "regional_ef": _ef_differences(ef_a, ef_b),
                 "meeting_points_mm": {"a": points[0], "b": points[1],
                                       "displacement_mm": _meeting_displacement(points[0], points[1])},
-                "report": {"a": a.report, "b": b.report}, "files": drawable(COMPARE_OUTPUTS)}
+                "report": {"a": a.report, "b": b.report}, "files": COMPARE_OUTPUTS}
     job = CompareJob(a, b, difference, json_finite(document))
     if folder is not None:
         _write(Path(folder), job)
@@ -155,7 +154,7 @@ def run_compare(mesh_a, mesh_b, folder=None, landmarks="auto",
 
 def _write(folder: Path, job: CompareJob) -> None:
     from ..io import write_vtk_polydata
-    from ..outputs.plots import can_plot, plot_face_maps
+    from ..outputs.plots import plot_face_maps
 
     a = job.a
     (folder / "compare.json").write_text(json.dumps(job.document, indent=1, allow_nan=False) + "\n")
@@ -163,9 +162,8 @@ def _write(folder: Path, job: CompareJob) -> None:
                        point_data={"distance_to_b_mm": job.difference.a_to_b_mm})
     per_face = job.difference.a_to_b_mm[a.faces].mean(axis=1)
     maps = {f"{a.name}: distance to {job.b.name}": per_face}
-    if can_plot():
-        plot_face_maps(folder / "compare.png", a.ed_vertices_mm, a.faces, maps, int(a.landmarks.apex[0]),
-                       unit="distance (mm)")
+    plot_face_maps(folder / "compare.png", a.ed_vertices_mm, a.faces, maps, int(a.landmarks.apex[0]),
+                   unit="distance (mm)")
 
 
 def format_compare(job: CompareJob) -> str:

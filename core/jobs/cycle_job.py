@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..errors import FrameError
 from ..inputs.sequence import PreparedSequence, load_sequence
-from ..outputs.plots import STRAIN_PANELS, can_plot, drawable
+from ..outputs.plots import STRAIN_PANELS
 from ..outputs.results import error_rows, json_finite, json_plain, write_table
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
@@ -149,6 +149,15 @@ class CycleJob:
     document: dict
 
 
+def cycle_summary(sequence: PreparedSequence, cycle: CycleResult, mesh_settings: MeshSettings = BEAT_MESH,
+                  extra: dict | None = None, distances: str = "geodesic") -> dict:
+    """result.json's summary of a parcellated beat: subject, regions, report, landmarks, the distance
+    method, mesh settings (and ``extra``); :func:`cycle_document` adds the frames and the rest."""
+    return {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
+            "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
+            "distances": distances, "mesh_settings": asdict(mesh_settings), **(extra or {})}
+
+
 def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatStrain, summary: dict) -> dict:
     """result.json's content: ``summary`` and the frames, ED and ES, EF, strain peaks, warnings, timings and
     files."""
@@ -158,7 +167,7 @@ def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatS
                     strain=strain_summary, frame_names=list(sequence.names),
                     ejection_fraction_percent=cycle.ejection_fraction_percent,
                     warnings=sequence.warnings + cycle.warnings + summary.get("warnings", []),
-                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=drawable(CYCLE_OUTPUTS),
+                    timings_s={f.frame: f.timings_s for f in cycle.frames}, files=CYCLE_OUTPUTS,
                     tomtec_report=tomtec_comparison(sequence, cycle),
                     volume_mesh={"tetrahedra_per_level": list(cycle.mesh_levels),
                                  "frames": {kind: [f.frame for f in cycle.frames if f.mesh == kind]
@@ -180,24 +189,23 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
     -------
     list of Path
     """
-    from ..outputs.figure import render_regions, write_png
+    from ..outputs.figure import regions_figure
     from ..outputs.plots import plot_strain_curves, plot_volume_curves
 
     folder, sequence, cycle = Path(folder), job.sequence, job.cycle
     write_table(folder / "volumes.csv", job.document["frames"], CYCLE_COLUMNS)
-    if can_plot():
-        plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
-                           title=f"{sequence.name}: regional volumes over the beat")
-        plot_strain_curves(folder / "strain.png",
-                           {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
-                           cycle.ed, cycle.es, sequence.times_ms,
-                           title=f"{sequence.name}: regional strain against ED (circles: peaks)")
+    plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
+                       title=f"{sequence.name}: regional volumes over the beat")
+    plot_strain_curves(folder / "strain.png", {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
+                       cycle.ed, cycle.es, sequence.times_ms,
+                       title=f"{sequence.name}: regional strain against ED (circles: peaks)")
     for label, result, frame in (("ed", cycle.ed_parcellation, cycle.ed), ("es", cycle.es_parcellation, cycle.es)):
-        image = render_regions(sequence.frames_mm[frame], sequence.faces, result.distances.as_columns(),
-                               sequence.valve_faces)
-        write_png(folder / f"{label}_regions.png", image)
+        regions_figure(folder / f"{label}_regions.png", sequence.frames_mm[frame], sequence.faces,
+                       result.distances.as_columns(), sequence.valve_faces, result.volumes_ml,
+                       cycle.ejection_fraction_percent,
+                       title=f"{sequence.name}: {label.upper()} (frame {frame}), regions and regional EF")
     (folder / "result.json").write_text(json.dumps(job.document, indent=1) + "\n")
-    return [folder / name for name in drawable(CYCLE_OUTPUTS)]
+    return [folder / name for name in CYCLE_OUTPUTS]
 
 
 def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: int | None = None,
@@ -254,10 +262,7 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
         f"ED = frame {sequence.ed}, ES = frame {sequence.es}")
 
     def frame_done(summary: FrameVolumes, _result) -> None:
-        volumes = ", ".join(f"{REGION_LABELS[r]} {summary.volumes_ml[r]:.2f}" for r in REGIONS)
-        when = f" ({summary.time_ms:g} ms)" if summary.time_ms is not None else ""
-        say(f"{sequence.name}: frame {summary.frame}{when}: {volumes} ml, {summary.mesh} mesh, "
-            f"{sum(summary.timings_s.values()):.2f} s")
+        say(f"{sequence.name}: {summary.progress_line()}")
 
     cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
                              sequence.times_ms, mesh_settings, progress=frame_done)
@@ -269,9 +274,7 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
     comparison = tomtec_comparison(sequence, cycle)
     if comparison is not None:
         say(f"{sequence.name}: {format_tomtec_comparison(comparison)}")
-    summary = {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
-               "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
-               "mesh_settings": asdict(mesh_settings), **(extra or {})}
+    summary = cycle_summary(sequence, cycle, mesh_settings, extra)
     if convergence:
         summary["convergence"] = check_convergence(sequence, cycle, mesh_settings)
         change = summary["convergence"]["change_percent"]

@@ -19,7 +19,6 @@ from ..errors import FrameError
 from ..inputs.sequence import PreparedSequence, load_sequence, natural_key
 from ..io import READERS
 from ..mesh.surface_checks import check_surface
-from ..outputs.plots import drawable
 from ..outputs.results import json_finite
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..progress import teller
@@ -135,7 +134,7 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
                 "faces": {"total": len(sequence.faces), "valve": int(frame.valve_faces.sum()),
                           "no_direction": int((frame.undefined & ~frame.valve_faces).sum())},
                 "units": "dimensionless (0.1 = 10%); small = U - I, green_lagrange = (F^T F - I)/2",
-                "report": sequence.report, "warnings": warnings, "files": drawable(STRAIN_OUTPUTS)}
+                "report": sequence.report, "warnings": warnings, "files": STRAIN_OUTPUTS}
     job = StrainJob(sequence, ref, other, result, json_finite(document))
     if folder is not None:
         write_strain_outputs(Path(folder), job)
@@ -162,7 +161,7 @@ def write_strain_outputs(folder: Path, job: StrainJob) -> list[Path]:
     list of Path
     """
     from ..io import write_vtk_polydata
-    from ..outputs.plots import can_plot, plot_strain_maps
+    from ..outputs.plots import plot_strain_maps
 
     folder, sequence, result = Path(folder), job.sequence, job.result
     reference_mm = sequence.frames_mm[job.reference]
@@ -174,10 +173,9 @@ def write_strain_outputs(folder: Path, job: StrainJob) -> list[Path]:
     small = result.field.components("small")
     shown = {f"{name} strain {symbol}": np.where(result.frame.myocardial, small[name], np.nan)
              for name, symbol in (("circumferential", "ε_cc"), ("longitudinal", "ε_ll"))}
-    if can_plot():
-        plot_strain_maps(folder / "strain.png", reference_mm, sequence.faces, shown, int(sequence.landmarks.apex[0]),
-                         title=f"{sequence.name}: frame {job.deformed} against frame {job.reference} (U − I)")
-    return [folder / name for name in drawable(STRAIN_OUTPUTS)]
+    plot_strain_maps(folder / "strain.png", reference_mm, sequence.faces, shown, int(sequence.landmarks.apex[0]),
+                     title=f"{sequence.name}: frame {job.deformed} against frame {job.reference} (U − I)")
+    return [folder / name for name in STRAIN_OUTPUTS]
 
 
 def format_strain_table(job: StrainJob) -> str:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..parcellation.clipping import REGIONS
+from ..parcellation.clipping import REGION_LABELS, REGIONS
 
 REGION_RGB = {"inlet": (40, 90, 230), "outflow": (240, 110, 20), "apical": (40, 180, 60)}  # as in Blender
 VALVE_RGB = (150, 150, 150)
@@ -48,18 +48,101 @@ def render_regions(vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.
     (height_px, w, 3) uint8 array
         RGB image on a white background.
     """
+    return _region_views(vertices_mm, faces, distances_mm, valve_faces, height_px).image
+
+
+@dataclass(frozen=True)
+class _Views:
+    """Two rendered views side by side, their scale and whether a valve face is seen."""
+
+    image: np.ndarray
+    px_per_mm: float
+    valves_seen: bool
+
+
+def _region_views(vertices_mm, faces, distances_mm, valve_faces, height_px: int) -> _Views:
     distances_mm = np.asarray(distances_mm, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
     palette = np.array([REGION_RGB[r] for r in REGIONS], dtype=np.float64)
-    views = []
-    for raster in _rasters(vertices_mm, faces, int(np.argmin(distances_mm[:, 2])), height_px):
+    valve = None if valve_faces is None else np.asarray(valve_faces, dtype=bool)
+    views, rasters, seen = [], _rasters(vertices_mm, faces, int(np.argmin(distances_mm[:, 2])), height_px), False
+    for raster in rasters:
         field = np.einsum("ij,ijc->ic", raster.weights, distances_mm[faces[raster.face]])  # (pixels, 3)
         colour = palette[np.argmin(field, axis=1)]
         ordered = np.sort(field, axis=1)
         colour[ordered[:, 1] - ordered[:, 0] < BORDER_MM] = 30.0
-        if valve_faces is not None:
-            colour[np.asarray(valve_faces, dtype=bool)[raster.face]] = VALVE_RGB
+        if valve is not None:
+            on_valve = valve[raster.face]
+            colour[on_valve] = VALVE_RGB
+            seen = seen or bool(on_valve.any())
         views.append(raster.paint(colour))
-    return np.concatenate(views, axis=1)
+    return _Views(np.concatenate(views, axis=1), rasters[0].px_per_mm, seen)
+
+
+def regions_figure(path, vertices_mm: np.ndarray, faces: np.ndarray, distances_mm: np.ndarray,
+                   valve_faces: np.ndarray | None = None, volumes_ml: dict | None = None,
+                   ef_percent: dict | None = None, title: str = "", height_px: int = 420) -> Path:
+    """The regions picture with what a reader needs: title, both views, regional volumes, EF, scale bar.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    vertices_mm, faces, distances_mm, valve_faces, height_px
+        As :func:`render_regions` (the views).
+    volumes_ml : dict, optional
+        Region -> volume (ml), printed in the legend with the total.
+    ef_percent : dict, optional
+        Region (and 'total') -> ejection fraction (%), printed beside the volumes.
+    title : str
+        The line above the views (subject and frame).
+
+    Returns
+    -------
+    Path
+    """
+    from .canvas import Canvas
+    from .charts import TEXT_RGB, TITLE_PX, legend, legend_width_px
+
+    views = _region_views(vertices_mm, faces, distances_mm, valve_faces, height_px)
+    h, w = views.image.shape[:2]
+    entries = []
+    for region in REGIONS:
+        text = REGION_LABELS[region]
+        if volumes_ml is not None:
+            text += f" {volumes_ml[region]:.1f} ml"
+        if ef_percent is not None:
+            text += f", EF {ef_percent[region]:.1f}%"
+        entries.append((text, REGION_RGB[region]))
+    if views.valves_seen:
+        entries.append(("Valves", VALVE_RGB))
+    top = 34
+    canvas = Canvas(int(max(w, legend_width_px(entries) + 24)), top + h + 62)
+    left = 0.5 * (canvas.width_px - w)
+    canvas.text(0.5 * canvas.width_px, 20, title or "Regions", TITLE_PX, TEXT_RGB, "center", "middle")
+    canvas.image(left, top, views.image)
+    for k, label in enumerate(("view A", "view B (turned 180°)")):
+        canvas.text(left + (k + 0.5) * w / 2, top + h - 4, label, 10, (110, 110, 110), "center", "bottom")
+    legend(canvas, 0.5 * canvas.width_px, top + h + 16, entries, bars=True)
+    summary = []
+    if volumes_ml is not None:
+        summary.append(f"total {sum(volumes_ml[r] for r in REGIONS):.1f} ml")
+    if ef_percent is not None and "total" in ef_percent:
+        summary.append(f"EF {ef_percent['total']:.1f}%")
+    if summary:
+        canvas.text(0.5 * canvas.width_px, top + h + 42, ", ".join(summary), 11, TEXT_RGB, "center", "middle")
+    scale_bar(canvas, left + w - 12, top + h - 22, views.px_per_mm, w / 2)
+    return canvas.save(path)
+
+
+def scale_bar(canvas, right_px: float, y_px: float, px_per_mm: float, view_px: float) -> None:
+    """A bar of a round length (mm) ending at ``right_px``, at most a quarter of a view wide."""
+    from .charts import TEXT_RGB
+
+    length = next((mm for mm in (100, 50, 20, 10, 5, 2, 1) if mm * px_per_mm <= 0.25 * view_px), 1)
+    bar = length * px_per_mm
+    canvas.fill_rect(right_px - bar, y_px - 2, right_px, y_px + 1, TEXT_RGB)
+    canvas.text(right_px - 0.5 * bar, y_px - 5, f"{length} mm", 10, TEXT_RGB, "center", "bottom")
 
 
 def render_face_colours(vertices_mm: np.ndarray, faces: np.ndarray, face_rgb: np.ndarray, apex_vertex: int,
@@ -84,9 +167,15 @@ def render_face_colours(vertices_mm: np.ndarray, faces: np.ndarray, face_rgb: np
     (height_px, w, 3) uint8 array
         RGB image on a white background.
     """
+    return face_colour_views(vertices_mm, faces, face_rgb, apex_vertex, height_px).image
+
+
+def face_colour_views(vertices_mm, faces, face_rgb, apex_vertex: int, height_px: int = 420) -> _Views:
+    """:func:`render_face_colours` with the views' scale (px per mm), for a scale bar."""
     face_rgb = np.asarray(face_rgb, dtype=np.float64)
-    return np.concatenate([raster.paint(face_rgb[raster.face])
-                           for raster in _rasters(vertices_mm, faces, apex_vertex, height_px)], axis=1)
+    rasters = _rasters(vertices_mm, faces, apex_vertex, height_px)
+    return _Views(np.concatenate([raster.paint(face_rgb[raster.face]) for raster in rasters], axis=1),
+                  rasters[0].px_per_mm, False)
 
 
 @dataclass(frozen=True)
@@ -98,6 +187,7 @@ class _Raster:
     face: np.ndarray  # (k,) the face seen there
     weights: np.ndarray  # (k, 3) barycentric weights of the point seen
     shade: np.ndarray  # (k,) flat-shading factor
+    px_per_mm: float = 1.0  # the view's scale
 
     def paint(self, colour: np.ndarray) -> np.ndarray:
         """The view's RGB image with ``colour`` (k, 3), 0-255, at the drawn pixels, shaded."""
@@ -158,7 +248,7 @@ def _rasterise(p: np.ndarray, faces: np.ndarray, height_px: int) -> _Raster:
         best_depth[pixel[first]], best[pixel[first]], best_w[pixel[first]] = z[first], k[first], w[first]
     drawn = np.flatnonzero(best >= 0)
     face = front[best[drawn]]
-    return _Raster((height_px, width_px), drawn, face, best_w[drawn], shade[face])
+    return _Raster((height_px, width_px), drawn, face, best_w[drawn], shade[face], float(scale))
 
 
 _CANDIDATES_PER_CHUNK = 2_000_000

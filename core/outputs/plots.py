@@ -1,6 +1,8 @@
 """Plots a person would rather look at than read: regional volume and strain curves over the beat, strain
-maps on the surface, regional EF of a cohort. matplotlib (the field's plotting library), drawn off-screen
-(Agg) into PNG files; imported only when a plot is made, so the numerics never need it.
+maps on the surface, regional EF of a cohort, as PNG files.
+
+Drawn with numpy (:mod:`.canvas`, :mod:`.charts`), not with a plotting library, so that ``rvparc`` and
+Blender (which ships none) write the same figures; the colours are the regions' everywhere (:mod:`.figure`).
 """
 from __future__ import annotations
 
@@ -8,57 +10,35 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OptionError
 from ..parcellation.clipping import REGION_LABELS, REGIONS
-from .figure import REGION_RGB, VALVE_RGB, render_face_colours
+from .canvas import Canvas
+from .charts import TEXT_RGB, TITLE_PX, Axes, colour_bar, colour_map, legend
+from .figure import REGION_RGB, VALVE_RGB, face_colour_views, scale_bar
 
-__all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_strain_maps", "PLOT_FILES",
-           "can_plot", "drawable", "NOT_DRAWN"]
+__all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_strain_maps", "plot_face_maps",
+           "STRAIN_PANELS"]
 
 TOTAL_RGB = (60, 60, 60)
-PLOT_FILES = frozenset({"volumes.png", "strain.png", "compare.png", "cohort_ef.png"})
-"""The output files drawn with matplotlib (the region pictures are drawn by :mod:`.figure`, with numpy)."""
-NOT_DRAWN = ("warning: {files} not drawn: plots need matplotlib, which this Python does not have (Blender ships "
-             "none); the tables and the other files are written. pip install matplotlib, or run rvparc outside "
-             "Blender, for the plots")
+CURVE_RGB = [REGION_RGB[r] for r in REGIONS] + [TOTAL_RGB]
 
 
-def can_plot() -> bool:
-    """Whether matplotlib can be imported here (it is a dependency of the package, but not in Blender)."""
-    from importlib.util import find_spec
-
-    try:
-        return find_spec("matplotlib") is not None
-    except (ImportError, ValueError):
-        return False
+def _x_axis(n: int, times_ms) -> tuple[np.ndarray, str]:
+    """The x values (times, else frame numbers) and the axis label."""
+    if times_ms is None:
+        return np.arange(n, dtype=np.float64), "frame"
+    return np.asarray(times_ms, dtype=np.float64), "time (ms)"
 
 
-def drawable(names: list[str]) -> list[str]:
-    """``names`` without the :data:`PLOT_FILES` when matplotlib is missing (the files a run will write)."""
-    return list(names) if can_plot() else [name for name in names if name not in PLOT_FILES]
-
-
-def _pyplot():
-    try:
-        import matplotlib
-    except ImportError:
-        raise OptionError("plots need matplotlib: pip install matplotlib") from None
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, figure, path) -> Path:
-    figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path)
-    plt.close(figure)
-    return path
-
-
-def _colour(rgb) -> tuple[float, float, float]:
-    return tuple(c / 255 for c in rgb)
+def _limits(values: np.ndarray, include_zero: bool = True, room: float = 0.08) -> tuple[float, float]:
+    """Data limits round the finite values, with some room (0 included when asked)."""
+    finite = values[np.isfinite(values)]
+    low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if not include_zero:
+        span = high - low or max(abs(high), 1.0)
+        return low - room * span, high + room * span
+    low, high = min(low, 0.0), max(high, 0.0)
+    span = high - low or max(abs(high), 1.0)
+    return low - room * span * (low < 0), high + room * span
 
 
 def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=None, title: str = "") -> Path:
@@ -81,28 +61,22 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
     -------
     Path
     """
-    plt = _pyplot()
     volumes_ml = np.asarray(volumes_ml, dtype=np.float64)
-    x = np.arange(len(volumes_ml)) if times_ms is None else np.asarray(times_ms, dtype=np.float64)
-    figure, axes = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    x, xlabel = _x_axis(len(volumes_ml), times_ms)
     total = volumes_ml.sum(axis=1)
-    axes.plot(x, total, "-o", color=_colour(TOTAL_RGB), lw=2, ms=3, label="Total")
+    canvas = Canvas(840, 504)
+    largest = float(np.nanmax(total)) if np.isfinite(total).any() else 1.0  # a frame left out is NaN
+    axes = Axes(canvas, (78, 44, 812, 420), _limits(x, include_zero=False, room=0.02), (0.0, 1.12 * max(largest, 1e-9)))
+    axes.frame(xlabel, "volume (ml)", title or "Regional volumes over the beat")
+    for frame in (ed, es):
+        axes.vline(x[frame])
     for k, region in enumerate(REGIONS):
-        axes.plot(x, volumes_ml[:, k], "-o", color=_colour(REGION_RGB[region]), lw=1.6, ms=3,
-                  label=REGION_LABELS[region])
-    for frame, label in ((ed, "ED"), (es, "ES")):
-        axes.axvline(x[frame], color="0.55", ls="--", lw=1)
-        axes.annotate(f"{label} ({total[frame]:.1f} ml)", (x[frame], total[frame]), xytext=(4, 6),
-                      textcoords="offset points", fontsize=8, color="0.25")
-    axes.set_xlabel("time (ms)" if times_ms is not None else "frame")
-    axes.set_ylabel("volume (ml)")
-    largest = float(np.nanmax(total)) if np.isfinite(total).any() else 0.0  # a frame left out is NaN
-    axes.set_ylim(0, 1.12 * max(largest, 1e-9))  # room for the ED label above the curve
-    axes.set_title(title or "Regional volumes over the beat", fontsize=10)
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
-    return _save(plt, figure, path)
-
+        axes.curve(x, volumes_ml[:, k], REGION_RGB[region])
+    axes.curve(x, total, TOTAL_RGB, width_px=2.2)
+    for frame, label in ((ed, "ED"), (es, "ES")):  # ED the largest volume, ES the smallest
+        axes.note(x[frame], total[frame], f"{label} ({total[frame]:.1f} ml)", below=label == "ES")
+    legend(canvas, 445, 482, [("Total", TOTAL_RGB)] + [(REGION_LABELS[r], REGION_RGB[r]) for r in REGIONS])
+    return canvas.save(path)
 
 def plot_cohort_ef(path, subjects: list[str], ef_percent: np.ndarray) -> Path:
     """Regional and total EF per subject (grouped bars), as a PNG.
@@ -120,24 +94,25 @@ def plot_cohort_ef(path, subjects: list[str], ef_percent: np.ndarray) -> Path:
     -------
     Path
     """
-    plt = _pyplot()
     ef = np.asarray(ef_percent, dtype=np.float64).reshape(len(subjects), 4)
-    x = np.arange(len(subjects))
-    width = 0.2
-    figure, axes = plt.subplots(figsize=(max(6.0, 0.6 * len(subjects) + 2), 4.2), dpi=120)
-    colours = [_colour(REGION_RGB[r]) for r in REGIONS] + [_colour(TOTAL_RGB)]
-    labels = [REGION_LABELS[r] for r in REGIONS] + ["Total"]
+    n, width = len(subjects), 0.2
+    turned = n > 6
+    canvas = Canvas(max(720, 72 * n + 160), 560 if turned else 504)
+    right, bottom = canvas.width_px - 24, 380 if turned else 420
+    axes = Axes(canvas, (78, 44, right, bottom), (-0.6, n - 0.4), _limits(ef.ravel()))
+    axes.frame("", "ejection fraction (%)", "Regional ejection fraction per subject", xticks=[])
     for k in range(4):
-        axes.bar(x + (k - 1.5) * width, ef[:, k], width, color=colours[k], label=labels[k])
-    axes.set_xticks(x, subjects, rotation=45 if len(subjects) > 6 else 0, ha="right" if len(subjects) > 6 else "center",
-                    fontsize=8)
-    axes.set_ylabel("ejection fraction (%)")
-    axes.axhline(0, color="0.3", lw=0.8)
-    axes.set_title("Regional ejection fraction per subject", fontsize=10)
-    axes.grid(axis="y", alpha=0.3)
-    axes.legend(fontsize=8, ncol=4, frameon=False)
-    return _save(plt, figure, path)
-
+        axes.bars(np.arange(n) + (k - 1.5) * width, ef[:, k], width, CURVE_RGB[k])
+    axes.hline(0.0)
+    for k, subject in enumerate(subjects):
+        px = float(axes.x(k))
+        if turned:
+            canvas.text(px, bottom + 6, subject, 10, TEXT_RGB, "right", "middle", vertical=True)
+        else:
+            canvas.text(px, bottom + 6, subject, 10, TEXT_RGB, "center", "top")
+    legend(canvas, 0.5 * (78 + right), canvas.height_px - 20,
+           [(REGION_LABELS[r], REGION_RGB[r]) for r in REGIONS] + [("Total", TOTAL_RGB)], bars=True)
+    return canvas.save(path)
 
 STRAIN_PANELS = ("longitudinal", "circumferential", "area")
 """The components :func:`plot_strain_curves` draws, one panel each."""
@@ -164,32 +139,29 @@ def plot_strain_curves(path, curves: dict[str, np.ndarray], ed: int, es: int, ti
     -------
     Path
     """
-    plt = _pyplot()
     n = len(next(iter(curves.values())))
-    x = np.arange(n) if times_ms is None else np.asarray(times_ms, dtype=np.float64)
-    figure, axes = plt.subplots(1, len(STRAIN_PANELS), figsize=(11.0, 3.8), dpi=120, sharex=True)
-    colours = [_colour(REGION_RGB[r]) for r in REGIONS] + [_colour(TOTAL_RGB)]
+    x, xlabel = _x_axis(n, times_ms)
+    canvas = Canvas(1320, 456)
     labels = [REGION_LABELS[r] for r in REGIONS] + ["Whole"]
-    for ax, component in zip(axes, STRAIN_PANELS):
+    for panel, component in enumerate(STRAIN_PANELS):
         values = 100.0 * np.asarray(curves[component], dtype=np.float64)
+        left = 78 + panel * 420
+        axes = Axes(canvas, (left, 72, left + 340, 380), _limits(x, include_zero=False, room=0.02),
+                    _limits(values, room=0.1))
+        axes.frame(xlabel, "strain vs ED (%)" if panel == 0 else "", f"{component} strain")
+        axes.hline(0.0)
+        for frame, label in ((ed, "ED"), (es, "ES")):
+            axes.vline(x[frame], label=label)
         for k in range(values.shape[1]):
-            ax.plot(x, values[:, k], "-o", color=colours[k], lw=2 if k == 3 else 1.4, ms=2.5, label=labels[k])
+            axes.curve(x, values[:, k], CURVE_RGB[k], width_px=2.2 if k == 3 else 1.5, marker_px=1.8)
             others = np.where(np.arange(n) != ed, np.abs(values[:, k]), np.nan)
             if not np.isnan(others).all():
                 peak = int(np.nanargmax(others))
-                ax.plot(x[peak], values[peak, k], "o", ms=8, mfc="none", mec=colours[k], mew=1.4)
-        for frame, label in ((ed, "ED"), (es, "ES")):
-            ax.axvline(x[frame], color="0.55", ls="--", lw=1)
-            ax.annotate(label, (x[frame], 0), xytext=(3, 4), textcoords="offset points", fontsize=8, color="0.25")
-        ax.axhline(0, color="0.3", lw=0.8)
-        ax.set_title(f"{component} strain", fontsize=10)
-        ax.set_xlabel("time (ms)" if times_ms is not None else "frame")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("strain vs ED (%)")
-    axes[1].legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
-    figure.suptitle(title or "Regional strain over the beat (circles: peaks)", fontsize=10)
-    return _save(plt, figure, path)
-
+                axes.ring(x[peak], values[peak, k], CURVE_RGB[k])
+    canvas.text(660, 20, title or "Regional strain over the beat (circles: peaks)", TITLE_PX, TEXT_RGB, "center",
+                "middle")
+    legend(canvas, 660, 440, list(zip(labels, CURVE_RGB)))
+    return canvas.save(path)
 
 def plot_strain_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dict[str, np.ndarray], apex_vertex: int,
                      title: str = "") -> Path:
@@ -252,29 +224,27 @@ def plot_face_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dict[
     -------
     Path
     """
-    plt = _pyplot()
-    from matplotlib import colormaps
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
-
-    cmap = colormaps["RdBu_r" if symmetric else "viridis"]
     rows = []
     for label, values in maps.items():
         values = np.asarray(values, dtype=np.float64)
         finite = np.isfinite(values)
         limit = max(float(np.percentile(np.abs(values[finite]), 98)) if finite.any() else 1.0, 1e-6)
-        norm = Normalize(-limit, limit) if symmetric else Normalize(0.0, limit)
+        low = -limit if symmetric else 0.0
         rgb = np.tile(np.asarray(VALVE_RGB, dtype=np.float64), (len(values), 1))
-        rgb[finite] = 255.0 * cmap(norm(values[finite]))[:, :3]
-        rows.append((label, render_face_colours(vertices_mm, faces, rgb, apex_vertex), norm))
-    height, width = rows[0][1].shape[:2]
-    figure, axes = plt.subplots(len(rows), 1, figsize=(1.2 + 3.6 * width / height, 3.6 * len(rows)), dpi=120,
-                                squeeze=False)
-    for ax, (label, image, norm) in zip(axes[:, 0], rows):
-        ax.imshow(image)
-        ax.set_axis_off()
-        ax.set_title(label, fontsize=10)
-        figure.colorbar(ScalarMappable(norm, cmap), ax=ax, fraction=0.04, pad=0.02, label=unit)
+        rgb[finite] = colour_map((values[finite] - low) / (limit - low), "diverging" if symmetric else "viridis")
+        rows.append((label, face_colour_views(vertices_mm, faces, rgb, apex_vertex), low, limit))
+    height, width = rows[0][1].image.shape[:2]
+    top = 40 if title else 12
+    row_px = height + 34
+    canvas = Canvas(width + 130, top + row_px * len(rows))
     if title:
-        figure.suptitle(title, fontsize=10)
-    return _save(plt, figure, path)
+        canvas.text(0.5 * canvas.width_px, 22, title, TITLE_PX, TEXT_RGB, "center", "middle")
+    for k, (label, views, low, limit) in enumerate(rows):
+        y = top + k * row_px
+        canvas.text(0.5 * width, y + 14, label, TITLE_PX - 1, TEXT_RGB, "center", "middle")
+        canvas.image(0, y + 28, views.image)
+        scale_bar(canvas, width - 12, y + 28 + height - 10, views.px_per_mm, width / 2)
+        colour_bar(canvas, (width + 12, y + 48, width + 28, y + 28 + height - 20), low, limit,
+                   "diverging" if symmetric else "viridis", unit)
+    return canvas.save(path)
+

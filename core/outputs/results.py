@@ -11,7 +11,7 @@ from ..io import write_vtk_polydata, write_vtk_tetra
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..parcellation.ejection import EjectionResult
 from ..parcellation.single_frame import Parcellation
-from .figure import render_regions, write_png
+from .figure import regions_figure
 
 VOLUME_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "sum_ml", "enclosed_ml",
                   "mesh_vs_enclosed_percent", *(f"{r}_error_ml" for r in REGIONS))
@@ -152,7 +152,9 @@ def write_outputs(out_dir: Path, frames: dict[str, Parcellation], surfaces: dict
     summary = dict(summary, frames=rows, files=names)
     for frame, r in frames.items():
         d = r.distances
-        write_png(out_dir / f"{frame}_regions.png", render_regions(surfaces[frame], faces, d.as_columns(), valve_faces))
+        subject = summary.get("subject", "")
+        regions_figure(out_dir / f"{frame}_regions.png", surfaces[frame], faces, d.as_columns(), valve_faces,
+                       r.volumes_ml, title=f"{subject}: {frame}, regions" if subject else f"{frame}: regions")
         write_vtk_polydata(out_dir / f"{frame}_surface_distances.vtk", surfaces[frame], faces,
                            point_data={"d_tricuspid_mm": d.tricuspid_mm, "d_pulmonary_mm": d.pulmonary_mm,
                                        "d_apex_mm": d.apex_mm, "region": np.argmin(d.as_columns(), axis=1)})

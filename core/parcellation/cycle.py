@@ -76,6 +76,13 @@ class FrameVolumes:
         """The sum of the regional volumes (ml)."""
         return float(sum(self.volumes_ml.values()))
 
+    def progress_line(self) -> str:
+        """The line long work tells as this frame is done (``rvparc cycle`` prints it; Blender's status bar
+        shows it): 'frame 3 (120 ms): Inlet 41.20, RVOT 20.11, Apical 30.02 ml, carried mesh, 0.21 s'."""
+        volumes = ", ".join(f"{REGION_LABELS[r]} {self.volumes_ml[r]:.2f}" for r in REGIONS)
+        when = f" ({self.time_ms:g} ms)" if self.time_ms is not None else ""
+        return f"frame {self.frame}{when}: {volumes} ml, {self.mesh} mesh, {sum(self.timings_s.values()):.2f} s"
+
 
 @dataclass(frozen=True)
 class CycleResult:

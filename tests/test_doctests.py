@@ -9,7 +9,8 @@ import pytest
 import rv_parcellation.core as core
 
 # Modules whose docstrings show more than their exported functions (helpers with Examples of their own).
-EXTRA_MODULES = {"mesh.volume", "mesh.stretch", "inputs.phantom", "sidebar.beat_measures"}
+EXTRA_MODULES = {"mesh.volume", "mesh.stretch", "inputs.phantom", "sidebar.beat_measures", "mesh.manifold",
+                 "sidebar.map_lines"}
 EXPORTED_FUNCTIONS = sorted(name for name in core.__all__ if inspect.isfunction(getattr(core, name)))
 MODULES = sorted(EXTRA_MODULES | {core._EXPORTS[name] for name in EXPORTED_FUNCTIONS})
 

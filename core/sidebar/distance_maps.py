@@ -18,7 +18,8 @@ from ..errors import OptionError
 from ..landmarks import LANDMARK_NAMES, Landmarks
 from ..parcellation.clipping import REGIONS
 
-__all__ = ["DistanceMaps", "distance_maps", "landmarks_in_input_numbering", "region_colours"]
+__all__ = ["DistanceMaps", "distance_maps", "landmarks_in_input_numbering", "region_colours", "SurfaceMaps",
+           "surface_maps"]
 
 ISO_SPACING_MM = 10.0
 """Default spacing of the iso-distance lines (mm)."""
@@ -163,3 +164,55 @@ def region_colours(maps: DistanceMaps, palette: dict, iso_spacing_mm: float = IS
     shade = np.where(on_line, LINE_SHADE, 1.0)
     colours[known, :3] *= shade[:, None]
     return colours
+
+
+@dataclass(frozen=True)
+class SurfaceMaps:
+    """What the sidebar's Distance Maps shows: the distances, flat region colours and the lines.
+
+    Attributes
+    ----------
+    maps : DistanceMaps
+    colours : (n_in, 4) float array
+        RGBA per input vertex: the nearest region's colour (the lines are drawn as lines, not colours).
+    lines : :class:`.map_lines.MapLines`
+        Iso-lines of the nearest distance and the region borders, lifted off the surface a little.
+    """
+
+    maps: DistanceMaps
+    colours: np.ndarray
+    lines: object
+
+
+def surface_maps(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, palette: dict,
+                 method: str = "geodesic", iso_spacing_mm: float = ISO_SPACING_MM) -> SurfaceMaps:
+    """:func:`distance_maps`, the region colours and :func:`.map_lines.map_lines` of them, in one call.
+
+    Parameters
+    ----------
+    vertices_mm, faces, landmarks, method
+        As :func:`distance_maps`.
+    palette : dict
+        Region name -> RGBA (4 floats, 0..1).
+    iso_spacing_mm : float
+        Distance between iso-lines (mm); 0: the borders only.
+
+    Returns
+    -------
+    SurfaceMaps
+        The lines are lifted by a twentieth of the median edge along the faces' normals.
+
+    Raises
+    ------
+    SurfaceError, LandmarkError, OptionError
+        As :func:`distance_maps`; a negative spacing.
+    """
+    from .map_lines import map_lines
+
+    if iso_spacing_mm < 0:
+        raise OptionError(f"iso-line spacing {iso_spacing_mm:g} mm must not be negative")
+    maps = distance_maps(vertices_mm, faces, landmarks, method)
+    tri = np.asarray(vertices_mm, dtype=np.float64)[np.asarray(faces)]
+    edge_mm = float(np.median(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)))
+    lines = map_lines(vertices_mm, faces, maps.as_columns(), iso_spacing_mm, lift_mm=0.05 * edge_mm)
+    return SurfaceMaps(maps, region_colours(maps, palette, 0.0, 0.0), lines)

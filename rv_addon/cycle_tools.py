@@ -22,11 +22,12 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty
 
-from . import beat_bridge, geometry_source, mesh_bridge, shape_keys
+from . import beat_bridge, geometry_source, kept_beats, mesh_bridge, preferences, shape_keys
+from .background import LongOperator, LongWork, not_busy, unchanged_object
 from .cycle_properties import ERROR_FIELDS, VOLUME_FIELDS
 from .panel import BeatSubPanel
 from .results import REGION_LABELS, REGIONS
-from .running import progress, report_lines, run_reported, ui
+from .running import report_lines, ui
 
 REGION_ATTRIBUTE = "rv_cycle_region"
 REGION_COLOURS = "rv_cycle_regions"
@@ -48,31 +49,31 @@ class CycleOutcome:
     seconds: float
 
 
-def compute_cycle(obj: bpy.types.Object, step=lambda k: None) -> CycleOutcome:
-    """Parcellate every frame of ``obj.rv_beat`` (core only; Blender's data is not changed).
+def read_beat(obj: bpy.types.Object) -> dict:
+    """What :func:`core.sidebar.beat_measures.measure_beat` needs, read from ``obj`` (arrays and names; the
+    core call can then run on a worker thread).
 
     Parameters
     ----------
     obj : bpy.types.Object
         A mesh with ``rv_beat`` (two or more frames as shape keys) and landmark vertex groups (or none:
         found automatically on the ED frame).
-    step : callable
-        ``step(k)`` after each of the frames is done (progress).
     """
-    from ..core.sidebar.beat_measures import measure_beat
-
-    start = time.perf_counter()
-    frames_mm = beat_bridge.beat_frames(obj)
     _, faces = mesh_bridge.surface_from_object(obj)
-    measured = measure_beat(frames_mm, faces, mesh_bridge.landmark_spec(obj), ed=beat_bridge.marked_frame(obj, "ed"),
-                            es=beat_bridge.marked_frame(obj, "es"), times_ms=beat_bridge.beat_times_ms(obj),
-                            names=tuple(obj.rv_beat.key_names()), name=obj.name,
-                            valve_faces=mesh_bridge.valve_triangles(obj), step=step)
+    return dict(frames_mm=beat_bridge.beat_frames(obj), faces=faces, landmarks=mesh_bridge.landmark_spec(obj),
+                ed=beat_bridge.marked_frame(obj, "ed"), es=beat_bridge.marked_frame(obj, "es"),
+                times_ms=beat_bridge.beat_times_ms(obj), names=tuple(obj.rv_beat.key_names()), name=obj.name,
+                valve_faces=mesh_bridge.valve_triangles(obj))
+
+
+def cycle_outcome(obj: bpy.types.Object, beat: dict, measured, seconds: float) -> CycleOutcome:
+    """The measured beat as the object shows it (the regions per polygon; nothing written yet)."""
     cycle = measured.cycle
     polygon_regions, rgba = beat_bridge.polygon_regions(obj, measured.face_regions, measured.beat.surface.repair,
-                                                        measured.beat.sequence.valve_faces, frames_mm[cycle.ed])
+                                                        measured.beat.sequence.valve_faces,
+                                                        beat["frames_mm"][cycle.ed])
     return CycleOutcome(measured.rows, cycle.ed, cycle.es, cycle.ejection_fraction_percent, measured.report,
-                        polygon_regions, rgba, time.perf_counter() - start)
+                        polygon_regions, rgba, seconds)
 
 
 def _float(value) -> float:
@@ -125,7 +126,7 @@ def keyframe_volumes(obj: bpy.types.Object) -> int:
     return n_keys
 
 
-class RV_PARCELLATION_OT_parcellate_cycle(bpy.types.Operator):
+class RV_PARCELLATION_OT_parcellate_cycle(LongOperator, bpy.types.Operator):
     """Parcellate every frame of the beat (its shape keys) on the ED distances and volume mesh carried"""
 
     bl_idname = "rv_parcellation.parcellate_cycle"
@@ -139,15 +140,26 @@ class RV_PARCELLATION_OT_parcellate_cycle(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return beat_bridge.poll_beat(cls, context)
+        return beat_bridge.poll_beat(cls, context) and not_busy(cls, context)
 
-    def execute(self, context):
-        obj = context.active_object
-        return run_reported(self, lambda: self._run(context, obj))
+    def prepare(self, context) -> LongWork:
+        """Read the beat (this thread); the work parcellates it (core) and writes it on the object."""
+        from ..core.sidebar.beat_measures import measure_beat
 
-    def _run(self, context, obj) -> None:
-        with progress(context, beat_bridge.beat_frame_count(obj)) as step:
-            outcome = compute_cycle(obj, step)
+        obj, start = context.active_object, time.perf_counter()
+        beat, name, n_vertices = read_beat(obj), obj.name, len(obj.data.vertices)
+        method = preferences.distance_method()
+
+        def apply(context, measured) -> None:
+            target = unchanged_object(name, n_vertices, "Parcellate Cycle")
+            self._write(context, target, cycle_outcome(target, beat, measured, time.perf_counter() - start))
+            kept_beats.keep(target, measured)  # Export Report writes rvparc cycle's files from it
+
+        return LongWork(ui("Cycle of {name}", name=name),
+                        lambda progress: measure_beat(**beat, progress=progress, distance_method=method),
+                        apply, steps=len(beat["frames_mm"]), owner=name)
+
+    def _write(self, context, obj, outcome: CycleOutcome) -> None:
         store_cycle(obj, outcome)
         n_keys = keyframe_volumes(obj) if self.keyframe else 0
         beat_bridge.write_face_attribute(obj, REGION_ATTRIBUTE, outcome.polygon_regions)

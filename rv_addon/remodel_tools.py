@@ -16,8 +16,9 @@ from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatPrope
 
 from ..core.remodelling.cases import PAPER_CASES
 from . import geometry_source, mesh_bridge, results, shape_keys
+from .background import LongOperator, LongWork, not_busy, unchanged_object
 from .panel import SubPanel
-from .running import progress, report_lines, run_reported, ui
+from .running import report_lines, ui
 
 CASE_FILE = "FILE"
 KEY_PREFIX = "Remodel"
@@ -70,7 +71,7 @@ def _is_surface(obj) -> bool:
     return obj is not None and obj.type == "MESH" and obj.get(results.SOURCE_KEY) is None
 
 
-class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
+class RV_PARCELLATION_OT_remodel(LongOperator, bpy.types.Operator):
     """Grow the surface by a prescribed strain until its volume rises by the target: a new shape key"""
 
     bl_idname = "rv_parcellation.remodel"
@@ -108,9 +109,10 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         if not obj.data.polygons:
             cls.poll_message_set("The active mesh has no faces")
             return False
-        return True
+        return not_busy(cls, context)
 
     def invoke(self, context, event):
+        self._interactive = True  # after the dialog, execute runs the work modal (Esc cancels)
         return context.window_manager.invoke_props_dialog(self)
 
     def draw(self, context):
@@ -130,10 +132,6 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         if self.animate:
             layout.prop(self, "seconds")
 
-    def execute(self, context):
-        with progress(context, 3) as step:
-            return run_reported(self, lambda: self._remodel(context, step))
-
     def _case(self):
         from ..core.errors import OptionError
         from ..core.sidebar.remodel_regions import case_with_target
@@ -144,7 +142,8 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         value = {"ML": {"target_ml": self.target_value}, "PERCENT": {"target_percent": self.target_value}}
         return case_with_target(source, **value.get(self.target, {}))
 
-    def _remodel(self, context, step):
+    def prepare(self, context) -> LongWork:
+        """Read and prepare the surface (this thread); the work remodels it (core) and writes the new key."""
         from ..core.sidebar.remodel_regions import remodel_with_regions
 
         obj = context.active_object
@@ -153,24 +152,25 @@ class RV_PARCELLATION_OT_remodel(bpy.types.Operator):
         vertices_mm, faces = geometry_source.surface(obj, self.geometry, self.shape_key)
         used = geometry_source.describe(obj, self.geometry, self.shape_key)
         prepared = mesh_bridge.prepared_surface(obj, vertices_mm, faces)
-        step(1)
-        print(f"rv_parcellation: remodelling '{obj.name}' by {case.name} (parcellating before and after: up to a "
-              "minute)", flush=True)
-        remodelled = remodel_with_regions(vertices_mm, prepared, case, self.method,
-                                          progress=lambda line: print(f"rv_parcellation: {line}", flush=True))
-        step(2)
-        key = shape_keys.set_key_vertices(obj, shape_keys.unique_key_name(obj, f"{KEY_PREFIX} {case.name}"),
-                                          remodelled.input_vertices_mm)
-        if source_key is not None:  # the value 0 -> 1 grows the remodelling out of the shape it started from
-            key.relative_key = obj.data.shape_keys.key_blocks[source_key]
-        self._show(context, obj, key)
-        entry = _store(obj, key.name, remodelled, self.method)
-        step(3)
-        report_lines(self, prepared.report)
-        self.report({"INFO"}, ui("{name}: {used}; remodelled into shape key '{key}': {before:.2f} -> {after:.2f} ml "
-                                 "({total:+.2f} ml in the regions)", name=obj.name, used=used, key=key.name,
-                                 before=entry.volume_before_ml, after=entry.volume_after_ml,
-                                 total=entry.delta_total_ml))
+        name, n_vertices, method = obj.name, len(obj.data.vertices), self.method
+
+        def apply(context, remodelled) -> None:
+            target = unchanged_object(name, n_vertices, "Remodel")
+            key = shape_keys.set_key_vertices(target, shape_keys.unique_key_name(target, f"{KEY_PREFIX} {case.name}"),
+                                              remodelled.input_vertices_mm)
+            if source_key is not None:  # the value 0 -> 1 grows the remodelling out of the shape it started from
+                key.relative_key = target.data.shape_keys.key_blocks[source_key]
+            self._show(context, target, key)
+            entry = _store(target, key.name, remodelled, method)
+            report_lines(self, prepared.report)
+            self.report({"INFO"}, ui("{name}: {used}; remodelled into shape key '{key}': {before:.2f} -> {after:.2f} "
+                                     "ml ({total:+.2f} ml in the regions)", name=name, used=used, key=key.name,
+                                     before=entry.volume_before_ml, after=entry.volume_after_ml,
+                                     total=entry.delta_total_ml))
+
+        return LongWork(ui("Remodel of {name} ({case})", name=name, case=case.name),
+                        lambda progress: remodel_with_regions(vertices_mm, prepared, case, method, progress=progress),
+                        apply, steps=None, owner=name)
 
     def _show(self, context, obj, key) -> None:
         """Key the value 0 -> 1 from the current frame, within the scene's range (a beat's timeline is not

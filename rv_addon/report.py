@@ -1,8 +1,10 @@
-"""Export Report: the tables (volumes.csv, result.json, as the command line writes them) and a rendered figure
-(:mod:`.report_render`) into a folder the user picks.
+"""Export Report: the command line's files into a folder the user picks.
 
-The tables are the whole beat's (``rvparc cycle``'s columns, from :func:`.cycle_properties.cycle_rows`)
-when the Cycle operator has run on the object, else the frame Parcellate stored (``rvparc parcellate``'s).
+After Parcellate Cycle in this session: exactly ``rvparc cycle``'s files, figures included, written by core's
+:func:`~core.jobs.cycle_job.write_cycle_outputs` from the beat the cycle measured (:mod:`.kept_beats`). Else
+the tables (volumes.csv, result.json, as the command line writes them): the whole beat's stored in
+``Object.rv_cycle`` (a saved file keeps no more; the report says how to get the figures), or the frame
+Parcellate stored, with a rendered figure of its region objects (:mod:`.report_render`).
 
 The folder follows the command line's policy (:class:`rv_parcellation.core.outputs.output_folder.OutputFolder`):
 files are written into a staging folder and moved in only when all are written, and a folder that already
@@ -13,7 +15,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, IntProperty, StringProperty
 
-from . import cycle_properties, mesh_bridge, report_render, results
+from . import cycle_properties, kept_beats, mesh_bridge, preferences, report_render, results
 from .panel import SubPanel
 from .running import progress, run_reported, ui
 
@@ -50,7 +52,8 @@ def _frame_tables(source) -> dict:
     volumes, summary = results.stored_volumes(source)
     frame = StoredFrame(volumes, summary["enclosed_volume_ml"], summary["relative_volume_difference"],
                         summary.get("error_ml", {}))
-    document = dict(_summary(source, summary.get("report", "").splitlines()), distances="geodesic",
+    document = dict(_summary(source, summary.get("report", "").splitlines()),
+                    distances=summary.get("distances", "geodesic"),
                     ejection_fraction_percent=None, timings_s={"ed": {"total": summary.get("seconds")}})
     return {"rows": frame_rows({"ed": frame}, {}), "document": document}
 
@@ -80,7 +83,9 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
     directory: StringProperty(name="Folder", subtype="DIR_PATH", description="Where the report goes")
     overwrite: BoolProperty(name="Overwrite", default=False,
                             description="Replace the results of an earlier report or rvparc run in the folder")
-    figure: BoolProperty(name="Figure", default=True, description="Also render the regions (Workbench) with a legend")
+    figure: BoolProperty(name="Figure", default=True,
+                         description="One parcellated frame: also render the region objects (Workbench) with a legend. "
+                                     "A beat parcellated in this session always gets rvparc cycle's figures")
     width_px: IntProperty(name="Width", default=1200, min=200, max=8000, subtype="PIXEL",
                           description="The figure's width (its height is two thirds of it)")
     filter_folder: BoolProperty(default=True, options={"HIDDEN"})
@@ -96,6 +101,8 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
         return True
 
     def invoke(self, context, event):
+        if not self.directory and preferences.report_folder():
+            self.directory = preferences.report_folder()  # the file browser opens there
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
@@ -105,13 +112,16 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
 
     def _export(self, context, step):
         from ..core.errors import OutputError
+        from ..core.jobs.cycle_job import CYCLE_OUTPUTS, write_cycle_outputs
         from ..core.outputs.output_folder import OutputFolder
         from ..core.sidebar.report_tables import REPORT_FIGURE, report_names, write_report_tables
 
         if not self.directory:
             raise OutputError("choose a folder for the report")
         source = _source(context)
-        names = report_names(self.figure)
+        has_cycle = bool(cycle_properties.cycle_rows(source))
+        beat = kept_beats.kept(source) if has_cycle else None
+        names = list(CYCLE_OUTPUTS) if beat is not None else report_names(self.figure)
         target = bpy.path.abspath(self.directory)
         try:
             folder = OutputFolder(target, names, self.overwrite)
@@ -119,13 +129,19 @@ class RV_PARCELLATION_OT_export_report(bpy.types.Operator):
             raise OutputError(str(error).replace("choose another --out", "choose another folder")
                               .replace("add --overwrite", "tick Overwrite")) from None
         with folder:
-            tables = _tables(source)
-            write_report_tables(folder.staging, files=names, **tables)
-            step(1)
-            if self.figure:
-                report_render.render_figure(source, str(folder.path(REPORT_FIGURE)), self.width_px,
-                                            self.width_px * 2 // 3)
+            if beat is not None:  # the beat measured in this session: exactly rvparc cycle's files
+                write_cycle_outputs(folder.staging, beat.job())
+            else:
+                write_report_tables(folder.staging, files=names, **_tables(source))
+                step(1)
+                if self.figure:
+                    report_render.render_figure(source, str(folder.path(REPORT_FIGURE)), self.width_px,
+                                                self.width_px * 2 // 3)
             written = folder.commit()
+        if beat is None and has_cycle:
+            self.report({"WARNING"}, ui("the cycle's figures (volumes.png, strain.png, ed/es_regions.png) are drawn "
+                                        "from its parcellation, which a saved file does not keep: run Parcellate "
+                                        "Cycle again for them"))
         self.report({"INFO"}, ui("{name}: wrote {count} files to {folder}", name=source.name, count=len(written),
                                  folder=folder.target))
 
@@ -142,7 +158,12 @@ class RV_PARCELLATION_PT_report(SubPanel, bpy.types.Panel):
 
     def draw(self, context):
         self.layout.operator(RV_PARCELLATION_OT_export_report.bl_idname, icon="EXPORT")
-        if not report_render.region_objects(context.active_object):
+        obj = context.active_object
+        if kept_beats.kept(obj) is not None:
+            self.layout.label(text=ui("rvparc cycle's files, figures included"), icon="CHECKMARK")
+        elif cycle_properties.cycle_rows(obj):
+            self.layout.label(text=ui("Tables only: run Parcellate Cycle for the figures"), icon="INFO")
+        elif not report_render.region_objects(obj):
             self.layout.label(text=ui("No region objects: the figure needs Parcellate again"), icon="ERROR")
 
 

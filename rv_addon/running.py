@@ -36,30 +36,42 @@ def report_bug(operator, error: BaseException) -> None:
 
 
 def run_reported(operator, work) -> set[str]:
-    """Call ``work()``; {'FINISHED'}, or {'CANCELLED'} with the error reported on ``operator``.
+    """Call ``work()`` under the preferences' size policy; {'FINISHED'}, or {'CANCELLED'} with the error
+    reported on ``operator`` (:func:`report_error`).
 
     ``work`` reports its own success; it must leave Blender's data unchanged when it raises (do the core
     work first, write to Blender last).
     """
-    from ..core.errors import RVParcellationError
+    try:
+        with size_policy_of_preferences():
+            work()
+    except Exception as error:  # classified and reported: see report_error  # noqa: BLE001
+        report_error(operator, error)
+        return {"CANCELLED"}
+    return {"FINISHED"}
+
+
+def size_policy_of_preferences():
+    """core's size policy as the add-on's preferences set it (enter it with ``with``); read Blender's
+    preferences on the calling (main) thread, so the policy can be entered on a worker thread."""
     from ..core.mesh.cost import size_policy
     from .preferences import HOW_TO_ALLOW, allow_large
 
-    try:
-        with size_policy(allow_large(), how_to_allow=HOW_TO_ALLOW):
-            work()
-    except ImportError as error:
-        if (error.name or "").partition(".")[0] not in WHEELS:
-            report_bug(operator, error)  # our own import failed: a bug, not a missing wheel
-        else:  # a wheel the extension's zip carries is not installed
-            operator.report({"ERROR"}, DEPENDENCIES_MISSING.format(error=error))
-    except (RVParcellationError, OSError) as error:  # the input, its options or a file: the user can fix it
+    return size_policy(allow_large(), how_to_allow=HOW_TO_ALLOW)
+
+
+def report_error(operator, error: Exception) -> None:
+    """Report ``error`` on ``operator``: a :class:`RVParcellationError` (the input or options; the user can
+    fix it) or an ``OSError`` (a file) as one ERROR line; a missing wheel as the dependency message;
+    anything else as a bug, its traceback in the system console."""
+    from ..core.errors import RVParcellationError
+
+    if isinstance(error, ImportError) and (error.name or "").partition(".")[0] in WHEELS:
+        operator.report({"ERROR"}, DEPENDENCIES_MISSING.format(error=error))  # a wheel the zip carries is missing
+    elif isinstance(error, (RVParcellationError, OSError)):
         operator.report({"ERROR"}, str(error))
-    except Exception as error:  # a bug in rv-parcellation: say so, keep the traceback  # noqa: BLE001
+    else:  # a bug in rv-parcellation (our own import failing included): say so, keep the traceback
         report_bug(operator, error)
-    else:
-        return {"FINISHED"}
-    return {"CANCELLED"}
 
 
 def report_lines(operator, lines, prefix: str = "") -> None:
@@ -86,6 +98,8 @@ def progress(context, steps: int):
 
 REGION_OBJECT_KEY, SOURCE_OBJECT_KEY = "rv_region", "rv_parcellation_source"
 """The custom properties Parcellate puts on its region objects (:mod:`.results`: the same names)."""
+MAP_LINES_KEY = "rv_map_lines_of"
+"""The custom property Distance Maps puts on its lines object (:mod:`.surface_tools`): the surface's name."""
 
 
 def poll_active_mesh(cls, context, mode: str | None = "OBJECT") -> bool:
@@ -102,6 +116,10 @@ def poll_active_mesh(cls, context, mode: str | None = "OBJECT") -> bool:
     obj = context.active_object
     if obj is None or obj.type != "MESH":
         cls.poll_message_set("Make the right-ventricle surface mesh the active object")
+        return False
+    if obj.get(MAP_LINES_KEY) is not None:  # the lines Distance Maps drew over a surface
+        cls.poll_message_set(f"These are the map lines of '{obj.get(MAP_LINES_KEY)}': make that surface the active "
+                             "object")
         return False
     if obj.get(REGION_OBJECT_KEY) is not None:  # a region Parcellate made, not a surface to work on
         cls.poll_message_set(f"This is a region of '{obj.get(SOURCE_OBJECT_KEY, 'a parcellation')}': make its "

@@ -19,10 +19,14 @@ def beat():
 
 def test_a_measured_beat_gives_the_command_line_rows_and_a_region_on_every_face(beat):
     phantom, frames, times = beat
-    steps = []
-    measured = measure_beat(frames, phantom.faces, phantom.landmarks, times_ms=times, step=steps.append)
+    lines = []
+    measured = measure_beat(frames, phantom.faces, phantom.landmarks, times_ms=times, name="phantom",
+                            progress=lines.append)
     cycle = measured.cycle
-    assert steps == list(range(1, len(frames) + 1))
+    # one line per frame, the line rvparc cycle prints (ED first, then ES, then the others in order)
+    order = [cycle.ed, cycle.es] + [k for k in range(len(frames)) if k not in (cycle.ed, cycle.es)]
+    assert lines == [f"phantom: {cycle.frames[k].progress_line()}" for k in order]
+    assert all(" ml, " in line and " mesh, " in line for line in lines)
     assert [row["frame"] for row in measured.rows] == list(range(len(frames)))
     assert (cycle.ed, cycle.es) == (int(np.argmax([r["total_ml"] for r in measured.rows])),
                                     int(np.argmin([r["total_ml"] for r in measured.rows])))

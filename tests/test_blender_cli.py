@@ -84,6 +84,32 @@ def test_the_blender_command_writes_what_rvparc_parcellate_writes(blender, regis
     assert handler(["--help"]) == 0
 
 
+def test_the_blender_command_writes_what_rvparc_cycle_writes_figures_included(blender, registered,
+                                                                             replayed_volume_mesh, tmp_path,
+                                                                             monkeypatch):
+    """Blender ships no matplotlib: ``blender --command rv_parcellation cycle`` wrote neither volumes.png nor
+    strain.png. The figures are drawn with numpy now: the same files, the same bytes."""
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.inputs.phantom import write_phantom_beat
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    [(_, handler)] = registered["register"]
+    beat = tmp_path / "beat"
+    beat.mkdir()
+    phantom, folder = write_phantom_beat(beat, 4)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    argv = ["cycle", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--out"]
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as in Blender
+    assert handler(argv + [str(tmp_path / "blender")]) == 0
+    monkeypatch.delitem(sys.modules, "matplotlib")
+    assert main(argv + [str(tmp_path / "rvparc")]) == 0
+    written = sorted(p.name for p in (tmp_path / "blender").iterdir())
+    assert written == sorted(p.name for p in (tmp_path / "rvparc").iterdir())
+    assert {"volumes.png", "strain.png", "ed_regions.png", "es_regions.png", "volumes.csv"} <= set(written)
+    for name in ("volumes.csv", "volumes.png", "strain.png", "ed_regions.png", "es_regions.png"):
+        assert (tmp_path / "blender" / name).read_bytes() == (tmp_path / "rvparc" / name).read_bytes(), name
+
+
 def test_disable_unregisters_the_command(blender, registered):
     bpy = blender.bpy
     module = importlib.import_module(f"{DEV_MODULE}.rv_addon.cli_command")

@@ -13,6 +13,7 @@ import pytest
 from support.beat import VolumeMeshReplay, as_blender_floats, beat_object, reference_landmarks
 from support.blender import (
     DEV_MODULE,
+    DirectCall,
     disable,
     draw_panel,
     enable,
@@ -35,13 +36,8 @@ def _addon(name):
 
 def _execute(bpy, idname_class, **properties):
     """An operator's execute with a stand-in for self (its reports are kept): (result, reports)."""
-    from types import SimpleNamespace
-
-    reports = []
-    stub = SimpleNamespace(report=lambda kind, message: reports.append((set(kind), message)), **properties)
-    cls = getattr(bpy.types, idname_class)
-    stub._run = lambda context, obj: cls._run(stub, context, obj)
-    return cls.execute(stub, bpy.context), reports
+    call = DirectCall(getattr(bpy.types, idname_class), **properties)
+    return call.execute(bpy.context), call.reports
 
 
 # --- Parcellate: which geometry --------------------------------------------------------------------

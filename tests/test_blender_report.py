@@ -16,6 +16,7 @@ from support.blender import (
     disable,
     draw_panel,
     enable,
+    image_rgba,
     make_active,
     mesh_object,
     replay_first_volume_mesh,
@@ -52,14 +53,7 @@ def parcellated(blender, dev_addon, monkeypatch, tmp_path):
 
 def _pixels(bpy, path):
     """(h, w, 3) uint8 sRGB pixels of a PNG file, row 0 at the top."""
-    image = bpy.data.images.load(str(path))
-    try:
-        w, h = image.size
-        rgba = np.empty(w * h * 4, dtype=np.float32)
-        image.pixels.foreach_get(rgba)
-    finally:
-        bpy.data.images.remove(image)
-    return np.round(rgba.reshape(h, w, 4)[::-1, :, :3] * 255).astype(np.uint8)
+    return np.round(image_rgba(bpy, path)[::-1, :, :3] * 255).astype(np.uint8)
 
 
 def _srgb(linear):
@@ -139,6 +133,64 @@ def test_after_the_cycle_the_report_has_the_cycle_commands_columns(blender, parc
     assert (document["ed_frame"], document["es_frame"]) == (0, 1)
     assert document["ejection_fraction_percent"]["inlet"] == pytest.approx(42.9, rel=1e-6)
     assert document["frames"] == cycle_rows
+
+
+def test_after_parcellate_cycle_the_report_is_rvparc_cycles_files_figures_included(blender, dev_addon, monkeypatch,
+                                                                                    tmp_path):
+    """The report after Cycle had volumes.csv, result.json and a Workbench render; ``rvparc cycle`` writes the
+    curves and both frames' region pictures too. Now the report is rvparc cycle's files, from the beat the
+    cycle measured: same names, volumes to 1e-6, the same figures byte for byte."""
+    from support.beat import as_blender_floats, beat_object
+    from support.png import read_png
+
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    from rv_parcellation.core.io import write_obj
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    bpy = blender.bpy
+    phantom = make_phantom(resolution=16)
+    frames, _ = phantom_sequence(phantom, 4)
+    frames = as_blender_floats(frames)  # the files hold what the shape keys hold
+    beat = tmp_path / "beat"
+    beat.mkdir()
+    for k, frame in enumerate(frames):
+        write_obj(beat / f"beat_{k:02d}.obj", frame, phantom.faces)
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    sets = {k: getattr(phantom.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")}
+    replay_first_volume_mesh(monkeypatch)
+    assert main(["cycle", str(beat), "--landmarks", str(tmp_path / "lm.json"), "--out", str(tmp_path / "rvparc")]) == 0
+    name = json.loads((tmp_path / "rvparc" / "result.json").read_text())["subject"]
+    obj = beat_object(bpy, name, frames, phantom.faces, sets, times_ms=None, ed=-1, es=-1)
+    assert bpy.ops.rv_parcellation.parcellate_cycle() == {"FINISHED"}
+    assert bpy.ops.rv_parcellation.export_report(directory=str(tmp_path / "blender")) == {"FINISHED"}
+
+    written = sorted(p.name for p in (tmp_path / "blender").iterdir())
+    assert written == sorted(p.name for p in (tmp_path / "rvparc").iterdir()) == sorted(
+        ["volumes.csv", "volumes.png", "strain.png", "ed_regions.png", "es_regions.png", "result.json"])
+    tables = {}
+    for where in ("blender", "rvparc"):
+        with open(tmp_path / where / "volumes.csv", newline="") as handle:
+            tables[where] = list(csv.DictReader(handle))
+    assert len(tables["blender"]) == len(tables["rvparc"]) == 4
+    for ours, theirs in zip(tables["blender"], tables["rvparc"]):
+        assert ours.keys() == theirs.keys() and ours["mesh"] == theirs["mesh"]
+        for column in ("inlet_ml", "outflow_ml", "apical_ml", "total_ml", "strain_area_whole"):
+            assert float(ours[column]) == pytest.approx(float(theirs[column]), rel=1e-6, abs=1e-9), column
+    for figure in ("volumes.png", "strain.png", "ed_regions.png", "es_regions.png"):
+        ours, theirs = read_png(tmp_path / "blender" / figure), read_png(tmp_path / "rvparc" / figure)
+        assert ours.shape == theirs.shape and np.abs(ours.astype(int) - theirs).max() <= 2, figure
+    document = json.loads((tmp_path / "blender" / "result.json").read_text())
+    assert (document["ed_frame"], document["es_frame"]) == (obj.rv_cycle.ed, obj.rv_cycle.es)
+    labels = [text for kind, text, _ in draw_panel(bpy, getattr(bpy.types, REPORT_PANEL)) if kind == "label"]
+    assert labels == ["rvparc cycle's files, figures included"]
+
+    # A saved file keeps the table, not the parcellation: then the tables, and the report says why no figures.
+    importlib.import_module(f"{DEV_MODULE}.rv_addon.kept_beats").KEPT.clear()
+    labels = [text for kind, text, _ in draw_panel(bpy, getattr(bpy.types, REPORT_PANEL)) if kind == "label"]
+    assert labels == ["Tables only: run Parcellate Cycle for the figures"]
+    assert bpy.ops.rv_parcellation.export_report(directory=str(tmp_path / "later"), figure=False) == {"FINISHED"}
+    assert sorted(p.name for p in (tmp_path / "later").iterdir()) == ["result.json", "volumes.csv"]
 
 
 def test_a_folder_with_results_is_refused_unless_overwrite(blender, parcellated, tmp_path):

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..inputs.prepare import LandmarkSpec, PreparedSurface, prepare_surface
-from ..jobs.cycle_job import cycle_rows, cycle_strain
+from ..jobs.cycle_job import CycleJob, cycle_document, cycle_rows, cycle_strain, cycle_summary
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle, parcellate_surface
 from ..parcellation.single_frame import Parcellation
 from ..parcellation.triangle_split import region_area_fractions
+from ..progress import Progress, teller
 from ..strain.beat_strain import BeatStrain
 from ..strain.surface_strain import RegionalStrain, regional_strain
 from .beat_preparation import PreparedBeat, prepare_beat
@@ -40,9 +41,11 @@ class MeasuredSurface:
     face_regions: np.ndarray
 
 
-def measure_surface(prepared: PreparedSurface, name: str = "the surface") -> MeasuredSurface:
+def measure_surface(prepared: PreparedSurface, name: str = "the surface",
+                    distance_method: str = "geodesic") -> MeasuredSurface:
     """Parcellate a prepared surface as ``rvparc parcellate`` does, and give each face its region (to colour
-    the surface itself, so that no region object has to lie on it).
+    the surface itself, so that no region object has to lie on it). ``distance_method``: 'geodesic' or
+    'heat' (:func:`.geodesics.surface_distances`).
 
     Examples
     --------
@@ -53,7 +56,8 @@ def measure_surface(prepared: PreparedSurface, name: str = "the surface") -> Mea
     >>> measured.face_regions.shape == (len(p.faces),), sorted(set(measured.face_regions.tolist()))
     (True, [0, 1, 2])
     """
-    result = parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks, name=name)
+    result = parcellate_surface(prepared.vertices_mm, prepared.faces, prepared.landmarks, name=name,
+                                distance_method=distance_method)
     return MeasuredSurface(result, face_regions(region_area_fractions(result.distances.as_columns(), prepared.faces)))
 
 
@@ -73,6 +77,8 @@ class MeasuredBeat:
         The region of each prepared face on the ED surface (its largest share).
     report : list of str
         The preparation's and the cycle's lines, warnings included, once each.
+    distance_method : str
+        'geodesic' or 'heat'.
     """
 
     beat: PreparedBeat
@@ -81,33 +87,42 @@ class MeasuredBeat:
     rows: list
     face_regions: np.ndarray
     report: list
+    distance_method: str = "geodesic"
+
+    def job(self) -> CycleJob:
+        """The beat as ``rvparc cycle`` holds it (result.json's document included), to write its files with
+        :func:`.cycle_job.write_cycle_outputs` (Blender's Export Report after Parcellate Cycle)."""
+        sequence = self.beat.sequence
+        summary = cycle_summary(sequence, self.cycle, distances=self.distance_method)
+        return CycleJob(sequence, self.cycle, self.strain, cycle_document(sequence, self.cycle, self.strain, summary))
 
 
 def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSpec = "auto",
                  ed: int | None = None, es: int | None = None, times_ms: np.ndarray | None = None,
                  names: tuple[str, ...] | None = None, name: str = "beat", valve_faces: np.ndarray | None = None,
-                 step=None) -> MeasuredBeat:
+                 progress: Progress | None = None, distance_method: str = "geodesic") -> MeasuredBeat:
     """Prepare a beat held in memory (:func:`.beat_preparation.prepare_beat`), parcellate every frame on one
     carried volume mesh, and take the strain of every frame against ED.
 
-    Parameters are those of :func:`.beat_preparation.prepare_beat`; ``step(k)`` is called after the k-th
-    frame is done (progress).
+    Parameters are those of :func:`.beat_preparation.prepare_beat`; ``progress`` (:data:`~core.progress.Progress`)
+    is told exactly one line per frame as it is done, the line ``rvparc cycle`` prints
+    (``'<name>: frame 3 (120 ms): Inlet ... ml, carried mesh, 0.21 s'``), so a caller can count frames; it
+    may raise :class:`~core.progress.Cancelled` to stop. ``distance_method``: the ED frame's distances,
+    'geodesic' or 'heat'.
     """
     beat = prepare_beat(frames_mm, faces, landmarks, ed=ed, es=es, times_ms=times_ms, names=names, name=name,
                         valve_faces=valve_faces)
-    sequence, done = beat.sequence, []
+    sequence, say = beat.sequence, teller(progress)
 
     def frame_done(summary: FrameVolumes, _result) -> None:
-        done.append(summary.frame)
-        if step is not None:
-            step(len(done))
+        say(f"{name}: {summary.progress_line()}")
 
     cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
-                             sequence.times_ms, progress=frame_done)
+                             sequence.times_ms, progress=frame_done, distance_method=distance_method)
     strain = cycle_strain(sequence, cycle)
     regions = face_regions(region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces))
     report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings))
-    return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report)
+    return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report, distance_method)
 
 
 @dataclass(frozen=True)

@@ -128,7 +128,11 @@ def write_face_colours(obj: bpy.types.Object, name: str, polygon_rgba: np.ndarra
 
 
 def show_colour_attributes(context) -> None:
-    """Solid shading in the 3D viewports of the current screen shows colour attributes (no screen: nothing)."""
+    """Solid shading of the current screen's 3D viewports, and the scene's Workbench render (F12), show
+    colour attributes (no screen: the render only)."""
+    scene = getattr(context, "scene", None)
+    if scene is not None:
+        scene.display.shading.color_type = "VERTEX"  # a Workbench render showed the surface grey
     screen = getattr(context, "screen", None)
     for area in [] if screen is None else screen.areas:
         if area.type == "VIEW_3D":

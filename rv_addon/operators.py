@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import beat_bridge, geometry_source, mesh_bridge, results
+from . import beat_bridge, geometry_source, mesh_bridge, preferences, results
 from .running import poll_active_mesh, report_lines, run_reported
 
 REGION_ATTRIBUTE = "rv_parcellate_region"
@@ -63,10 +63,11 @@ def parcellate_object(operator, source: bpy.types.Object, scene: bpy.types.Scene
     used = geometry_source.describe(source, geometry, key_name)
     vertices_mm, faces = geometry_source.surface(source, geometry, key_name)
     prepared = mesh_bridge.prepared_surface(source, vertices_mm, faces)
-    measured = measure_surface(prepared, source.name)
+    method = preferences.distance_method()
+    measured = measure_surface(prepared, source.name, method)
     result = measured.result
     results.write_regions(source, result, scene)  # all or nothing; its collection hidden when made
-    results.store_volumes(source, result, len(vertices_mm), prepared.report)
+    results.store_volumes(source, result, len(vertices_mm), prepared.report, method)
     # the source shows its regions itself (over the beat too: they are carried by correspondence), so that no
     # region object lies on it and flickers through it
     regions, rgba = beat_bridge.polygon_regions(source, measured.face_regions, prepared.repair, prepared.valve_faces,
@@ -76,7 +77,8 @@ def parcellate_object(operator, source: bpy.types.Object, scene: bpy.types.Scene
     beat_bridge.show_colour_attributes(bpy.context)
     report_lines(operator, prepared.report)
     volumes = ", ".join(f"{results.REGION_LABELS[r]} {v:.1f} ml" for r, v in result.volumes_ml.items())
-    operator.report({"INFO"}, f"{source.name}: {volumes} ({sum(result.timings_s.values()):.1f} s; {used})")
+    heat = "; heat-method distances (preferences)" if method == "heat" else ""
+    operator.report({"INFO"}, f"{source.name}: {volumes} ({sum(result.timings_s.values()):.1f} s; {used}{heat})")
 
 
 CLASSES = (RV_PARCELLATION_OT_parcellate,)

@@ -102,7 +102,7 @@ def write_regions(source: bpy.types.Object, result, scene: bpy.types.Scene) -> l
     objects = []
     try:
         for region in REGIONS:
-            vertices_mm, faces = result.region(region).boundary_surface()
+            vertices_mm, faces = result.display_surface(region)  # manifold, without slivers
             obj = mesh_object_from_arrays(f"{object_name(source, region)} (new)", vertices_mm, faces, collection)
             objects.append(obj)
             obj[SOURCE_KEY] = source.name
@@ -118,8 +118,9 @@ def write_regions(source: bpy.types.Object, result, scene: bpy.types.Scene) -> l
     return objects
 
 
-def store_volumes(source: bpy.types.Object, result, n_vertices: int, report=()) -> None:
-    """Volumes (ml), checks and the preparation report (one line each) as custom properties of the source."""
+def store_volumes(source: bpy.types.Object, result, n_vertices: int, report=(), distances: str = "geodesic") -> None:
+    """Volumes (ml), checks, the distance method and the preparation report (one line each) as custom
+    properties of the source."""
     source[VOLUMES_KEY] = {region: float(result.volumes_ml[region]) for region in REGIONS}
     source[SUMMARY_KEY] = {
         "total_ml": float(result.volume_mesh_volume_ml),
@@ -128,6 +129,7 @@ def store_volumes(source: bpy.types.Object, result, n_vertices: int, report=()) 
         "seconds": float(sum(result.timings_s.values())),
         "n_vertices": int(n_vertices),
         "report": "\n".join(report),
+        "distances": distances,
         "error_ml": {region: float(ml) for region, ml in result.error_ml.items()},
     }
 

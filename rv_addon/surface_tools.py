@@ -17,10 +17,10 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty
 
-from . import geometry_source, mesh_bridge, shape_keys
+from . import beat_bridge, geometry_source, mesh_bridge, preferences, shape_keys
 from .panel import SubPanel
 from .results import REGION_COLOURS, REGION_LABELS
-from .running import poll_active_mesh, progress, report_lines, run_reported, ui
+from .running import MAP_LINES_KEY, poll_active_mesh, progress, report_lines, run_reported, ui
 
 DISTANCE_ATTRIBUTES = {"tricuspid": "d_t", "pulmonary": "d_p", "apex": "d_a"}
 REGION_ATTRIBUTE = "rv_region"
@@ -198,15 +198,29 @@ def write_distance_maps(mesh: bpy.types.Mesh, maps, colours) -> None:
     mesh.update()
 
 
-def show_attribute_colours(screen) -> int:
-    """Solid shading of the screen's 3D Viewports colours by attribute; how many were switched."""
-    switched = 0
-    for area in getattr(screen, "areas", ()):
-        for space in area.spaces if area.type == "VIEW_3D" else ():
-            if space.type == "VIEW_3D" and space.shading.type == "SOLID":
-                space.shading.color_type = "VERTEX"  # shown as "Attribute"
-                switched += 1
-    return switched
+def write_map_lines(context, obj: bpy.types.Object, lines) -> bpy.types.Object:
+    """The lines as a child object of loose edges, '<name> map lines', drawn crisp over the surface; an
+    earlier one of this surface is replaced (its mesh too)."""
+    name = f"{obj.name} map lines"
+    for old in [o for o in bpy.data.objects if o.get(MAP_LINES_KEY) == obj.name]:
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        if mesh is not None and mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(lines.points_mm))
+    mesh.vertices.foreach_set("co", lines.points_mm.astype(np.float32).ravel())
+    mesh.edges.add(len(lines.kind))
+    mesh.edges.foreach_set("vertices", lines.edges.astype(np.int32).ravel())
+    mesh_bridge.write_attribute(mesh, "rv_line_kind", "INT", "EDGE", lines.kind)
+    mesh.update()
+    line_object = bpy.data.objects.new(name, mesh)
+    line_object[MAP_LINES_KEY] = obj.name
+    (obj.users_collection[0] if obj.users_collection else context.scene.collection).objects.link(line_object)
+    line_object.parent = obj  # world coordinates now; it follows the surface from here on
+    line_object.matrix_parent_inverse = obj.matrix_world.inverted()
+    line_object.hide_select = True
+    return line_object
 
 
 class RV_PARCELLATION_OT_distance_maps(bpy.types.Operator):
@@ -233,28 +247,34 @@ class RV_PARCELLATION_OT_distance_maps(bpy.types.Operator):
             return False
         return True
 
+    def invoke(self, context, event):
+        self.method = preferences.distance_method()  # the preference is the default; the redo panel changes it
+        return self.execute(context)
+
     def execute(self, context):
         return run_reported(self, lambda: self.compute(context))
 
     def compute(self, context):
-        from ..core.sidebar.distance_maps import distance_maps, region_colours
+        from ..core.sidebar.distance_maps import surface_maps
 
         obj = context.active_object
         with progress(context, 2) as step:
             landmarks = mesh_bridge.landmarks_from_vertex_groups(obj)
             vertices_mm, faces = mesh_bridge.surface_from_object(obj)
-            maps = distance_maps(vertices_mm, faces, landmarks, self.method)
+            shown = surface_maps(vertices_mm, faces, landmarks, REGION_COLOURS, self.method, self.iso_spacing_mm)
             step(1)
-            colours = region_colours(maps, REGION_COLOURS, self.iso_spacing_mm)
-            write_distance_maps(obj.data, maps, colours)
+            maps = shown.maps
+            write_distance_maps(obj.data, maps, shown.colours)
+            lines = write_map_lines(context, obj, shown.lines)
         if self.show:
-            show_attribute_colours(context.screen)
+            beat_bridge.show_colour_attributes(context)
         report_lines(self, maps.report)
         shares = ", ".join(f"{REGION_LABELS[region]} {100.0 * (maps.nearest == k).mean():.0f}%"
                            for k, region in enumerate(REGION_COLOURS))
-        self.report({"INFO"}, ui("{name}: d_t, d_p, d_a up to {most:.1f} mm ({used}); nearest region: {shares}",
-                                 name=obj.name, most=float(np.nanmax(maps.as_columns())),
-                                 used=geometry_source.describe(obj), shares=shares))
+        self.report({"INFO"}, ui("{name}: d_t, d_p, d_a up to {most:.1f} mm ({used}); nearest region: {shares}; "
+                                 "iso-lines and borders in '{lines}'", name=obj.name,
+                                 most=float(np.nanmax(maps.as_columns())), used=geometry_source.describe(obj),
+                                 shares=shares, lines=lines.name))
 
 
 # --- sub-panels ----------------------------------------------------------------------------------------

@@ -24,10 +24,12 @@ from support.blender import (
     OPERATOR_CLASS,
     PANEL_CLASS,
     ROOT,
+    DirectCall,
     active_empty,
     disable,
     draw_panel,
     enable,
+    execute_directly,
     landmark_groups,
     make_active,
     mesh_arrays,
@@ -130,8 +132,9 @@ def test_parcellate_adds_region_objects_and_stores_core_volumes(blender, dev_add
         assert np.allclose(np.array(obj.matrix_world), np.eye(4))
         assert [m.name for m in obj.data.materials] == [f"RV {REGION_LABELS[region]}"]
         np.testing.assert_allclose(obj.data.materials[0].diffuse_color, results.REGION_COLOURS[region], atol=1e-6)
-        # Each stored volume is the volume its region mesh encloses (mesh coordinates are float32).
-        assert relative(enclosed_volume_ml(*mesh_arrays(obj)), stored[region]) <= 1e-5, region
+        # Each stored volume is the volume its region object encloses, to what cleaning it moved (slivers
+        # split away, a few tetrahedra added at pinches: core.mesh.manifold; coordinates float32).
+        assert relative(enclosed_volume_ml(*mesh_arrays(obj)), stored[region]) <= 1e-3, region
     np.testing.assert_allclose(results.REGION_COLOURS["inlet"][:3], (0.10, 0.30, 0.90))
 
     # Running again replaces the outputs, never the source; nothing accumulates.
@@ -705,3 +708,74 @@ def test_a_region_object_offers_no_surface_tools(blender, dev_addon):
         assert not getattr(bpy.types, name).poll(bpy.context), name
     make_active(bpy, source)
     assert bpy.types.RV_PARCELLATION_OT_parcellate.poll(bpy.context)
+
+
+def test_region_objects_are_manifold_without_slivers_by_bmeshs_checks(blender, dev_addon):
+    """Region objects had 5-29 non-manifold edges and 43-506 faces under 0.001 mm² (the region's tetrahedra's
+    boundary, cut along iso-surfaces). On the hard synthetic beat's ED frame (an open two-patch export with
+    thin triangles, fan-capped by the repair): every edge and vertex manifold, hardly a sliver left."""
+    import bmesh
+
+    from rv_parcellation.core.inputs.phantom import hard_beat
+
+    bpy = blender.bpy
+    frames, faces, _, _ = hard_beat(n_frames=3)
+    source = mesh_object(bpy, "hard ED", frames[0], faces, {})
+    make_active(bpy, source)
+    assert bpy.ops.rv_parcellation.parcellate() == {"FINISHED"}
+    regions = [o for o in bpy.data.objects if o.get("rv_parcellation_source") == "hard ED"]
+    assert sorted(o["rv_region"] for o in regions) == ["apical", "inlet", "outflow"]
+    for obj in regions:
+        bm = bmesh.new()
+        bm.from_mesh(obj.data)
+        try:
+            areas = np.array([f.calc_area() for f in bm.faces])
+            assert all(e.is_manifold for e in bm.edges), obj.name
+            assert all(v.is_manifold for v in bm.verts), obj.name
+            assert np.count_nonzero(areas < 1e-3 * np.median(areas)) <= 0.002 * len(areas), obj.name
+            assert areas.min() > 0
+            volume_ml = bm.calc_volume(signed=True) / 1000.0
+        finally:
+            bm.free()
+        assert volume_ml == pytest.approx(source["rv_volumes_ml"][obj["rv_region"]], rel=1e-3), obj.name
+
+
+def test_the_preferences_set_the_distance_method_and_the_report_folder(blender, dev_addon, monkeypatch, tmp_path):
+    """Preferences had only 'Allow large surfaces': the distance method was always exact geodesics in the
+    sidebar (rvparc has --distances heat) and Export Report's browser never opened where reports go."""
+    from types import SimpleNamespace
+
+    bpy = blender.bpy
+    preferences = bpy.context.preferences.addons[DEV_MODULE].preferences
+    single_frame = importlib.import_module(f"{DEV_MODULE}.core.parcellation.single_frame")
+    asked, real = [], single_frame.surface_distances
+    monkeypatch.setattr(single_frame, "surface_distances",
+                        lambda *args, **kwargs: asked.append(args[3] if len(args) > 3 else kwargs.get("method"))
+                        or real(*args, **kwargs))
+    vertices, faces, sets = uv_sphere_with_sets(n_lon=18, n_lat=10)
+    obj = mesh_object(bpy, "preferred", vertices, faces, landmark_groups(sets))
+    make_active(bpy, obj)
+    preferences.distance_method = "heat"
+    try:
+        result, reports, messages = execute_directly(bpy, OPERATOR_CLASS, geometry="BASIS", shape_key="")
+        assert result == {"FINISHED"}, reports
+        assert asked == ["heat"] and messages[-1].endswith("heat-method distances (preferences))")
+        assert obj["rv_parcellation"]["distances"] == "heat"
+        call = DirectCall(bpy.types.RV_PARCELLATION_OT_distance_maps, method="geodesic", iso_spacing_mm=10.0,
+                          show=False)
+        assert call.invoke(bpy.context, None) == {"FINISHED"} and call.method == "heat"
+    finally:
+        preferences.distance_method = "geodesic"
+
+    preferences.report_folder = str(tmp_path / "reports")
+    try:
+        opened = []
+        context = SimpleNamespace(window_manager=SimpleNamespace(fileselect_add=opened.append))
+        call = DirectCall(bpy.types.RV_PARCELLATION_OT_export_report, directory="")
+        assert call.invoke(context, None) == {"RUNNING_MODAL"} and opened == [call]
+        assert call.directory == str(tmp_path / "reports")
+        chosen = DirectCall(bpy.types.RV_PARCELLATION_OT_export_report, directory=str(tmp_path / "mine"))
+        chosen.invoke(context, None)
+        assert chosen.directory == str(tmp_path / "mine")  # a folder already given is kept
+    finally:
+        preferences.report_folder = ""

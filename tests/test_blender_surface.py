@@ -263,12 +263,38 @@ def test_distance_maps_are_cores_surface_distances_with_the_nearest_region_as_ac
     colours = bridge().read_attribute(mesh, "rv_regions")
     results = importlib.import_module(f"{DEV_MODULE}.rv_addon.results")
     maps = type("Maps", (), {"as_columns": lambda self: reference.as_columns(), "nearest": nearest})()
-    np.testing.assert_allclose(colours, region_colours(maps, results.REGION_COLOURS, 10.0), rtol=0, atol=1e-6)
+    # flat region colours: the lines are drawn as lines (per-vertex darkening broke them into dashes)
+    np.testing.assert_allclose(colours, region_colours(maps, results.REGION_COLOURS, 0.0, 0.0), rtol=0, atol=1e-6)
     for k in range(3):  # each region colour is on the surface
         assert np.any(np.all(np.isclose(colours, results.REGION_COLOURS[("inlet", "outflow", "apical")[k]],
                                         atol=1e-6), axis=1))
     shares = {label: 100.0 * np.mean(nearest == k) for k, label in enumerate(("Inlet", "RVOT", "Apical"))}
-    assert messages[-1].endswith("nearest region: " + ", ".join(f"{label} {v:.0f}%" for label, v in shares.items()))
+    assert f"nearest region: {', '.join(f'{label} {v:.0f}%' for label, v in shares.items())}; " in messages[-1]
+
+    # The iso-lines and borders: a child of loose edges on the surface, each iso-line point at its level.
+    lines = bpy.data.objects[f"{obj.name} map lines"]
+    assert lines.parent == obj and lines["rv_map_lines_of"] == obj.name and len(lines.data.polygons) == 0
+    assert messages[-1].endswith(f"iso-lines and borders in '{lines.name}'")
+    points = np.empty(len(lines.data.vertices) * 3, dtype=np.float32)
+    lines.data.vertices.foreach_get("co", points)
+    points = points.reshape(-1, 3).astype(np.float64)
+    kind = bridge().read_attribute(lines.data, "rv_line_kind")
+    assert set(np.unique(kind)) == {0, 1, 2, 3} and len(kind) == len(points) // 2  # three regions' lines, borders
+    from scipy.spatial import cKDTree
+    gap, nearest_vertex = cKDTree(vertices).query(points)
+    edge_mm = np.median(np.linalg.norm(vertices[faces[:, 0]] - vertices[faces[:, 1]], axis=1))
+    assert gap.max() < 1.5 * edge_mm  # on the surface (within a triangle of it)
+    iso = np.repeat(kind < 3, 2)
+    levels = np.round(np.min(reference.as_columns()[nearest_vertex[iso]], axis=1) / 10.0) * 10.0
+    assert np.all(levels >= 10.0) and np.median(np.abs(levels - np.min(reference.as_columns()[nearest_vertex[iso]],
+                                                                            axis=1))) < 0.5 * edge_mm
+    make_active(bpy, lines)
+    assert not bpy.ops.rv_parcellation.parcellate.poll()  # the lines are not a surface to work on
+    make_active(bpy, obj)
+    # Running it again replaces the lines object, not adds one.
+    assert execute_directly(bpy, "RV_PARCELLATION_OT_distance_maps", method="geodesic", iso_spacing_mm=5.0,
+                            show=False)[0] == {"FINISHED"}
+    assert [o.name for o in bpy.data.objects if o.get("rv_map_lines_of") == obj.name] == [f"{obj.name} map lines"]
 
     texts = [line[1] for line in draw_panel(bpy, bpy.types.RV_PARCELLATION_PT_distance_maps)]
     most = float(np.float32(reference.tricuspid_mm.max()))

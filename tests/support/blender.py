@@ -249,3 +249,16 @@ class DirectCall:
         if isinstance(static, (staticmethod, classmethod)) or not inspect.isfunction(value):
             return value
         return value.__get__(self)
+
+
+def image_rgba(bpy, path) -> np.ndarray:
+    """(h, w, 4) float RGBA of an image file as Blender loads it (row 0 at the bottom, Blender's order)."""
+    image = bpy.data.images.load(str(path))
+    try:
+        w, h = image.size
+        rgba = np.empty(w * h * 4, dtype=np.float32)
+        image.pixels.foreach_get(rgba)
+    finally:
+        bpy.data.images.remove(image)
+    return rgba.reshape(h, w, 4)
+

@@ -196,16 +196,35 @@ class _Raster:
         return image
 
 
+def view_frame(vertices_mm: np.ndarray, apex_vertices) -> np.ndarray:
+    """The frame of the figures' first view (view A): rows right, up and towards the viewer, right-handed.
+
+    The viewer looks along the surface's thinnest axis, its longest axis up and the apex (the mean of
+    ``apex_vertices``, indices) at the bottom; view B is turned 180° about the up axis.
+
+    Returns
+    -------
+    (3, 3) ndarray
+        Unit rows right, up, towards the viewer; determinant +1.
+    """
+    v = np.asarray(vertices_mm, dtype=np.float64)
+    centred = v - v.mean(axis=0)
+    longest, middle, thinnest = np.linalg.svd(centred, full_matrices=False)[2]
+    up = -longest if centred[np.atleast_1d(np.asarray(apex_vertices, dtype=np.int64))].mean(axis=0) @ longest > 0 \
+        else longest
+    # right-handed: with the viewing axis's sign left to the SVD, a left-handed frame mirrored the view and
+    # drew the faces turned away from the viewer (the far wall from inside), wrong wherever two layers overlap
+    return np.array([middle, up, np.cross(middle, up)])
+
+
 def _rasters(vertices_mm: np.ndarray, faces: np.ndarray, apex_vertex: int, height_px: int) -> list[_Raster]:
-    """The front and back views along the surface's thinnest axis, long axis vertical, apex at the bottom."""
+    """The front and back views along the surface's thinnest axis, long axis vertical, apex at the bottom
+    (:func:`view_frame`)."""
     v = np.asarray(vertices_mm, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
+    right, up, towards = view_frame(v, apex_vertex)
     centred = v - v.mean(axis=0)
-    axes = np.linalg.svd(centred, full_matrices=False)[2]  # rows: longest, middle, thinnest axis
-    if centred[apex_vertex] @ axes[0] > 0:  # apex at the bottom
-        axes = -axes
-    return [_rasterise(centred @ np.array([axes[1] * s, axes[0], axes[2] * s]).T, faces, height_px)
-            for s in (1.0, -1.0)]
+    return [_rasterise(centred @ np.array([right * s, up, towards * s]).T, faces, height_px) for s in (1.0, -1.0)]
 
 
 def _rasterise(p: np.ndarray, faces: np.ndarray, height_px: int) -> _Raster:

@@ -166,7 +166,7 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
         self.select_only(context, obj)
         report_lines(self, prepared.report + timeline.report)
         self.adjust_scene(scene, timeline)
-        self.frame_camera(context, obj)
+        self.frame_camera(context, obj, prepared)
         scene.frame_current = int(timeline.scene_frames[prepared.ed])  # the viewport shows ED
         beat = obj.rv_beat
         if beat.es < 0:
@@ -187,13 +187,14 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
         obj.select_set(True)
         context.view_layer.objects.active = obj
 
-    def frame_camera(self, context, obj) -> None:
+    def frame_camera(self, context, obj, prepared) -> None:
         """A scene camera that sees the object (F12 rendered an empty frame): made if there is none, moved
-        only if the object is out of its view; the open 3D views' clip ranges fit a mm-scale object."""
+        only if the object is out of its view, then looking as the region figures do from the side that shows
+        the three regions best; the open 3D views' clip ranges fit a mm-scale object."""
         from bpy_extras.object_utils import world_to_camera_view
-        from mathutils import Vector
+        from mathutils import Matrix, Vector
 
-        from ..core.sidebar.framing import camera_framing, sees_box
+        from ..core.sidebar.framing import sees_box, surface_camera
 
         scene = context.scene
         corners = np.array([obj.matrix_world @ Vector(c) for c in obj.bound_box])
@@ -208,9 +209,13 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
             camera = bpy.data.objects.new("RV Camera", data)
             scene.collection.objects.link(camera)
             scene.camera = camera
-        framing = camera_framing(corners, min(camera.data.angle_x, camera.data.angle_y))
+        # the new object sits at the origin unrotated: its mesh coordinates are the scene's
+        framing = surface_camera(prepared.frames_mm[prepared.ed], prepared.faces, prepared.landmarks,
+                                 self.narrower_field_of_view(scene, camera.data))
+        back, up = Vector(framing.location_mm) - Vector(framing.target_mm), Vector(framing.up)
+        back.normalize()
         camera.location = Vector(framing.location_mm)
-        camera.rotation_euler = (Vector(framing.target_mm) - camera.location).to_track_quat("-Z", "Y").to_euler()
+        camera.rotation_euler = Matrix((up.cross(back), up, back)).transposed().to_euler()  # looks along -Z
         camera.data.clip_start, camera.data.clip_end = framing.clip_start_mm, framing.clip_end_mm
         for area in (context.screen.areas if context.screen else []):
             if area.type == "VIEW_3D":
@@ -218,6 +223,18 @@ class RV_PARCELLATION_OT_import_beat(bpy.types.Operator, ImportHelper):
                 area.spaces.active.clip_end = max(area.spaces.active.clip_end, framing.clip_end_mm)
         self.report({"INFO"}, ui("camera '{name}' placed to frame {obj} (F12 renders it)", name=camera.name,
                                  obj=obj.name))
+
+    @staticmethod
+    def narrower_field_of_view(scene, data) -> float:
+        """The camera's field of view across the render's shorter side (radians): angle_x and angle_y are
+        the sensor's, not the render's (a 16:9 render with sensor fit AUTO sees less than angle_y)."""
+        from ..core.sidebar.framing import narrower_field_of_view
+
+        render = scene.render
+        width, height = render.resolution_x * render.pixel_aspect_x, render.resolution_y * render.pixel_aspect_y
+        fit = data.sensor_fit if data.sensor_fit != "AUTO" else ("HORIZONTAL" if width >= height else "VERTICAL")
+        angle, fitted = (data.angle_x, width) if fit == "HORIZONTAL" else (data.angle_y, height)
+        return narrower_field_of_view(angle, fitted, width, height)
 
     def adjust_scene(self, scene, timeline) -> None:
         """The frame range (if asked), and mm units if the scene is at its default (said in the report)."""

@@ -26,7 +26,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from ..core.parcellation.clipping import REGIONS
+from ..core.parcellation.regions import REGIONS
 
 VOLUME_FIELDS = (*(f"{r}_ml" for r in REGIONS), "total_ml")
 ERROR_FIELDS = tuple(f"{r}_error_ml" for r in REGIONS)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
 
-from ..core.remodelling.cases import PAPER_CASES
+from ..core.remodelling.case_names import PAPER_CASES
 from . import geometry_source, mesh_bridge, results, shape_keys
 from .background import LongOperator, LongWork, not_busy, unchanged_object
 from .panel import SubPanel

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.parcellation.clipping import REGION_LABELS, REGIONS
+from ..core.parcellation.regions import REGION_LABELS, REGIONS
 from .running import REGION_OBJECT_KEY, SOURCE_OBJECT_KEY
 
 REGION_COLOURS = {

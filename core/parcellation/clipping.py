@@ -19,11 +19,10 @@ import numpy as np
 
 from ..mesh.topology import edge_keys
 from ..mesh.volume import MM3_PER_ML, tetra_volumes_mm3
+from .regions import REGION_LABELS, REGIONS  # noqa: F401  (re-exported: imported from here throughout)
 
 _KEY_BASE = 2**31  # edge keys stay valid while cut points are added (fewer than 2**31 points)
 
-REGIONS = ("inlet", "outflow", "apical")
-REGION_LABELS = {"inlet": "Inlet", "outflow": "RVOT", "apical": "Apical"}
 
 # Vertex orders that move prism vertex k (0-2 one triangle, 3-5 the other, i <-> i+3 lateral edges)
 # to position 0 while keeping the prism's structure.

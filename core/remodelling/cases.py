@@ -19,14 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import OptionError
+from .case_names import PAPER_CASES
 
 __all__ = ["RemodellingCase", "PAPER_CASES", "available_cases", "load_case", "PRESET_DIR"]
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets" / "remodelling"
-PAPER_CASES = ("apex_circumferential", "apex_longitudinal", "inlet_circumferential", "inlet_longitudinal",
-               "rvot_circumferential", "rvot_longitudinal", "global_circumferential", "global_longitudinal",
-               "global_scaling")
-"""The paper's nine cases, in the order of its tables."""
 _LANDMARK_REGION = {"apex": "apical", "tricuspid": "inlet", "pulmonary": "outflow"}
 
 

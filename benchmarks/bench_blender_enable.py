@@ -7,7 +7,11 @@ in a temporary folder, links this checkout as the extension ``bl_ext.rv_bench.rv
 enables it with ``bpy.ops.preferences.addon_enable`` as the Preferences do. The first enable of a
 process is the one a user waits for (cold: the add-on's modules are imported and its classes
 registered); then ``--repeats`` disable/enable cycles time a re-enable (warm: modules already imported,
-so register only). Printed: the median cold and warm enable times, and the modules enabling imported.
+so register only). Python's bytecode goes to a temporary folder: one process before them compiles the
+sources (the first enable after installing), and the timed ones read it, as a user's Blender does from
+its second session on (this machine sets PYTHONDONTWRITEBYTECODE, under which every enable compiled every
+module: 70 ms of the 60-64 ms measured before was ``compile``).
+Printed: the median cold and warm enable times, and the modules enabling imported.
 Blender itself extracts the extension's wheels into its site-packages on every enable (and removes them
 on disable); with the wheels downloaded into ./wheels/ (tools/build_extension.py) that takes most of the
 time and is printed apart: the target is for the add-on's own share (its imports and register()).
@@ -43,9 +47,12 @@ for kind in ("RESOURCES", "CONFIG", "SCRIPTS", "EXTENSIONS", "DATAFILES"):
     os.environ[f"BLENDER_USER_{kind}"] = str(home / kind.lower())
 import bpy
 
-repo_dir = home / "repo"
-repo_dir.mkdir()
-(repo_dir / "rv_parcellation").symlink_to(root, target_is_directory=True)
+# the parent's repository folder if it gives one (the same source paths in every process, so that
+# bytecode cached by one is found by the next), else one of this process
+repo_dir = Path(os.environ.get("RV_BENCH_REPO_DIR") or home / "repo")
+if not (repo_dir / "rv_parcellation").exists():
+    repo_dir.mkdir(exist_ok=True)
+    (repo_dir / "rv_parcellation").symlink_to(root, target_is_directory=True)
 bpy.context.preferences.extensions.repos.new(name="rv bench", module=repo_module, custom_directory=str(repo_dir),
                                              source="USER")
 # Blender extracts the extension's wheels (those under wheels/ of the checkout, if downloaded) into its
@@ -92,9 +99,19 @@ print(json.dumps({"result": sorted(result), "enabled": addon is not None, "cold_
 """
 
 
-def measure(repeats: int = 5, python: str = sys.executable, timeout: float = 300) -> dict:
-    """One fresh interpreter's figures: cold and warm enable times (s), the modules the first enable imported."""
+def measure(repeats: int = 5, python: str = sys.executable, timeout: float = 300,
+            bytecode_dir: str | None = None) -> dict:
+    """One fresh interpreter's figures: cold and warm enable times (s), the modules the first enable imported.
+
+    With ``bytecode_dir`` the interpreter writes and reads compiled bytecode there (``PYTHONPYCACHEPREFIX``;
+    ``PYTHONDONTWRITEBYTECODE`` dropped), as a user's Blender does in the extension's folder; without it,
+    as the environment says (this machine sets PYTHONDONTWRITEBYTECODE: every import compiles its source).
+    """
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    if bytecode_dir is not None:  # the repository folder in it: the same source paths in every process
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = bytecode_dir
+        env["RV_BENCH_REPO_DIR"] = str(Path(bytecode_dir) / "repo")
     with tempfile.TemporaryDirectory() as cwd:  # not the checkout: its folder would be importable as a package
         run = subprocess.run([python, "-c", WORKER, str(ROOT), ADDON_MODULE, REPO_MODULE, str(repeats)],
                              capture_output=True, text=True, env=env, cwd=cwd, timeout=timeout)
@@ -116,11 +133,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=10, help="warm disable/enable cycles per process, default 10")
     parser.add_argument("--python", default=sys.executable, help="interpreter with bpy (default: this one)")
     args = parser.parse_args(argv)
-    runs = [measure(args.repeats, args.python) for _ in range(args.processes)]
+    with tempfile.TemporaryDirectory() as bytecode:  # the first process compiles, the others read its bytecode
+        compiling = measure(args.repeats, args.python, bytecode_dir=bytecode)
+        runs = [measure(args.repeats, args.python, bytecode_dir=bytecode) for _ in range(args.processes)]
     first = runs[0]
     print(f"bpy {first['bpy']} on Python {first['python']}: {ADDON_MODULE}")
     for label, total, wheels, n in (
-        ("first in a fresh Blender", [r["cold_s"] for r in runs], [r["cold_wheels_s"] for r in runs], args.processes),
+        ("first after installing (the sources compiled)", [compiling["cold_s"]], [compiling["cold_wheels_s"]], 1),
+        ("first in a fresh Blender (bytecode cached, as from a user's second session on)", [r["cold_s"] for r in runs],
+         [r["cold_wheels_s"] for r in runs], args.processes),
         ("again after disable", [t for r in runs for t in r["warm_s"]], [t for r in runs for t in r["warm_wheels_s"]],
          args.processes * args.repeats),
     ):

@@ -265,14 +265,13 @@ def _add_mesh_options(p: argparse.ArgumentParser) -> None:
 
 
 def _mesh_settings(args):
-    from dataclasses import replace
-
     from .errors import OptionError
-    from .parcellation.mesh_settings import BEAT_MESH
+    from .parcellation.mesh_settings import beat_mesh
 
-    if not 0.002 <= args.edge_length <= 0.5:
-        raise OptionError(f"--edge-length {args.edge_length:g} is not a fraction of the diagonal between 0.002 and 0.5")
-    return replace(BEAT_MESH, edge_length_fraction=args.edge_length)
+    try:
+        return beat_mesh(args.edge_length)
+    except OptionError as error:
+        raise OptionError(f"--edge-length: {error}") from None
 
 
 def _progress(message: str) -> None:
@@ -420,6 +419,7 @@ def _batch_command(args) -> str:
 
     if args.jobs < 1:
         raise OptionError(f"-j {args.jobs}: give 1 or more worker processes")
+    settings = _mesh_settings(args)  # the options checked before the cohort is read
     if args.cohort.is_dir():
         tasks = tasks_from_folder(args.cohort, args.landmarks)
     elif args.cohort.is_file():
@@ -434,7 +434,7 @@ def _batch_command(args) -> str:
             bar.write(f"{outcome.subject}: failed: {outcome.message}", file=sys.stderr)
 
     with bar:
-        result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, _mesh_settings(args), progress,
+        result = run_batch(tasks, args.out, args.jobs, args.dask, args.force, settings, progress,
                            lambda line: bar.write(line, file=sys.stderr))
     counts = {s: sum(o.status == s for o in result.outcomes) for s in ("done", "skipped", "failed")}
     text = (f"{len(tasks)} subjects: {counts['done']} done, {counts['skipped']} up to date, {counts['failed']} "

@@ -148,7 +148,7 @@ class RV_PARCELLATION_OT_parcellate_cycle(LongOperator, bpy.types.Operator):
 
         obj, start = context.active_object, time.perf_counter()
         beat, name, n_vertices = read_beat(obj), obj.name, len(obj.data.vertices)
-        method = preferences.distance_method()
+        method, edge_length = preferences.distance_method(), preferences.mesh_edge_length()
 
         def apply(context, measured) -> None:
             target = unchanged_object(name, n_vertices, "Parcellate Cycle")
@@ -156,7 +156,8 @@ class RV_PARCELLATION_OT_parcellate_cycle(LongOperator, bpy.types.Operator):
             kept_beats.keep(target, measured)  # Export Report writes rvparc cycle's files from it
 
         return LongWork(ui("Cycle of {name}", name=name),
-                        lambda progress: measure_beat(**beat, progress=progress, distance_method=method),
+                        lambda progress: measure_beat(**beat, progress=progress, distance_method=method,
+                                                      edge_length_fraction=edge_length),
                         apply, steps=len(beat["frames_mm"]), owner=name)
 
     def _write(self, context, obj, outcome: CycleOutcome) -> None:

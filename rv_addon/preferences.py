@@ -5,12 +5,18 @@
   command line. Every operator runs under it (:func:`.running.run_reported`).
 - ``distance_method``: the surface distances of Parcellate, Parcellate Cycle and (its default) Distance
   Maps: exact geodesics (the method) or the heat method (``rvparc --distances heat``).
+- ``mesh_edge_length``: fTetWild's edge length for Parcellate Cycle's ED volume mesh, a fraction of the
+  surface's bounding-box diagonal (``rvparc cycle --edge-length``); the mesh is then refined until the
+  estimated regional error is below 0.2%, so a larger value is faster, not less accurate, until the
+  refinement has to make up for it.
 - ``report_folder``: where Export Report's file browser opens.
 """
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
+
+from ..core.parcellation.mesh_settings import BEAT_MESH, EDGE_LENGTH_RANGE
 
 ADDON = __package__.rpartition(".")[0]  # the extension's module: bl_ext.<repository>.rv_parcellation
 HOW_TO_ALLOW = "turn on 'Allow large surfaces' in the extension's preferences (Edit > Preferences > Add-ons)"
@@ -32,6 +38,12 @@ class RV_PARCELLATION_AP_preferences(bpy.types.AddonPreferences):
         description="The surface distances of Parcellate and Parcellate Cycle, and Distance Maps' default",
         items=(("geodesic", "Exact Geodesics", "Exact polyhedral geodesics (the method; rvparc's default)"),
                ("heat", "Heat Method", "The heat method: faster on large surfaces, smooth (rvparc --distances heat)")))
+    mesh_edge_length: FloatProperty(
+        name="Mesh Edge Length", default=BEAT_MESH.edge_length_fraction, min=EDGE_LENGTH_RANGE[0],
+        max=EDGE_LENGTH_RANGE[1], precision=3, step=0.5,
+        description="fTetWild's edge length for Parcellate Cycle's volume mesh, as a fraction of the surface's "
+                    "bounding-box diagonal (rvparc cycle --edge-length); the mesh is then refined until the estimated "
+                    "regional error is below 0.2%")
     report_folder: StringProperty(
         name="Report Folder", subtype="DIR_PATH", default="",
         description="Where Export Report's file browser opens (empty: where Blender opens it)")
@@ -40,6 +52,7 @@ class RV_PARCELLATION_AP_preferences(bpy.types.AddonPreferences):
         layout = self.layout
         layout.prop(self, "allow_large")
         layout.prop(self, "distance_method")
+        layout.prop(self, "mesh_edge_length")
         layout.prop(self, "report_folder")
 
 
@@ -57,6 +70,11 @@ def allow_large() -> bool:
 def distance_method() -> str:
     """'geodesic' (default) or 'heat'."""
     return str(_preference("distance_method", "geodesic"))
+
+
+def mesh_edge_length() -> float:
+    """Parcellate Cycle's edge length, a fraction of the bounding-box diagonal (default rvparc's)."""
+    return float(_preference("mesh_edge_length", BEAT_MESH.edge_length_fraction))
 
 
 def report_folder() -> str:

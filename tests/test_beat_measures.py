@@ -46,3 +46,22 @@ def test_frame_strain_is_the_regional_strain_of_the_prepared_reference(beat):
     for component in ("longitudinal", "circumferential", "area"):
         assert measured.result.mean_strain["small"][component] == expected.mean_strain["small"][component]
     assert p.valve_faces.sum() == valve.sum()  # the given valve faces are kept through the preparation
+
+
+def test_a_beat_measured_with_another_edge_length_uses_it_and_records_it(beat):
+    """The sidebar's Cycle always used rvparc cycle's default mesh: its preference *Mesh Edge Length* (as
+    ``rvparc cycle --edge-length``) now reaches the beat's volume mesh and result.json records it."""
+    from rv_parcellation.core.errors import OptionError
+
+    phantom, frames, times = beat
+    default = measure_beat(frames[:3], phantom.faces, phantom.landmarks, times_ms=times[:3])
+    coarse = measure_beat(frames[:3], phantom.faces, phantom.landmarks, times_ms=times[:3], edge_length_fraction=0.1)
+    assert default.mesh_settings.edge_length_fraction == 0.05 and coarse.mesh_settings.edge_length_fraction == 0.1
+    assert coarse.job().document["mesh_settings"]["edge_length_fraction"] == 0.1
+    assert default.job().document["mesh_settings"]["edge_length_fraction"] == 0.05
+    # twice the edge length: half the tetrahedra before refinement (measured 1,598 against 3,245)
+    assert coarse.cycle.mesh_levels[0] < 0.7 * default.cycle.mesh_levels[0]
+    for ours, theirs in zip(coarse.rows, default.rows):  # refined to the same accuracy target
+        assert ours["total_ml"] == pytest.approx(theirs["total_ml"], rel=3e-3)
+    with pytest.raises(OptionError, match="between 0.002 and 0.5"):
+        measure_beat(frames[:2], phantom.faces, phantom.landmarks, edge_length_fraction=0.9)

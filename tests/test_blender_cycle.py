@@ -341,3 +341,36 @@ def test_an_imported_beat_gives_the_command_lines_volumes_csv(blender, dev_addon
             assert relative(row[column], float(line[column])) <= 1e-6, (row["frame"], column)
         for column in (c for c in line if c.startswith("strain_")):  # Blender's single-precision frames
             assert abs(row[column] - float(line[column])) <= 1e-6, (row["frame"], column)
+
+
+def test_the_mesh_edge_length_preference_reaches_the_cycles_volume_mesh(blender, dev_addon, tmp_path):
+    """Preferences had no mesh setting: Parcellate Cycle always meshed at rvparc cycle's default edge length.
+    *Mesh Edge Length* is now what the beat's volume mesh is made with (as rvparc cycle --edge-length), and
+    the report's result.json records it."""
+    import json
+
+    from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+
+    bpy = blender.bpy
+    preferences = bpy.context.preferences.addons[DEV_MODULE].preferences
+    assert preferences.mesh_edge_length == pytest.approx(0.05)
+    phantom = make_phantom(resolution=16)
+    frames, _ = phantom_sequence(phantom, n_frames=3)
+    sets = {k: getattr(phantom.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")}
+    levels = {}
+    for edge_length in (0.05, 0.1):
+        obj = beat_object(bpy, f"edge {edge_length}", frames, phantom.faces, sets, times_ms=None, ed=-1, es=-1)
+        preferences.mesh_edge_length = edge_length
+        try:
+            result, reports = _execute(bpy, "RV_PARCELLATION_OT_parcellate_cycle", keyframe=False, show_regions=False)
+        finally:
+            preferences.mesh_edge_length = 0.05
+        assert result == {"FINISHED"}, reports
+        measured = _addon("kept_beats").kept(obj)
+        assert measured.mesh_settings.edge_length_fraction == pytest.approx(edge_length)
+        levels[edge_length] = measured.cycle.mesh_levels[0]
+        folder = tmp_path / f"report {edge_length}"
+        assert bpy.ops.rv_parcellation.export_report(directory=str(folder)) == {"FINISHED"}
+        recorded = json.loads((folder / "result.json").read_text())["mesh_settings"]["edge_length_fraction"]
+        assert recorded == pytest.approx(edge_length)
+    assert levels[0.1] < 0.7 * levels[0.05]  # a coarser first mesh (then refined to the same target)

@@ -228,3 +228,12 @@ def test_without_matplotlib_cycle_strain_and_batch_write_every_file_figures_incl
     assert main(["batch", str(manifest), "--out", str(tmp_path / "batch")]) == 0
     assert sorted(p.name for p in (tmp_path / "batch").iterdir() if p.is_file()) == [
         "batch.json", "cohort_ef.png", "cohort_summary.csv", "cohort_volumes.csv"]
+
+
+@pytest.mark.parametrize("command", ["cycle", "batch"])
+def test_an_edge_length_outside_its_range_is_refused_naming_the_option(tmp_path, capsys, command):
+    (tmp_path / "beat").mkdir()
+    assert main([command, str(tmp_path / "beat"), "--edge-length", "0.9", "--out", str(tmp_path / "out")]) == 2
+    assert "--edge-length: the edge length 0.9 is not a fraction of the diagonal between 0.002 and 0.5" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 __all__ = ["MeshSettings", "POOR_TRIANGLES", "DEFAULT_MESH", "CONVERGED_MESH", "REFINED_REFERENCE_MESH",
-           "BEAT_MESH", "SURFACE_MESH"]
+           "BEAT_MESH", "SURFACE_MESH", "EDGE_LENGTH_RANGE", "beat_mesh"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,24 @@ most, stopping at a worst conformal AMIPS energy of 30; not refined here (the be
 it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on most
 frames of every beat; this one on no frame of 15 beats, and a few tetrahedra on 1-9 frames of the other 5
 (README, *Real beats*)."""
+
+
+EDGE_LENGTH_RANGE = (0.002, 0.5)
+"""The edge lengths a beat's mesh may be asked for (fractions of the bounding-box diagonal)."""
+
+
+def beat_mesh(edge_length_fraction: float) -> MeshSettings:
+    """:data:`BEAT_MESH` with fTetWild's edge length ``edge_length_fraction`` of the surface's bounding-box
+    diagonal (``rvparc cycle --edge-length``; Blender's preference *Mesh Edge Length*); the mesh is then
+    refined until the estimated regional error is below the target, as always. OptionError outside
+    :data:`EDGE_LENGTH_RANGE`."""
+    from ..errors import OptionError
+
+    low, high = EDGE_LENGTH_RANGE
+    if not low <= edge_length_fraction <= high:
+        raise OptionError(f"the edge length {edge_length_fraction:g} is not a fraction of the diagonal between {low:g} "
+                          f"and {high:g}")
+    return replace(BEAT_MESH, edge_length_fraction=float(edge_length_fraction))
 
 
 SURFACE_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=100.0, max_iterations=1)

@@ -14,6 +14,7 @@ import numpy as np
 from ..inputs.prepare import LandmarkSpec, PreparedSurface, prepare_surface
 from ..jobs.cycle_job import CycleJob, cycle_document, cycle_rows, cycle_strain, cycle_summary
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle, parcellate_surface
+from ..parcellation.mesh_settings import BEAT_MESH, MeshSettings, beat_mesh
 from ..parcellation.single_frame import Parcellation
 from ..parcellation.triangle_split import region_area_fractions
 from ..progress import Progress, teller
@@ -79,6 +80,8 @@ class MeasuredBeat:
         The preparation's and the cycle's lines, warnings included, once each.
     distance_method : str
         'geodesic' or 'heat'.
+    mesh_settings : MeshSettings
+        The settings of the beat's volume mesh.
     """
 
     beat: PreparedBeat
@@ -88,19 +91,21 @@ class MeasuredBeat:
     face_regions: np.ndarray
     report: list
     distance_method: str = "geodesic"
+    mesh_settings: MeshSettings = BEAT_MESH
 
     def job(self) -> CycleJob:
         """The beat as ``rvparc cycle`` holds it (result.json's document included), to write its files with
         :func:`.cycle_job.write_cycle_outputs` (Blender's Export Report after Parcellate Cycle)."""
         sequence = self.beat.sequence
-        summary = cycle_summary(sequence, self.cycle, distances=self.distance_method)
+        summary = cycle_summary(sequence, self.cycle, self.mesh_settings, distances=self.distance_method)
         return CycleJob(sequence, self.cycle, self.strain, cycle_document(sequence, self.cycle, self.strain, summary))
 
 
 def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSpec = "auto",
                  ed: int | None = None, es: int | None = None, times_ms: np.ndarray | None = None,
                  names: tuple[str, ...] | None = None, name: str = "beat", valve_faces: np.ndarray | None = None,
-                 progress: Progress | None = None, distance_method: str = "geodesic") -> MeasuredBeat:
+                 progress: Progress | None = None, distance_method: str = "geodesic",
+                 edge_length_fraction: float | None = None) -> MeasuredBeat:
     """Prepare a beat held in memory (:func:`.beat_preparation.prepare_beat`), parcellate every frame on one
     carried volume mesh, and take the strain of every frame against ED.
 
@@ -108,8 +113,10 @@ def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
     is told exactly one line per frame as it is done, the line ``rvparc cycle`` prints
     (``'<name>: frame 3 (120 ms): Inlet ... ml, carried mesh, 0.21 s'``), so a caller can count frames; it
     may raise :class:`~core.progress.Cancelled` to stop. ``distance_method``: the ED frame's distances,
-    'geodesic' or 'heat'.
+    'geodesic' or 'heat'. ``edge_length_fraction``: fTetWild's edge length for the ED volume mesh
+    (:func:`.mesh_settings.beat_mesh`, as ``rvparc cycle --edge-length``; None: the default).
     """
+    settings = BEAT_MESH if edge_length_fraction is None else beat_mesh(edge_length_fraction)
     beat = prepare_beat(frames_mm, faces, landmarks, ed=ed, es=es, times_ms=times_ms, names=names, name=name,
                         valve_faces=valve_faces)
     sequence, say = beat.sequence, teller(progress)
@@ -118,11 +125,11 @@ def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
         say(f"{name}: {summary.progress_line()}")
 
     cycle = parcellate_cycle(sequence.frames_mm, sequence.faces, sequence.landmarks, sequence.ed, sequence.es,
-                             sequence.times_ms, progress=frame_done, distance_method=distance_method)
+                             sequence.times_ms, settings, progress=frame_done, distance_method=distance_method)
     strain = cycle_strain(sequence, cycle)
     regions = face_regions(region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces))
     report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings))
-    return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report, distance_method)
+    return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report, distance_method, settings)
 
 
 @dataclass(frozen=True)

@@ -85,12 +85,16 @@ def large_figures(repeats: int) -> None:
 
     phantom = subdivide_phantom(make_phantom(resolution=46), levels=2)
     v, f = phantom.ed_vertices_mm, phantom.faces
+    import resource
+
     start = time.perf_counter()
     result = parcellate(v, f, phantom.landmarks)
     seconds = time.perf_counter() - start
     stages = ", ".join(f"{k} {s:.2f}" for k, s in result.timings_s.items())
-    print(f"40k frame ({len(v)} vertices, {len(result.volume_mesh.tets)} tetrahedra): {seconds:.1f} s ({stages}) "
-          "(target <= 25 s)", flush=True)
+    peaks = [resource.getrusage(who).ru_maxrss / 1024 for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    print(f"40k frame ({len(v)} vertices, {len(result.volume_mesh.tets)} tetrahedra): {seconds:.1f} s ({stages}; "
+          "the exact geodesics in a child process beside fTetWild) (target <= 20 s); peak memory "
+          f"{peaks[0]:.0f} MB here, {peaks[1]:.0f} MB in the child (target <= 700 MB)", flush=True)
     pictures = []
     for _ in range(repeats):
         start = time.perf_counter()

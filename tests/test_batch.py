@@ -170,7 +170,7 @@ def test_workers_run_with_one_blas_thread_each():
     started its workers (at the first task): they ran with every core's BLAS threads each."""
     import os
 
-    from rv_parcellation.core.jobs.workers import THREAD_VARIABLES, results_as_done
+    from rv_parcellation.core.workers import THREAD_VARIABLES, results_as_done
 
     seen = dict(results_as_done(os.getenv, [(name,) for name in THREAD_VARIABLES], 2, lambda k: None))
     assert [seen[k] for k in range(len(THREAD_VARIABLES))] == ["1"] * len(THREAD_VARIABLES)

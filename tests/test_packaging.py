@@ -115,8 +115,9 @@ def test_one_version_everywhere():
     assert rv_parcellation.core.__version__ == pyproject == manifest
 
 
-LAYERS = {"errors": -1, "progress": -1, "landmarks": 0, "frames": 0, "mesh": 1, "io": 2, "parcellation": 3, "strain": 4,
-          "reproducibility": 5, "remodelling": 6, "inputs": 7, "outputs": 8, "jobs": 9, "sidebar": 10, "cli": 11}
+LAYERS = {"errors": -1, "progress": -1, "landmarks": 0, "frames": 0, "mesh": 1, "io": 2, "workers": 2,
+          "parcellation": 3, "strain": 4, "reproducibility": 5, "remodelling": 6, "inputs": 7, "outputs": 8, "jobs": 9,
+          "sidebar": 10, "cli": 11}
 """core's floors: a module imports only its own sub-package and lower floors (two sub-packages on one floor
 not each other). The package's ``__init__`` (the public API, lazily) stands above them all."""
 

@@ -35,7 +35,7 @@ from ..outputs.output_folder import OutputFolder
 from ..parcellation.clipping import REGIONS
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
 from ..progress import Progress, teller
-from .workers import results_as_done
+from ..workers import results_as_done
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
            "run_task", "run_batch", "COHORT_OUTPUTS"]

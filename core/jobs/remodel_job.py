@@ -178,7 +178,7 @@ def _validate_one_case(reference, case) -> tuple:
 def _validate_cases_in_parallel(mesh, landmarks, cases: list[RemodellingCase], method: str, local_target_ml,
                                 remesh_mm, jobs: int, say) -> dict:
     """One mesh's cases in ``jobs`` worker processes, the reference parcellated once here."""
-    from .workers import results_as_done
+    from ..workers import results_as_done
 
     subject = _loaded(mesh, landmarks, say)
     reference = validation_reference(subject.ed_vertices_mm, subject.faces, subject.landmarks, subject.valve_faces,
@@ -200,7 +200,7 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
                    remesh_mm: float | None = None, jobs: int = 1) -> ValidationJob:
     """Validate every case on every mesh; write :data:`VALIDATION_OUTPUTS` into ``folder``.
 
-    With ``jobs`` > 1 the meshes are validated in that many worker processes (:mod:`.workers`), each mesh's
+    With ``jobs`` > 1 the meshes are validated in that many worker processes (:mod:`..workers`), each mesh's
     lines told when it is done; a single mesh has its cases validated in parallel instead, its reference
     parcellated once.
 
@@ -224,7 +224,7 @@ def run_validation(meshes: list, folder=None, landmarks="auto", cases: str = "al
         per_mesh[keys[0]] = _validate_cases_in_parallel(meshes[0], landmarks, chosen, method, local_target_ml,
                                                         remesh_mm, jobs, say)
     else:
-        from .workers import results_as_done
+        from ..workers import results_as_done
 
         arguments = [(mesh, landmarks, chosen, method, local_target_ml, remesh_mm) for mesh in meshes]
         for k, (figures, lines) in results_as_done(_validate_mesh, arguments, jobs, lambda k: (None, [])):

@@ -13,6 +13,7 @@ from ..mesh.closest_points import surface_values_at
 from ..mesh.surface_checks import check_surface
 from ..mesh.topology import compact
 from ..mesh.volume import MM3_PER_ML, enclosed_volume_ml, tetra_volumes_mm3
+from ..workers import run_beside, workers_available
 from .clipping import REGIONS, PartitionedMesh, partition_volume
 from .geodesics import SurfaceDistances, surface_distances
 from .harmonic import harmonic_extension
@@ -88,6 +89,19 @@ class _Stopwatch:
         start = time.perf_counter()
         yield
         self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+
+DISTANCES_BESIDE_MESH_VERTICES = 15_000
+"""From this many vertices a surface's exact geodesics are computed in a worker process while this one
+runs fTetWild: both are single-threaded, and each is about half of a large frame (40k vertices: 17 s and
+16 s); below it the worker's start (about a second) is not repaid."""
+
+
+def _distances_beside_the_mesh(vertices_mm: np.ndarray, distance_method: str) -> bool:
+    """Whether the exact geodesics go to a worker process beside fTetWild (a large surface, workers
+    available: :func:`..workers.workers_available`)."""
+    return (distance_method == "geodesic" and len(vertices_mm) >= DISTANCES_BESIDE_MESH_VERTICES
+            and workers_available())
 
 
 MAX_VOLUME_MISMATCH = 0.01
@@ -177,6 +191,10 @@ def parcellate(
                          f"{len(vertices_mm)}: frames must share the ED topology")
     with clock.stage("checks"):
         check_surface(vertices_mm, faces, name, carried=carried, intersections=check_intersections)
+    if distances is None and volume_mesh is None and _distances_beside_the_mesh(vertices_mm, distance_method):
+        with clock.stage("geodesics_and_tetrahedralise"):  # in parallel: one stage, its wall time
+            distances, volume_mesh = run_beside(surface_distances, (vertices_mm, faces, landmarks, distance_method),
+                                                lambda: tetrahedralise(vertices_mm, faces, mesh_settings))
     if distances is None:
         with clock.stage("geodesics"):
             distances = surface_distances(vertices_mm, faces, landmarks, distance_method)

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from support.processes import live_processes
 from support.shapes import write_phantom_pair
 
 from rv_parcellation.core.cli import main
@@ -58,15 +59,7 @@ def _staging(folder: Path) -> list[Path]:
 
 def _session_processes(session: int) -> list[int]:
     """Processes still alive in a session (Linux /proc)."""
-    alive = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[3]) == session and fields[0] != "Z":
-            alive.append(int(stat.parent.name))
-    return alive
+    return live_processes("session", session)
 
 
 @pytest.mark.parametrize("kind", [signal.SIGINT, signal.SIGTERM])

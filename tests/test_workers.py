@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.processes import live_processes
 
 from rv_parcellation.core.errors import OptionError
 from rv_parcellation.core.workers import run_beside, workers_available
@@ -17,15 +18,7 @@ SUPPORT = Path(__file__).resolve().parent
 
 def _children() -> list[int]:
     """This process's child processes (Linux: from /proc)."""
-    me, found = os.getpid(), []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == me and fields[0] != "Z":
-            found.append(int(stat.parent.name))
-    return found
+    return live_processes("parent", os.getpid())
 
 
 def test_the_work_runs_in_another_process_and_both_results_come_back():

@@ -125,7 +125,7 @@ def run_beside(function: Callable, arguments: tuple, here: Callable[[], object])
         work.write_bytes(pickle.dumps((function, arguments, large_allowed()), protocol=pickle.HIGHEST_PROTOCOL))
         env = dict(os.environ, **{k: "1" for k in THREAD_VARIABLES})
         try:
-            child = subprocess.Popen([sys.executable, "-c", _CHILD, str(work), str(answer)],
+            child = subprocess.Popen([sys.executable, "-c", _CHILD, str(work), str(answer), _package_folder()],
                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                      env=env)
         except OSError:  # no interpreter to start (an embedding without sys.executable): one after the other
@@ -147,14 +147,23 @@ def run_beside(function: Callable, arguments: tuple, here: Callable[[], object])
 
 
 _CHILD = "import sys; from rv_parcellation.core.workers import _child_main; _child_main(*sys.argv[1:])"
-"""What :func:`run_beside`'s child runs: ``python -c _CHILD WORK ANSWER``."""
+"""What :func:`run_beside`'s child runs: ``python -c _CHILD WORK ANSWER PACKAGE``."""
 
 
-def _child_main(work: str, answer: str) -> None:
+def _package_folder() -> str:
+    """The folder of the rv_parcellation package this process runs."""
+    return str(Path(__file__).resolve().parents[1])
+
+
+def _child_main(work: str, answer: str, package: str) -> None:
     """In :func:`run_beside`'s child: read (function, arguments, size policy) from ``work``, run it as a
-    worker does (:func:`_start_worker`), write ('done', result) or ('error', exception) to ``answer``."""
+    worker does (:func:`_start_worker`), write ('done', result) or ('error', exception) to ``answer``.
+    A child that imported another copy of the package than its parent's answers nothing (the parent then
+    does the work itself, with its own code)."""
     import pickle
 
+    if _package_folder() != package:
+        raise SystemExit(3)
     function, arguments, allow_large = pickle.loads(Path(work).read_bytes())
     _start_worker(allow_large)
     try:

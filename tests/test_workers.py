@@ -76,3 +76,21 @@ def test_a_large_surfaces_distances_beside_its_mesh_are_the_distances(monkeypatc
     monkeypatch.setattr(single_frame, "DISTANCES_BESIDE_MESH_VERTICES", len(p.ed_vertices_mm) + 1)
     serial = single_frame.parcellate(p.ed_vertices_mm, p.faces, p.landmarks)
     assert "geodesics" in serial.timings_s and "geodesics_and_tetrahedralise" not in serial.timings_s
+
+
+def test_a_child_that_imports_another_copy_of_the_package_answers_nothing_and_the_work_is_done_here(tmp_path,
+                                                                                                   monkeypatch):
+    """The child imports rv_parcellation by name: if that is another copy (an installed release beside a
+    checkout put on sys.path), it would have computed with other code. It answers nothing instead."""
+    import pickle
+
+    from rv_parcellation.core import workers
+
+    work, answer = tmp_path / "work.pickle", tmp_path / "answer.pickle"
+    work.write_bytes(pickle.dumps((os.getpid, (), False)))
+    with pytest.raises(SystemExit) as stopped:
+        workers._child_main(str(work), str(answer), str(tmp_path / "another copy"))
+    assert stopped.value.code == 3 and not answer.exists()
+    monkeypatch.setattr(workers, "_package_folder", lambda: str(tmp_path / "elsewhere"))  # the child's differs
+    theirs, mine = run_beside(os.getpid, (), lambda: "mine")
+    assert (theirs, mine) == (os.getpid(), "mine")  # done here

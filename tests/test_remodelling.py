@@ -419,3 +419,22 @@ def test_validate_one_mesh_in_two_processes_runs_its_cases_there_with_the_figure
         assert two["cases"][case]["lambda"] == pytest.approx(figures["lambda"], rel=1e-9)  # deterministic
         assert two["cases"][case]["accuracy_percent"] == pytest.approx(figures["accuracy_percent"], abs=1.0)
     assert two["reference_ml"]["inlet"] == pytest.approx(one["reference_ml"]["inlet"], rel=1e-3)
+
+
+def test_a_case_files_valve_weight_reaches_the_reconstruction(tmp_path):
+    """The valve faces' weight was a constant (100): a case file's ``valve_weight`` now sets it (the paper's is
+    1), and at 1 the valves stretch several times as much for the same +3 ml."""
+    from rv_parcellation.core.remodelling.cases import PRESET_DIR
+
+    phantom = make_phantom(resolution=28)
+    v, f, lm, valve = phantom.ed_vertices_mm, phantom.faces, phantom.landmarks, phantom.valve_faces
+    held = load_case("rvot_longitudinal")
+    data = json.loads((PRESET_DIR / "rvot_longitudinal.json").read_text())
+    (tmp_path / "loose.json").write_text(json.dumps(dict(data, name="loose", valve_weight=1.0)))
+    loose = load_case(tmp_path / "loose.json")
+    assert (held.valve_weight, loose.valve_weight) == (100.0, 1.0)
+    stretches = {c.name: remodel(v, f, lm, c, valve, target_ml=3.0).max_valve_stretch for c in (held, loose)}
+    assert stretches["loose"] > 3 * stretches["rvot_longitudinal"], stretches
+    (tmp_path / "bad.json").write_text(json.dumps(dict(data, valve_weight=-1)))
+    with pytest.raises(OptionError, match="'valve_weight' is -1"):
+        load_case(tmp_path / "bad.json")

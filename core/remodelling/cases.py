@@ -27,6 +27,12 @@ PRESET_DIR = Path(__file__).resolve().parents[2] / "presets" / "remodelling"
 _LANDMARK_REGION = {"apex": "apical", "tricuspid": "inlet", "pulmonary": "outflow"}
 
 
+VALVE_WEIGHT = 100.0
+"""Default weight of the valve faces' terms in the reconstruction energy (the others 1): the valves are
+held rigid against the misfit that an incompatible strain spreads (with weight 1 they stretched by 1–2%).
+A case file's ``valve_weight`` overrides it (the paper's is 1)."""
+
+
 @dataclass(frozen=True)
 class RemodellingCase:
     """One prescription (module docstring); lengths in mm, targets in ml or percent."""
@@ -42,6 +48,8 @@ class RemodellingCase:
     expected_region: str = "proportional"
     paper: dict = field(default_factory=dict)
     description: str = ""
+    valve_weight: float = VALVE_WEIGHT
+    """The reconstruction's weight of the valve faces against 1 for the wall (the paper's is 1)."""
 
 
 def available_cases() -> list[str]:
@@ -97,7 +105,8 @@ def case_from_dict(data, source: str = "remodelling case") -> RemodellingCase:
                            omega_valves_mm=_number(data, "omega_valves_mm", source) or 7.5,
                            target_ml=target_ml, target_percent=target_percent, expected_region=expected,
                            paper=data.get("paper") if isinstance(data.get("paper"), dict) else {},
-                           description=str(data.get("description", "")))
+                           description=str(data.get("description", "")),
+                           valve_weight=_number(data, "valve_weight", source) or VALVE_WEIGHT)
 
 
 def load_case(name_or_path) -> RemodellingCase:

@@ -40,9 +40,6 @@ MAX_ITERATIONS = 40
 RECONSTRUCTION_TOLERANCE = 1e-7
 """Relative energy decrease at which each reconstruction of the search stops (the volume is then settled
 to ~1e-4 ml, against 0.01 ml asked; 1e-8 costs 1.7x the time on the 938-vertex TomTec mesh)."""
-VALVE_WEIGHT = 100.0
-"""Weight of the valve faces' terms in the reconstruction energy (the others 1): the valves are held rigid
-against the misfit that an incompatible strain spreads (with weight 1 they stretched by 1–2%)."""
 LARGEST_STRETCH = 1.0
 """λ g h may not exceed this (a 100% stretch) nor go below −0.5 (halving): beyond, triangles fold or the
 prescribed field is not a plausible remodelling."""
@@ -219,7 +216,7 @@ def remodel(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmarks, ca
         raise SurfaceError(f"the strain of case {case.name!r} is zero on every myocardial face: its landmark is "
                            "farther than a few ω from all of them, or covered by the valves")
     direction = frame.longitudinal if case.direction == "longitudinal" else frame.circumferential
-    reference = replace(describe(v, f), face_weight=np.where(frame.valve_faces, VALVE_WEIGHT, 1.0))
+    reference = replace(describe(v, f), face_weight=np.where(frame.valve_faces, case.valve_weight, 1.0))
     frames = face_frames(v, f)
     anchor = int(np.argmin(np.where(np.isfinite(weight), weight, np.inf)))  # an unstrained face holds the gauge
     state = {"warm": None}

@@ -45,7 +45,8 @@ class Parcellation:
     volumes_ml: inlet, outflow (RVOT), apical volumes (ml); enclosed_volume_ml: the surface's volume
     by the divergence theorem; volume_mesh_volume_ml: the tetrahedra's volume (= sum of the regions);
     distances: the surface distances d_t, d_p, d_a (mm); fields: u_t, u_p, u_a (mm) at the volume
-    mesh points; timings_s: seconds per stage; error_ml: each region's estimated discretisation error
+    mesh points; timings_s: seconds per stage (one stage ``geodesics_and_tetrahedralise`` where the two ran
+    side by side, its wall time); error_ml: each region's estimated discretisation error
     (ml) where the volume mesh came in two levels (:func:`.cycle.discretisation_error_ml`), else empty.
     """
 
@@ -92,13 +93,13 @@ class _Stopwatch:
 
 
 DISTANCES_BESIDE_MESH_VERTICES = 15_000
-"""From this many vertices a surface's exact geodesics are computed in a worker process while this one
-runs fTetWild: both are single-threaded, and each is about half of a large frame (40k vertices: 17 s and
-16 s); below it the worker's start (about a second) is not repaid."""
+"""From this many vertices a surface's exact geodesics are computed in a child process while this one
+runs fTetWild (:func:`..workers.run_beside`): both are single-threaded, and each is about half of a large
+frame (40k vertices: 17 s and 16 s); below it the child's start (about a second) is not repaid."""
 
 
 def _distances_beside_the_mesh(vertices_mm: np.ndarray, distance_method: str) -> bool:
-    """Whether the exact geodesics go to a worker process beside fTetWild (a large surface, workers
+    """Whether the exact geodesics go to a child process beside fTetWild (a large surface, workers
     available: :func:`..workers.workers_available`)."""
     return (distance_method == "geodesic" and len(vertices_mm) >= DISTANCES_BESIDE_MESH_VERTICES
             and workers_available())

@@ -65,6 +65,10 @@ def test_enabling_imports_no_numerics_and_registers_every_module():
     assert Path(figures["addon_file"]).resolve() == (ROOT / "__init__.py").resolve()
     new = figures["new_modules"]
     assert bench.heavy_imports(new) == [], "enabling the extension imported numerics; import them in execute()"
+    # the names the UI lists come from small modules: the clipping (numpy's machinery) and the remodelling
+    # cases (their dataclasses and file reading) were imported for a tuple of names each
+    for machinery in ("core.parcellation.clipping", "core.remodelling.cases", "core.mesh.topology"):
+        assert f"{bench.ADDON_MODULE}.{machinery}" not in new, machinery
     # The check covers every UI module rv_addon registers (whatever MODULES lists now).
     ui_modules = figures["ui_modules"]
     source = (ROOT / "rv_addon" / "__init__.py").read_text(encoding="utf-8")

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MeshFileError, SurfaceError, quoted
+from ..mesh.topology import ranks_within
 
 __all__ = ["MeshData", "MeshFileError", "checked_cells", "first_bad", "kind_of", "make_mesh", "output_path",
            "parse_count", "to_numbers"]
@@ -103,7 +104,7 @@ def _runs(offsets, cells):
     cells = np.arange(len(offsets) - 1) if cells is None else np.asarray(cells, dtype=np.int64)
     starts = offsets[cells]
     ntri = np.maximum(offsets[cells + 1] - starts - 2, 0)
-    j = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    j = ranks_within(ntri)
     return np.repeat(cells, ntri), np.repeat(starts, ntri), j
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SurfaceError
+from .topology import ranks_within
 
 __all__ = ["SelfIntersections", "find_self_intersections", "RELATIVE_TOLERANCE"]
 
@@ -432,7 +433,7 @@ class _Grid:
         lo, n_cells = self.lo_cell[:, grid], self.hi_cell[:, grid] - self.lo_cell[:, grid] + 1
         counts = n_cells.prod(axis=0)
         face = np.repeat(grid.astype(np.int32), counts)
-        local = np.arange(face.size, dtype=np.int64) - np.repeat(np.cumsum(counts) - counts, counts)
+        local = ranks_within(counts)
         coordinates = []
         for axis in range(3):
             n_axis = np.repeat(n_cells[axis], counts)

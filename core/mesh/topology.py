@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import SurfaceError
 
-__all__ = ["row_keys", "edge_keys", "HalfEdges", "boundary_loops", "compact", "tetrahedra_boundary"]
+__all__ = ["row_keys", "edge_keys", "HalfEdges", "boundary_loops", "compact", "tetrahedra_boundary", "ranks_within"]
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
@@ -211,3 +211,14 @@ def tetrahedra_boundary(tets: np.ndarray) -> np.ndarray:
     faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
     _, inverse, counts = np.unique(row_keys(np.sort(faces, axis=1)), return_inverse=True, return_counts=True)
     return faces[counts[inverse.reshape(-1)] == 1]
+
+
+def ranks_within(counts: np.ndarray) -> np.ndarray:
+    """For ``counts[i]`` copies of each item i, one after the other, each copy's rank 0..counts[i]-1:
+    (sum(counts),) int64 (what goes with ``np.repeat(items, counts)``).
+
+    >>> ranks_within(np.array([2, 0, 3])).tolist()
+    [0, 1, 0, 1, 2]
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    return np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(np.cumsum(counts) - counts, counts)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..mesh.topology import ranks_within
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 
 REGION_RGB = {"inlet": (40, 90, 230), "outflow": (240, 110, 20), "apical": (40, 180, 60)}  # as in Blender
@@ -253,7 +254,7 @@ def _rasterise(p: np.ndarray, faces: np.ndarray, height_px: int) -> _Raster:
     best_w = np.zeros((height_px * width_px, 3))
     for chunk in np.array_split(np.arange(len(front)), max(1, int(count.sum() // _CANDIDATES_PER_CHUNK) + 1)):
         k = np.repeat(chunk, count[chunk])
-        local = np.arange(len(k)) - np.repeat(np.cumsum(count[chunk]) - count[chunk], count[chunk])
+        local = ranks_within(count[chunk])
         px, py = low[k, 0] + local % box[k, 0], low[k, 1] + local // box[k, 0]
         w = _barycentric_many(corners[k], px, py)
         inside = np.all(w >= -1e-9, axis=1)

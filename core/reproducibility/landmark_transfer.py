@@ -9,7 +9,7 @@ from ..errors import LandmarkError
 from ..landmarks import LANDMARK_NAMES, Landmarks, validate_landmarks
 from ..mesh.closest_points import closest_points
 from ..mesh.remesh import edge_lengths_mm
-from ..mesh.topology import HalfEdges, boundary_loops
+from ..mesh.topology import HalfEdges, boundary_loops, ranks_within
 
 __all__ = ["transfer_landmarks", "AREA_REACH"]
 
@@ -43,8 +43,7 @@ def _edge_samples(vertices_mm: np.ndarray, pairs: np.ndarray, spacing_mm: float)
     p, q = vertices_mm[pairs[:, 0]], vertices_mm[pairs[:, 1]]
     pieces = np.maximum(np.ceil(np.linalg.norm(q - p, axis=1) / spacing_mm).astype(np.int64), 1)
     edge = np.repeat(np.arange(len(pairs)), pieces + 1)
-    t = np.arange(len(edge)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
-    t = t / pieces[edge]
+    t = ranks_within(pieces + 1) / pieces[edge]
     return p[edge] + t[:, None] * (q[edge] - p[edge])
 
 

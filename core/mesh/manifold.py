@@ -248,7 +248,7 @@ def _paired_half_edges(vertices_mm: np.ndarray, half: HalfEdges, shifts: dict[in
         forward = half.tails[group] == a  # the face runs a -> b: its normal is axis x u, the solid behind
         order = np.argsort(angle)
         ring, runs = group[order], forward[order]
-            # A face running b -> a has the solid counter-clockwise of it (at larger angles): its wedge's other
+        # A face running b -> a has the solid counter-clockwise of it (at larger angles): its wedge's other
         # face is the next one counter-clockwise, which runs a -> b.
         # (Where the ring does not alternate, as near a face of no area whose angle means nothing, the
         # b -> a faces in turn take the a -> b faces in turn, starting from the first one after them.)

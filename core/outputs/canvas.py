@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..mesh.topology import ranks_within
+
 __all__ = ["Canvas", "text_width_px"]
 
 SUPERSAMPLE = 2
@@ -101,13 +103,9 @@ class Canvas:
         if rows.size == 0:
             return
         if rows.size > 0.5 * a.size:
-            region = self.rgb[t0:t1, l0:l1]
-            region += a[:, :, None] * (np.asarray(rgb, dtype=np.float32) - region)
+            self.rgb[t0:t1, l0:l1] = _mixed(self.rgb[t0:t1, l0:l1], a[:, :, None], rgb)
             return
-        rows, columns = rows + t0, columns + l0
-        covered = self.rgb[rows, columns]
-        self.rgb[rows, columns] = covered + a[rows - t0, columns - l0, None] * (np.asarray(rgb, dtype=np.float32)
-                                                                               - covered)
+        self.rgb[rows + t0, columns + l0] = _mixed(self.rgb[rows + t0, columns + l0], a[rows, columns, None], rgb)
 
     def fill_rect(self, x0: float, y0: float, x1: float, y1: float, rgb) -> None:
         """A filled rectangle from (x0, y0) to (x1, y1) (output pixels, any order)."""
@@ -141,9 +139,8 @@ class Canvas:
         flat = rows * self.rgb.shape[1] + columns
         order = np.lexsort((-coverage, flat))
         first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
-        rows, columns, a = rows[first], columns[first], coverage[first, None]
-        covered = self.rgb[rows, columns]
-        self.rgb[rows, columns] = covered + a * (np.asarray(rgb, dtype=np.float32) - covered)
+        rows, columns = rows[first], columns[first]
+        self.rgb[rows, columns] = _mixed(self.rgb[rows, columns], coverage[first, None], rgb)
 
     def markers(self, xs, ys, rgb, radius_px: float = 2.5, ring_px: float | None = None) -> None:
         """Discs at the points (NaN skipped); with ``ring_px``, circles of that line width instead."""
@@ -226,6 +223,11 @@ class Canvas:
         return write_png(path, self.pixels())
 
 
+def _mixed(covered: np.ndarray, coverage: np.ndarray, rgb) -> np.ndarray:
+    """``rgb`` laid over the samples ``covered`` (..., 3) with ``coverage`` (..., 1), 0..1."""
+    return covered + coverage * (np.asarray(rgb, dtype=np.float32) - covered)
+
+
 def _segments_coverage(ends: np.ndarray, half: float, shape: tuple[int, int]):
     """The samples segments (k, 2, 2) of half width ``half`` (samples) cover, with round ends: (rows,
     columns, coverage), vectorised over every (segment, sample of its box) pair; inside ``shape``."""
@@ -236,7 +238,7 @@ def _segments_coverage(ends: np.ndarray, half: float, shape: tuple[int, int]):
     box = np.maximum(high - low, 0)
     count = box[:, 0] * box[:, 1]
     k = np.repeat(np.arange(len(ends)), count)
-    local = np.arange(len(k)) - np.repeat(np.cumsum(count) - count, count)
+    local = ranks_within(count)
     columns, rows = low[k, 0] + local % np.maximum(box[k, 0], 1), low[k, 1] + local // np.maximum(box[k, 0], 1)
     a, ab = ends[k, 0], ends[k, 1] - ends[k, 0]
     gx, gy = columns + 0.5 - a[:, 0], rows + 0.5 - a[:, 1]
@@ -252,7 +254,7 @@ def _pieces(ends: np.ndarray, longest: float) -> np.ndarray:
     lengths = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
     n = np.maximum(np.ceil(lengths / longest).astype(np.int64), 1)
     k = np.repeat(np.arange(len(ends)), n)
-    j = np.arange(len(k)) - np.repeat(np.cumsum(n) - n, n)
+    j = ranks_within(n)
     a, d = ends[k, 0], (ends[k, 1] - ends[k, 0]) / n[k, None]
     return np.stack([a + d * j[:, None], a + d * (j[:, None] + 1)], axis=1)
 

@@ -197,11 +197,10 @@ class LongOperator:
     def execute(self, context):
         if getattr(self, "_interactive", False) and context.window is not None:
             return self.start(context)
-        holder = {}
 
         def work() -> None:
-            holder["work"] = self.prepare(context)
-            holder["work"].apply(context, holder["work"].compute(_print_line))
+            long_work = self.prepare(context)
+            long_work.apply(context, long_work.compute(_print_line))
         return run_reported(self, work)
 
     def invoke(self, context, event):

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .repair import retriangulate_flat_faces
 from .topology import HalfEdges, tetrahedra_boundary
-from .volume import face_areas_mm2
+from .volume import face_areas_mm2, face_edge_lengths_mm
 
 __all__ = ["SLIVER_AREA_FRACTION", "CleanSurface", "clean_closed_surface", "solid_surface", "split_non_manifold"]
 
@@ -159,8 +159,7 @@ def _weld_short_edges(vertices_mm: np.ndarray, faces: np.ndarray, fraction: floa
     the faces, in the same vertex numbering (a merged vertex is no longer used)."""
     from .repair import merge_coincident_vertices
 
-    tri = vertices_mm[faces]
-    lengths = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)
+    lengths = face_edge_lengths_mm(vertices_mm, faces)
     representative = merge_coincident_vertices(vertices_mm, fraction * float(np.median(lengths)))
     faces = representative[faces]
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]

@@ -30,7 +30,7 @@ from .surface_checks import (
     check_single_component,
 )
 from .topology import HalfEdges, boundary_loops, row_keys
-from .volume import face_areas_mm2
+from .volume import face_areas_mm2, face_edge_lengths_mm
 
 __all__ = ["CappedHole", "RepairedSurface", "repair_surface", "carry_frame_mm", "to_input_numbering",
            "DEFAULT_MERGE_TOLERANCE"]
@@ -328,9 +328,7 @@ def retriangulate_flat_faces(v: np.ndarray, f: np.ndarray, origin: np.ndarray, t
         if refuse_many and flat.size > max(MAX_FLAT_FACES, MAX_FLAT_FRACTION * len(f)):
             raise SurfaceError(f"{flat.size} of {len(f)} faces have zero area (collinear vertices): the surface is "
                                "degenerate, not a ventricle; re-export it")
-        tri = v[f[flat]]
-        lengths = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)  # edge k runs corner k -> k + 1
-        long_edge = np.argmax(lengths, axis=1)
+        long_edge = np.argmax(face_edge_lengths_mm(v, f[flat]), axis=1)  # edge k runs corner k -> k + 1
         p, q = f[flat, long_edge], f[flat, (long_edge + 1) % 3]
         middle = f[flat, (long_edge + 2) % 3]
         edges = HalfEdges(f, len(v))

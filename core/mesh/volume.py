@@ -74,6 +74,12 @@ def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     return float(face_areas_mm2(vertices_mm, faces).sum())
 
 
+def face_edge_lengths_mm(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m, 3) float64: each triangle's edge lengths (mm), edge k running from corner k to corner k + 1."""
+    tri = np.asarray(vertices_mm, dtype=np.float64)[np.asarray(faces)]
+    return np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)
+
+
 def face_areas_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(m,) float64: each triangle's area (mm²)."""
     v = np.asarray(vertices_mm, dtype=np.float64)

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import OptionError
 from ..landmarks import LANDMARK_NAMES, Landmarks
+from ..mesh.volume import face_edge_lengths_mm
 from ..parcellation.clipping import REGIONS
 
 __all__ = ["DistanceMaps", "distance_maps", "landmarks_in_input_numbering", "region_colours", "SurfaceMaps",
@@ -212,7 +213,6 @@ def surface_maps(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landmark
     if iso_spacing_mm < 0:
         raise OptionError(f"iso-line spacing {iso_spacing_mm:g} mm must not be negative")
     maps = distance_maps(vertices_mm, faces, landmarks, method)
-    tri = np.asarray(vertices_mm, dtype=np.float64)[np.asarray(faces)]
-    edge_mm = float(np.median(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)))
+    edge_mm = float(np.median(face_edge_lengths_mm(vertices_mm, faces)))
     lines = map_lines(vertices_mm, faces, maps.as_columns(), iso_spacing_mm, lift_mm=0.05 * edge_mm)
     return SurfaceMaps(maps, region_colours(maps, palette, 0.0, 0.0), lines)

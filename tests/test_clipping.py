@@ -4,7 +4,7 @@ import pytest
 from support.shapes import uv_sphere
 
 from rv_parcellation.core.mesh.volume import enclosed_volume_ml, tetra_volumes_mm3
-from rv_parcellation.core.parcellation.clipping import REGIONS, partition_volume
+from rv_parcellation.core.parcellation.clipping import REGIONS, partition_volume, point_regions
 from rv_parcellation.core.parcellation.tetrahedralise import VolumeMesh, tetrahedralise
 
 
@@ -64,6 +64,12 @@ def test_regions_of_a_volume_mesh_are_closed_and_their_surfaces_enclose_their_vo
         _, counts = np.unique(edges, axis=0, return_counts=True)
         assert np.all(counts == 2), f"{name}: the region surface is not closed (the cut is not conforming)"
         assert enclosed_volume_ml(parts.points_mm, surface) == pytest.approx(volumes[name], rel=1e-9)
+
+
+def test_each_points_region_is_its_smallest_field_ties_to_the_first():
+    """The per-point region that sorts whole tetrahedra from cut ones follows the partition's tie rule."""
+    fields = np.array([[1, 2, 3], [2, 1, 3], [3, 2, 1], [1, 1, 2], [2, 1, 1], [1, 2, 1], [1, 1, 1], [5, 5, 4.0]])
+    assert point_regions(fields).tolist() == [0, 1, 2, 0, 1, 0, 0, 2]
 
 
 @pytest.mark.parametrize("apex_values", [[5.0, 5.0, 5.0, 5.0], [-1.0, 2.0, 0.5, 3.0]])

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .vectors import cross
+
 MM3_PER_ML = 1000.0
 
 
@@ -32,7 +34,7 @@ def enclosed_volume_ml(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
     """
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0 / MM3_PER_ML)
+    return float(np.einsum("ij,ij->i", a, cross(b, c)).sum() / 6.0 / MM3_PER_ML)
 
 
 def tetra_volumes_mm3(points_mm: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -53,7 +55,7 @@ def tetra_volumes_mm3(points_mm: np.ndarray, tets: np.ndarray) -> np.ndarray:
     p = np.asarray(points_mm, dtype=np.float64)
     t = np.asarray(tets)
     a = p[t[:, 0]]
-    return np.einsum("ij,ij->i", p[t[:, 1]] - a, np.cross(p[t[:, 2]] - a, p[t[:, 3]] - a)) / 6.0
+    return np.einsum("ij,ij->i", p[t[:, 1]] - a, cross(p[t[:, 2]] - a, p[t[:, 3]] - a)) / 6.0
 
 
 def surface_area_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> float:
@@ -84,12 +86,12 @@ def face_areas_mm2(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(m,) float64: each triangle's area (mm²)."""
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return 0.5 * np.linalg.norm(cross(b - a, c - a), axis=1)
 
 
 def volume_centroid_mm(vertices_mm: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Centroid (3,) in mm of the volume a closed, outward surface encloses (signed tetrahedra)."""
     v = np.asarray(vertices_mm, dtype=np.float64)
     a, b, c = (v[np.asarray(faces)[:, i]] for i in range(3))
-    volume = np.einsum("ij,ij->i", a, np.cross(b, c))
+    volume = np.einsum("ij,ij->i", a, cross(b, c))
     return (volume[:, None] * (a + b + c)).sum(axis=0) / (4.0 * volume.sum())

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mesh.topology import edge_keys
+from ..mesh.vectors import cross
 from ..mesh.volume import MM3_PER_ML, tetra_volumes_mm3
 from .regions import REGION_LABELS, REGIONS  # noqa: F401  (re-exported: imported from here throughout)
 
@@ -86,10 +87,33 @@ class _Cutter:
     """
 
     def __init__(self, points_mm: np.ndarray, fields: np.ndarray):
-        self.points = np.asarray(points_mm, dtype=np.float64)
-        self.fields = np.asarray(fields, dtype=np.float64)
+        points_mm, fields = np.asarray(points_mm, dtype=np.float64), np.asarray(fields, dtype=np.float64)
+        self.count = len(points_mm)
+        # points and fields side by side, with room to grow (a cut adds points; copying all on each was a
+        # third of the partition's time)
+        self._store = np.empty((2 * self.count + 64, 3 + fields.shape[1]))
+        self._store[: self.count, :3], self._store[: self.count, 3:] = points_mm, fields
         # per pair of fields: sorted edge keys and the index of each edge's cut point
         self._edge_cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def points(self) -> np.ndarray:
+        """(k, 3) every point so far (mm): the mesh's, then the cut points."""
+        return self._store[: self.count, :3]
+
+    @property
+    def fields(self) -> np.ndarray:
+        """(k, c) the fields at :attr:`points`."""
+        return self._store[: self.count, 3:]
+
+    def _add(self, rows: np.ndarray) -> None:
+        """Append points with their fields, (r, 3 + c)."""
+        if self.count + len(rows) > len(self._store):
+            grown = np.empty((2 * (self.count + len(rows)), self._store.shape[1]))
+            grown[: self.count] = self._store[: self.count]
+            self._store = grown
+        self._store[self.count: self.count + len(rows)] = rows
+        self.count += len(rows)
 
     def keep_negative(self, tets: np.ndarray, pair: tuple[int, int], inclusive: bool = False) -> np.ndarray:
         """The pieces of ``tets`` where fields[:, i] - fields[:, j] < 0, (i, j) = ``pair``.
@@ -109,7 +133,7 @@ class _Cutter:
             pieces, labels = self._negative_piece(np.take_along_axis(tets[sel], order, axis=1), level, n_neg, pair)
             r = _REFERENCE[labels]  # (rows, pieces, 4, 3)
             ref_volume = np.einsum("...i,...i", r[..., 1, :] - r[..., 0, :],
-                                   np.cross(r[..., 2, :] - r[..., 0, :], r[..., 3, :] - r[..., 0, :]))
+                                   cross(r[..., 2, :] - r[..., 0, :], r[..., 3, :] - r[..., 0, :]))
             flip = (ref_volume * _parity(order)[:, None] < 0).reshape(-1)
             pieces = pieces.reshape(-1, 4)
             pieces[flip] = pieces[flip][:, [1, 0, 2, 3]]
@@ -157,12 +181,11 @@ class _Cutter:
         new = np.flatnonzero(known < 0)
         n, p = neg[todo][first[new]], pos[todo][first[new]]
         s = (level[n] / (level[n] - level[p]))[:, None]
-        known[new] = len(self.points) + np.arange(len(new))
+        known[new] = self.count + np.arange(len(new))
         merged_keys = np.concatenate([cached_keys, keys[new]])
         order = np.argsort(merged_keys, kind="stable")
         self._edge_cache[pair] = (merged_keys[order], np.concatenate([cached_points, known[new]])[order])
-        self.points = np.vstack([self.points, (1 - s) * self.points[n] + s * self.points[p]])
-        self.fields = np.vstack([self.fields, (1 - s) * self.fields[n] + s * self.fields[p]])
+        self._add((1 - s) * self._store[n] + s * self._store[p])
         result[todo] = known[inverse.reshape(-1)]
         return result
 
@@ -222,19 +245,39 @@ def partition_volume(points_mm: np.ndarray, tets: np.ndarray, fields: np.ndarray
     tets = np.asarray(tets, dtype=np.int64)
     fields = np.asarray(fields, dtype=np.float64)
     cutter = _Cutter(points_mm, fields)
+    # Each point's region (exactly one, by the tie rule); a tetrahedron whose corners share one lies in it
+    # whole, and only the others (a few percent) can touch more than one region.
+    corner = point_regions(fields)[tets]
+    whole = (corner == corner[:, :1]).all(axis=1)
+    mixed = tets[~whole]
+    at_corners = fields[mixed]  # (s, 4, 3)
     pieces, labels = [], []
-    at_corners = fields[tets]  # (t, 4, 3)
     for label, name in enumerate(REGIONS):
         k = _REGION_FIELD[name]
         others = [j for j in range(3) if j != k]
-        own, other = at_corners[:, :, [k]], at_corners[:, :, others]
-        inside = np.where(np.array(others) > k, own <= other, own < other)  # (t, 4, 2)
-        whole = inside.all(axis=(1, 2))
-        touching = inside.any(axis=1).all(axis=1) & ~whole
-        part = tets[touching]
+        inside = _inside(at_corners[:, :, [k]], at_corners[:, :, others], k, others)  # (s, 4, 2)
+        part = mixed[inside.any(axis=1).all(axis=1)]
         for j in others:
             part = cutter.keep_negative(part, (k, j), inclusive=j > k)
-        region_tets = np.concatenate([tets[whole], part])
+        region_tets = np.concatenate([tets[whole & (corner[:, 0] == label)], part])
         pieces.append(region_tets)
         labels.append(np.full(len(region_tets), label))
-    return PartitionedMesh(cutter.points, cutter.fields, np.concatenate(pieces), np.concatenate(labels))
+    return PartitionedMesh(cutter.points.copy(), cutter.fields.copy(), np.concatenate(pieces), np.concatenate(labels))
+
+
+def _inside(own: np.ndarray, other: np.ndarray, k: int, others: list[int]) -> np.ndarray:
+    """Where field ``k`` (``own``) wins against each of ``others`` (``other``, last axis), ties going to the
+    first region: u_k <= u_j for j after k, u_k < u_j for j before."""
+    return np.where(np.array(others) > k, own <= other, own < other)
+
+
+def point_regions(fields: np.ndarray) -> np.ndarray:
+    """(k,) int64: the region (index into :data:`REGIONS`) of each point, by the tie rule of
+    :func:`partition_volume` (ties go to the first region in :data:`REGIONS` order)."""
+    fields = np.asarray(fields, dtype=np.float64)
+    region = np.zeros(len(fields), dtype=np.int64)
+    for label, name in enumerate(REGIONS):
+        k = _REGION_FIELD[name]
+        others = [j for j in range(3) if j != k]
+        region[_inside(fields[:, [k]], fields[:, others], k, others).all(axis=1)] = label
+    return region

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.linalg import splu
 
+from ..mesh.vectors import cross
 from .tetrahedralise import VolumeMesh
 
 FLAT_VOLUME = 1e-9
@@ -59,15 +60,17 @@ class P1Stiffness:
     def matrix(self, points_mm: np.ndarray) -> csr_matrix:
         """The (n, n) symmetric CSR matrix K_ij = integral of grad(phi_i) . grad(phi_j) (mm), plus the
         small graph Laplacian, for points (n, 3) in mm."""
-        x = np.asarray(points_mm, dtype=np.float64)[self.tets]  # (t, 4, 3)
-        e1, e2, e3 = (x[:, i] - x[:, 0] for i in (1, 2, 3))
+        p = np.asarray(points_mm, dtype=np.float64)
+        x0 = p[self.tets[:, 0]]
+        e1, e2, e3 = (p[self.tets[:, i]] - x0 for i in (1, 2, 3))  # (t, 3) each, contiguous
         # 6V grad(lambda_i) for i = 1, 2, 3 are the cross products of the other two edges; lambda_0 closes.
-        c = np.stack([np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)], axis=1)
-        six_volume = np.abs(np.einsum("ti,ti->t", e1, c[:, 0]))
-        floor = 6.0 * FLAT_VOLUME * np.linalg.norm(e1, axis=1).mean() ** 3
-        c = np.concatenate([-c.sum(axis=1, keepdims=True), c], axis=1)  # (t, 4, 3)
-        # V grad(phi_i) . grad(phi_j) = c_i . c_j / (36 V), with V kept off zero (module docstring)
-        element = (c @ c.transpose(0, 2, 1)) / (6.0 * np.maximum(six_volume, floor))[:, None, None]
+        c1, c2, c3 = cross(e2, e3), cross(e3, e1), cross(e1, e2)
+        six_volume = np.abs(np.einsum("ti,ti->t", e1, c1))
+        floor = 6.0 * FLAT_VOLUME * np.sqrt(np.einsum("ti,ti->t", e1, e1)).mean() ** 3
+        c = np.stack([-(c1 + c2 + c3), c1, c2, c3], axis=1)  # (t, 4, 3)
+        # V grad(phi_i) . grad(phi_j) = c_i . c_j / (36 V), with V kept off zero (class docstring)
+        element = c @ c.transpose(0, 2, 1)
+        element /= (6.0 * np.maximum(six_volume, floor))[:, None, None]
         data = np.bincount(self._slot, weights=element.ravel(), minlength=len(self._rows))
         data += 1e-10 * np.median(data[self._diagonal]) * self._graph
         return csr_matrix((data, self._cols, self._indptr), shape=(self.n, self.n))

@@ -237,3 +237,69 @@ def test_an_edge_length_outside_its_range_is_refused_naming_the_option(tmp_path,
     assert "--edge-length: the edge length 0.9 is not a fraction of the diagonal between 0.002 and 0.5" in \
         capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture(scope="module")
+def carried_beat(phantom):
+    """A beat's _Beat after its ED and ES frames, and the jobs of its other frames (the last one broken)."""
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    frames, times = phantom_sequence(phantom, 8)
+    frames[7, 0] = [0.0, 0.0, -200.0]  # a vertex pulled through the far wall: frame 7 is refused
+    seen = {}
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cycle_module, "_carry_all", lambda beat, jobs, done: seen.update(
+            beat=beat, jobs=jobs, notes=list(beat.notes), serial=cycle_module._carry_frames(beat, jobs, done)[0]))
+        parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 3, times)
+    del seen["beat"].notes[len(seen["notes"]):]  # as before the other frames
+    return seen["beat"], seen["jobs"], seen["serial"]
+
+
+def _comparable(outcome):
+    """A carried frame's outcome without its timings (which differ run to run)."""
+    if isinstance(outcome, Exception):
+        return type(outcome).__name__, str(outcome)
+    return replace(outcome, timings_s={})
+
+
+def test_frames_carried_in_a_child_process_are_those_carried_here_to_the_bit(carried_beat, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    beat, jobs, serial = carried_beat
+    serial = [(k, _comparable(o)) for k, o in serial]
+    assert [k for k, _ in serial] == [1, 2, 4, 5, 6, 7] and isinstance(serial[-1][1], tuple)
+    before = list(beat.notes)
+    started = []
+    real_run_beside = cycle_module.run_beside
+    monkeypatch.setattr(cycle_module, "CHILD_START_S", 0.0)  # a child that costs nothing to start
+    monkeypatch.setattr(cycle_module, "run_beside", lambda *a: started.append(len(a[1][1])) or real_run_beside(*a))
+    told = []
+    cycle_module._carry_all(beat, jobs, lambda k, outcome: told.append((k, _comparable(outcome))))
+    assert started == [3]  # half the frames went to the child, the broken one among them
+    assert told == serial  # the same figures, told in frame order; the child's error came back
+    assert beat.notes == before
+
+
+def test_frames_are_carried_here_when_no_worker_may_start(carried_beat, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    beat, jobs, _ = carried_beat
+    monkeypatch.setattr(cycle_module, "CHILD_START_S", 0.0)
+    monkeypatch.setattr(cycle_module, "workers_available", lambda: False)  # inside Blender, or in a worker
+    monkeypatch.setattr(cycle_module, "run_beside", lambda *a: pytest.fail("a child was started"))
+    told = []
+    cycle_module._carry_all(beat, jobs[:2], lambda k, outcome: told.append(k))
+    assert told == [1, 2]
+
+
+def test_a_carried_mesh_pickles_without_its_factorisation_and_moves_alike_after(carried_beat):
+    import pickle
+
+    beat, jobs, _ = carried_beat
+    anchors = beat.carried.anchors
+    assert "_solve" not in anchors.__getstate__()  # SuperLU's factorisation does not pickle
+    again = pickle.loads(pickle.dumps(beat))
+    vertices_mm = jobs[1][1]
+    here, _ = beat.carried.levels(vertices_mm, beat.faces)
+    there, _ = again.carried.levels(vertices_mm, again.faces)
+    np.testing.assert_array_equal(here.mesh.points_mm, there.mesh.points_mm)

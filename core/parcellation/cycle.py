@@ -10,6 +10,7 @@ regional and total EF between the ED and ES frames, warnings and timings come ba
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -20,6 +21,7 @@ from ..errors import FrameError, RVParcellationError, counted
 from ..landmarks import Landmarks
 from ..mesh.intersections import find_self_intersections
 from ..mesh.surface_checks import check_frame_correspondence, check_no_self_intersections, check_surface
+from ..workers import run_beside, workers_available
 from .clipping import REGION_LABELS, REGIONS, partition_volume
 from .ejection import EjectionResult, negative_ef_warnings, regional_ejection_fraction
 from .harmonic import harmonic_extension
@@ -269,6 +271,52 @@ class _Beat:
                 _change_ml(result, coarse_ml))
 
 
+CARRY_S_PER_TETRAHEDRON = 3.5e-6
+"""What carrying one frame costs per tetrahedron of the finest level (s; measured here: 0.15 s a frame on
+45k tetrahedra), to plan the frames' split with a child process."""
+CHILD_START_S = 0.5
+"""What a child process costs before its first frame: a fresh interpreter's imports, the beat unpickled (s)."""
+
+
+def _carry_frames(beat: _Beat, jobs: list[tuple], done: Callable | None = None) -> tuple[list, list[str]]:
+    """Frames on the carried mesh, in order: ``[(k, FrameVolumes or the RVParcellationError that left it
+    out)]`` for ``jobs`` of (k, vertices_mm, name, time_ms), and the beat's notes after them. ``done(k,
+    outcome)`` is told of each as it is done."""
+    out = []
+    for k, vertices_mm, name, time_ms in jobs:
+        try:
+            result, error_ml, kind, n_inverted, _ = beat.frame(vertices_mm, name)
+            outcome = _summary(k, time_ms, result, kind, n_inverted, error_ml)
+        except RVParcellationError as error:
+            outcome = error
+        out.append((k, outcome))
+        if done is not None:
+            done(k, outcome)
+    return out, beat.notes
+
+
+def _carry_all(beat: _Beat, jobs: list[tuple], done: Callable) -> None:
+    """:func:`_carry_frames` of every job, ``done`` told of each in order.
+
+    Where the work would take more than four times what a child process costs to start
+    (:data:`CARRY_S_PER_TETRAHEDRON`, :data:`CHILD_START_S`) and workers are available, the later frames
+    are carried in a child process (:func:`..workers.run_beside`) while this one carries the earlier ones,
+    so many more that both end together: the same frames, the same figures, the beat's notes in the same
+    order.
+    """
+    frame_s = CARRY_S_PER_TETRAHEDRON * beat.carried.finest_tetrahedra
+    if len(jobs) * frame_s <= 4 * CHILD_START_S or not workers_available():
+        _carry_frames(beat, jobs, done)
+        return
+    split = min(len(jobs) - 1, math.ceil((len(jobs) + CHILD_START_S / frame_s) / 2))
+    before = len(beat.notes)
+    (theirs, notes), _ = run_beside(_carry_frames, (beat, jobs[split:]),
+                                    lambda: _carry_frames(beat, jobs[:split], done))
+    beat.notes.extend(notes[before:])
+    for k, outcome in theirs:
+        done(k, outcome)
+
+
 def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], settings: MeshSettings, names,
                distance_method, target_error: float):
     """The carried mesh of a beat, refined until the estimates of ED and the ``checked`` frames are below
@@ -368,7 +416,8 @@ def parcellate_cycle(
         How fTetWild meshes the ED frame (and any frame meshed afresh); its ``max_edge_fraction`` is not
         used (the estimate decides the refinement).
     progress : callable, optional
-        ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then ES, then in order).
+        ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then ES, then in order;
+        the parcellation is None but for ED and ES, and for a frame left out).
     distance_method : 'geodesic' or 'heat'
         How the ED frame's surface distances are computed (:func:`.geodesics.surface_distances`).
     target_error : float
@@ -402,12 +451,9 @@ def parcellate_cycle(
                              target_error)
     for k in (ed, es):
         record.finish(k, first[k])
-    for k in range(len(frames_mm)):  # every other frame on the carried mesh; a broken one is left out
-        if k not in record.done:
-            try:
-                record.finish(k, beat.frame(frames_mm[k], record.name(k)))
-            except RVParcellationError as error:
-                record.leave_out(k, error)
+    # every other frame on the carried mesh, in order; a broken one is left out
+    _carry_all(beat, [(k, frames_mm[k], record.name(k), record.times[k]) for k in range(len(frames_mm))
+                      if k not in record.done], record.settle)
     record.report.extend(dict.fromkeys(beat.notes))
     record.report.extend(_accuracy_warnings(record))
     levels = tuple(len(beat.carried.anchors.mesh.tets) * 8**k for k in range(len(beat.carried.refinements) + 1))
@@ -440,23 +486,25 @@ class _FrameRecord:
         return role if role and self.n_frames == 2 else f"{role} (frame {k})" if role else f"frame {k}"
 
     def finish(self, k: int, outcome) -> None:
-        """Frame k parcellated: ``outcome`` is (parcellation, error_ml, mesh kind, inverted tets, _)."""
+        """Frame k (ED or ES) parcellated, kept whole: ``outcome`` is (parcellation, error_ml, mesh kind,
+        inverted tets, _)."""
         result, error_ml, kind, n_inverted, _ = outcome
-        if kind == "fresh":
-            self.report.append(f"{self.name(k)}: the carried ED volume mesh would invert {n_inverted} tetrahedra; "
-                               "meshed afresh")
-        self.done[k] = _summary(k, self.times[k], result, kind, n_inverted, error_ml)
         self.results[k] = replace(result, error_ml=error_ml)
-        if self.progress:
-            self.progress(self.done[k], result)
+        self.settle(k, _summary(k, self.times[k], result, kind, n_inverted, error_ml), result)
 
-    def leave_out(self, k: int, error: RVParcellationError) -> None:
-        """Frame k could not be parcellated: NaN volumes and a warning."""
-        self.report.append(f"warning: {self.name(k)} is left out: {' '.join(str(error).split())}")
-        self.done[k] = FrameVolumes(k, self.times[k], {r: float("nan") for r in REGIONS}, float("nan"),
-                                    float("nan"), "failed")
+    def settle(self, k: int, outcome, result: Parcellation | None = None) -> None:
+        """Frame k done: ``outcome`` is its FrameVolumes, or the RVParcellationError that left it out (NaN
+        volumes and a warning)."""
+        if isinstance(outcome, RVParcellationError):
+            self.report.append(f"warning: {self.name(k)} is left out: {' '.join(str(outcome).split())}")
+            outcome = FrameVolumes(k, self.times[k], {r: float("nan") for r in REGIONS}, float("nan"),
+                                   float("nan"), "failed")
+        elif outcome.mesh == "fresh":
+            self.report.append(f"{self.name(k)}: the carried ED volume mesh would invert {outcome.n_inverted} "
+                               "tetrahedra; meshed afresh")
+        self.done[k] = outcome
         if self.progress:
-            self.progress(self.done[k], None)
+            self.progress(outcome, result)
 
 
 def _accuracy_warnings(record: _FrameRecord) -> list[str]:

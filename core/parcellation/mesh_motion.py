@@ -64,6 +64,20 @@ class MeshAnchors:
         """Per-vertex values (n, c) of the surface, interpolated at the anchors: (b, c)."""
         return _interpolated(vertex_values, faces, self.face, self.barycentric)
 
+    def __getstate__(self) -> dict:
+        """Pickled without the factorisation (SuperLU's does not pickle): it is made again when unpickled,
+        so that a beat's frames can be carried in another process (:mod:`.cycle`)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_solve"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_solve", _interior_solve(stiffness_matrix(self.mesh), self.interior_nodes))
+
+
+def _interior_solve(stiffness, interior: np.ndarray):
+    """The solve of a stiffness matrix's block on the interior points (None without interior points)."""
+    return factorise_spd(stiffness[interior][:, interior]).solve if len(interior) else None
+
 
 def _interpolated(vertex_values: np.ndarray, faces: np.ndarray, face: np.ndarray, barycentric: np.ndarray):
     """Per-vertex values (n, c) at points given by a face (b,) and barycentric weights (b, 3): (b, c)."""
@@ -118,9 +132,9 @@ def anchor_volume_mesh(mesh: VolumeMesh, ed_vertices_mm: np.ndarray, faces: np.n
     anchors = closest_points(mesh.points_mm[nodes], ed_vertices_mm, faces)
     interior = np.setdiff1d(np.arange(len(mesh.points_mm)), nodes)
     K = stiffness_matrix(mesh)
-    solve = factorise_spd(K[interior][:, interior]).solve if len(interior) else None
     return MeshAnchors(mesh, nodes, anchors.face, anchors.barycentric, interior,
-                       tetra_volumes_mm3(mesh.points_mm, mesh.tets), solve, K[interior][:, nodes].tocsr(),
+                       tetra_volumes_mm3(mesh.points_mm, mesh.tets), _interior_solve(K, interior),
+                       K[interior][:, nodes].tocsr(),
                        np.asarray(ed_vertices_mm, dtype=np.float64), np.asarray(faces, dtype=np.int64))
 
 

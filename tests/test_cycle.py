@@ -57,6 +57,18 @@ def test_every_frame_on_the_carried_mesh_matches_a_fresh_parcellation(phantom, b
         assert f.volume_mesh_volume_ml == pytest.approx(f.enclosed_volume_ml, rel=2e-3)
 
 
+def test_a_beat_the_one_pass_mesh_carries_is_meshed_once_with_one_pass(phantom, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    frames, times = phantom_sequence(phantom, 6)
+    passes = []
+    real = cycle_module.tetrahedralise
+    monkeypatch.setattr(cycle_module, "tetrahedralise", lambda *a: passes.append(a[2].max_iterations) or real(*a))
+    cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times)
+    assert passes == [1]  # the ten passes of BEAT_MESH are not paid for
+    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * 5 and cycle.report == []
+
+
 def test_regional_ef_and_curves(beat):
     frames, times, es, cycle = beat
     table = cycle.volumes_ml()
@@ -68,7 +80,7 @@ def test_regional_ef_and_curves(beat):
     assert cycle.warnings == []
 
 
-def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom):
+def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom, monkeypatch):
     v, f = phantom.ed_vertices_mm, phantom.faces
     tri = v[f]
     normal = np.zeros_like(v)
@@ -79,10 +91,19 @@ def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom):
     dent = v - 14.0 * np.exp(-np.sum((v - v[centre]) ** 2, axis=1) / 25.0)[:, None] * direction  # a sharp fold in
     frames = np.stack([v, dent, phantom.es_vertices_mm])
     # So sharp a dent turns over tetrahedra of the carried (optimised) mesh: frame 1 alone is meshed afresh.
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    passes = []
+    real = cycle_module.tetrahedralise
+    monkeypatch.setattr(cycle_module, "tetrahedralise", lambda *a: passes.append(a[2].max_iterations) or real(*a))
     cycle = parcellate_cycle(frames, f, phantom.landmarks, 0, 2)
     assert cycle.frames[1].mesh == "fresh" and cycle.frames[1].n_inverted > 0
     assert cycle.frames[2].mesh == "carried"
+    # the one-pass mesh folds there: the ED frame is meshed again with ten passes, which fold too
+    assert passes[:2] == [1, 10] and len(passes) == 3
     assert cycle.report[0].startswith("frame 1: the carried ED volume mesh would invert")
+    assert any(line.startswith("the ED volume mesh of one optimisation pass would turn over more than 0.01% of the "
+                               "cavity on frame 1: meshed again with up to 10 passes") for line in cycle.report)
     assert len(cycle.frames[1].error_ml) == 3
     assert cycle.frames[1].total_ml == pytest.approx(cycle.frames[1].enclosed_volume_ml, rel=2e-3)
 

@@ -19,8 +19,8 @@ from rv_parcellation.core.parcellation.cycle import ACCURACY_TARGET, discretisat
 from rv_parcellation.core.parcellation.mesh_motion import anchor_volume_mesh, carry_mesh, move_volume_mesh
 from rv_parcellation.core.parcellation.single_frame import parcellate
 from rv_parcellation.core.parcellation.tetrahedralise import (
-    BEAT_MESH,
     DEFAULT_MESH,
+    SURFACE_MESH,
     median_triangle_aspect,
     tetrahedralise,
 )
@@ -70,7 +70,8 @@ def test_the_estimate_bounds_the_change_to_a_finer_level_and_is_in_the_target(ha
     sequence, cycle = hard
     ed = cycle.frames[0]
     assert max(ed.error_ml[r] / ed.volumes_ml[r] for r in REGIONS) <= ACCURACY_TARGET + 1e-3
-    coarse = tetrahedralise(sequence.frames_mm[0], sequence.faces, BEAT_MESH)
+    # the beat's own mesh: one optimisation pass, which carries this beat (the report above names no re-meshing)
+    coarse = tetrahedralise(sequence.frames_mm[0], sequence.faces, SURFACE_MESH)
     finer = carry_mesh(coarse, sequence.frames_mm[0], sequence.faces, refinements=2)
     _, levels = finer.levels(sequence.frames_mm[0], sequence.faces)
     by_level = [parcellate(sequence.frames_mm[0], sequence.faces, distances=cycle.ed_parcellation.distances,

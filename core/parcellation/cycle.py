@@ -317,6 +317,32 @@ def _carry_all(beat: _Beat, jobs: list[tuple], done: Callable) -> None:
         done(k, outcome)
 
 
+def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names, notes: list[str]) -> CarriedMesh:
+    """The beat's ED mesh, carried and refined once: chosen for the beat's frames, not for ED alone.
+
+    fTetWild's mesh with :data:`.tetrahedralise.SURFACE_MESH`'s one optimisation pass is tried first and
+    moved to every frame: it is kept when it turns over at most :data:`FOLDS_TOLERATED` of the cavity on
+    each (no frame would be meshed afresh). Otherwise, noted in ``notes``, the ED frame is meshed again with
+    ``settings`` (the beat's ten passes), as it is at once when ``settings`` ask for no more than one pass
+    or leave the optimisation to fTetWild's rule. Measured on the 90 real TomTec beats we have: the one-pass
+    mesh is kept for 84 (1.3-3 s of fTetWild saved each); the other 6 pay for both meshes (README, *The
+    method as implemented*).
+    """
+    settings = replace(settings, max_edge_fraction=None)
+    quick = replace(settings, stop_energy=SURFACE_MESH.stop_energy, max_iterations=SURFACE_MESH.max_iterations)
+    if settings.optimize and quick != settings:
+        carried = carry_mesh(tetrahedralise(frames_mm[ed], faces, quick), frames_mm[ed], faces, refinements=1)
+        folding = [k for k in range(len(frames_mm))
+                   if k != ed and carried.levels(frames_mm[k], faces)[0].inverted_volume_fraction > FOLDS_TOLERATED]
+        if not folding:
+            return carried
+        more = f" and {counted(len(folding) - 1, 'more frame', 'more frames')}" if len(folding) > 1 else ""
+        notes.append(f"the ED volume mesh of one optimisation pass would turn over more than {FOLDS_TOLERATED:.2%} "
+                     f"of the cavity on {names(folding[0])}{more}: meshed again with up to {settings.max_iterations} "
+                     "passes")
+    return carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1)
+
+
 def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], settings: MeshSettings, names,
                distance_method, target_error: float):
     """The carried mesh of a beat, refined until the estimates of ED and the ``checked`` frames are below
@@ -325,8 +351,8 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
     Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change)}``.
     """
     start = time.perf_counter()
-    coarse = tetrahedralise(frames_mm[ed], faces, replace(settings, max_edge_fraction=None))
-    beat = _Beat(faces, settings, carry_mesh(coarse, frames_mm[ed], faces, refinements=1))
+    notes = []
+    beat = _Beat(faces, settings, _ed_mesh(frames_mm, faces, ed, settings, names, notes), notes=notes)
     meshing_s = time.perf_counter() - start
     while True:
         done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}

@@ -78,11 +78,12 @@ REFINED_REFERENCE_MESH = MeshSettings(max_edge_fraction=0.015, optimize=True, ed
 
 
 BEAT_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=30.0, max_iterations=10)
-"""The coarse volume mesh a beat is carried on (:mod:`.cycle`): fTetWild's optimisation, ten passes at
-most, stopping at a worst conformal AMIPS energy of 30; not refined here (the beat refines it after moving
-it to each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on most
-frames of every beat; this one on no frame of 15 beats, and a few tetrahedra on 1-9 frames of the other 5
-(README, *Real beats*)."""
+"""The coarse volume mesh a beat is carried on (:mod:`.cycle`) where :data:`SURFACE_MESH`'s one pass would
+fold on some frame (``cycle._ed_mesh`` tries that first): fTetWild's optimisation, ten passes at most,
+stopping at a worst conformal AMIPS energy of 30; not refined here (the beat refines it after moving it to
+each frame). Measured on 20 real TomTec beats: the unoptimised mesh turns over tetrahedra on most frames of
+every beat; this one on no frame of 15 beats, and a few tetrahedra on 1-9 frames of the other 5 (README,
+*Real beats*)."""
 
 
 EDGE_LENGTH_RANGE = (0.002, 0.5)
@@ -104,7 +105,8 @@ def beat_mesh(edge_length_fraction: float) -> MeshSettings:
 
 
 SURFACE_MESH = MeshSettings(max_edge_fraction=None, optimize=True, stop_energy=100.0, max_iterations=1)
-"""The coarse mesh of one surface parcellated on its own (:func:`.cycle.parcellate_surface`): one pass of
-fTetWild's optimisation, which need not survive a beat's motion. Measured on three real TomTec ED frames
+"""The coarse mesh of one surface parcellated on its own (:func:`.cycle.parcellate_surface`), and the first
+try of a beat's: one pass of fTetWild's optimisation (on 84 of 90 real TomTec beats it carries to every
+frame within :data:`.cycle.FOLDS_TOLERATED`). Measured on three real TomTec ED frames
 against the references of *Real beats*: 1.7-1.8 s and regional errors of 0.004-0.028%, where the beat's
 ten passes took 3.3-5.2 s for 0.022-0.053%; the estimate bounded the error on both."""

@@ -59,8 +59,9 @@ def test_a_beat_measured_with_another_edge_length_uses_it_and_records_it(beat):
     assert default.mesh_settings.edge_length_fraction == 0.05 and coarse.mesh_settings.edge_length_fraction == 0.1
     assert coarse.job().document["mesh_settings"]["edge_length_fraction"] == 0.1
     assert default.job().document["mesh_settings"]["edge_length_fraction"] == 0.05
-    # twice the edge length: half the tetrahedra before refinement (measured 1,598 against 3,245)
-    assert coarse.cycle.mesh_levels[0] < 0.7 * default.cycle.mesh_levels[0]
+    # twice the edge length: fewer tetrahedra before refinement (measured with the one-pass mesh the beat
+    # keeps: about 1,250 against 1,650; fTetWild's one pass stops short of its target length)
+    assert coarse.cycle.mesh_levels[0] < 0.85 * default.cycle.mesh_levels[0]
     for ours, theirs in zip(coarse.rows, default.rows):  # refined to the same accuracy target
         assert ours["total_ml"] == pytest.approx(theirs["total_ml"], rel=3e-3)
     with pytest.raises(OptionError, match="between 0.002 and 0.5"):

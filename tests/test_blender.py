@@ -730,7 +730,10 @@ def test_region_objects_are_manifold_without_slivers_by_bmeshs_checks(blender, d
         bm.from_mesh(obj.data)
         try:
             areas = np.array([f.calc_area() for f in bm.faces])
-            assert all(e.is_manifold for e in bm.edges), obj.name
+            open_edges = [len(e.link_faces) for e in bm.edges if not e.is_manifold]
+            # seen once under bpy 5.2.3 and not again in 140 headless runs of the same pipeline: say what it was
+            assert not open_edges, (obj.name, f"{len(open_edges)} of {len(bm.edges)} edges on "
+                                    f"{sorted(set(open_edges))} faces; {len(bm.verts)} vertices, {len(bm.faces)} faces")
             assert all(v.is_manifold for v in bm.verts), obj.name
             assert np.count_nonzero(areas < 1e-3 * np.median(areas)) <= 0.002 * len(areas), obj.name
             assert areas.min() > 0

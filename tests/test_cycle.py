@@ -216,6 +216,12 @@ def test_a_collapsed_or_broken_middle_frame_is_not_taken_as_es_and_the_beat_is_w
         summary = json.loads((out / "result.json").read_text())
         assert summary["es_frame"] != where and f"frame {where} is left out" in err
         assert (out / "volumes.png").read_bytes()[:4] == b"\x89PNG"
+        # no strain of a frame that is no valid surface: its peaks were taken from it (a 180% "peak")
+        peaks = [p for regions in summary["strain"]["peaks"].values() for p in regions.values() if p]
+        assert peaks and all(p["frame"] != where for p in peaks)
+        with open(out / "volumes.csv", newline="") as table:
+            row = list(csv.DictReader(table))[where]
+        assert all(row[c] == "" for c in row if c.startswith("strain_")), row
 
 
 def test_without_matplotlib_cycle_strain_and_batch_write_every_file_figures_included(phantom, tmp_path, capsys,

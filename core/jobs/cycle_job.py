@@ -64,11 +64,12 @@ def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dic
 
 def cycle_strain(sequence: PreparedSequence, cycle: CycleResult) -> BeatStrain:
     """The strain of every frame against ED, on ED's anatomical frame and region split (its parcellation's
-    distances)."""
+    distances); NaN for a frame the beat left out (not a valid surface)."""
     ed_mm = sequence.frames_mm[cycle.ed]
     frame = anatomical_frame(ed_mm, sequence.faces, sequence.landmarks, sequence.valve_faces)
     fractions = region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces)
-    return strain_over_beat(sequence.frames_mm, sequence.faces, frame, fractions, cycle.ed)
+    left_out = tuple(f.frame for f in cycle.frames if f.mesh == "failed")
+    return strain_over_beat(sequence.frames_mm, sequence.faces, frame, fractions, cycle.ed, left_out)
 
 
 def format_cycle_table(cycle: CycleResult) -> str:

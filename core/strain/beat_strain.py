@@ -65,7 +65,7 @@ class BeatStrain:
 
 
 def strain_over_beat(frames_mm: np.ndarray, faces: np.ndarray, frame: AnatomicalFrame, fractions: np.ndarray,
-                     reference: int) -> BeatStrain:
+                     reference: int, left_out: tuple[int, ...] = ()) -> BeatStrain:
     """Regional mean strain of every frame against ``frames_mm[reference]``.
 
     Parameters
@@ -80,6 +80,9 @@ def strain_over_beat(frames_mm: np.ndarray, faces: np.ndarray, frame: Anatomical
         The reference's region split (:func:`.triangle_split.region_area_fractions`).
     reference : int
         The reference frame's position.
+    left_out : tuple of int
+        Frames that are not valid surfaces (a beat's frames left out, :class:`..parcellation.cycle.FrameVolumes`
+        'failed'): their rows are NaN, so that no peak is taken from them.
 
     Returns
     -------
@@ -113,6 +116,9 @@ def strain_over_beat(frames_mm: np.ndarray, faces: np.ndarray, frame: Anatomical
         raise FrameError(f"reference frame {reference} is not one of the {len(frames_mm)} frames (0-based)")
     curves = np.empty((len(frames_mm), len(COMPONENTS), len(CURVE_REGIONS)))
     for k, deformed in enumerate(frames_mm):
+        if k in left_out and k != reference:
+            curves[k] = np.nan
+            continue
         field = strain_between(frames_mm[reference], deformed, faces, frame)
         small = mean_strain(field, frame, fractions, ("small",))["small"]
         curves[k] = [[small[c][r] for r in CURVE_REGIONS] for c in COMPONENTS]

@@ -69,6 +69,34 @@ def test_a_beat_the_one_pass_mesh_carries_is_meshed_once_with_one_pass(phantom, 
     assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * 5 and cycle.report == []
 
 
+def test_of_two_ed_meshes_that_fold_the_one_folding_on_fewer_frames_is_kept(phantom, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    frames, times = phantom_sequence(phantom, 6)
+    made = []
+    real = cycle_module.tetrahedralise
+    monkeypatch.setattr(cycle_module, "tetrahedralise", lambda *a: made.append(real(*a)) or made[-1])
+    folding = iter([[1, 3], [1, 3, 4]])  # the one-pass mesh on 2 frames, the ten-pass one on 3
+    monkeypatch.setattr(cycle_module, "_folding_frames", lambda *a: next(folding))
+    cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times)
+    assert len(made) == 2 and cycle.mesh_levels[0] == len(made[0].tets)  # the first, one-pass mesh carries
+    assert ("the ED volume mesh of one optimisation pass would turn over more than 0.01% of the cavity on frame 1 "
+            "and 1 more frame; meshed again with up to 10 passes, on frame 1 and 2 more frames: the one-pass mesh "
+            "kept") in cycle.report
+
+
+def test_the_volume_mesh_line_says_which_frames_were_not_carried(beat):
+    from rv_parcellation.core.jobs.cycle_job import _where_carried
+
+    cycle = beat[3]
+    assert _where_carried(cycle) == "carried to every frame"
+    frames = [replace(f, mesh="fresh" if f.frame in (2, 5) else "failed" if f.frame == 7 else f.mesh)
+              for f in cycle.frames]
+    assert _where_carried(replace(cycle, frames=frames)) == (f"carried to {N_FRAMES - 3} frames (2 frames meshed "
+                                                             "afresh, 1 frame left out)")
+    assert frames[7].progress_line().endswith("left out (not a valid surface; the report says why)")
+
+
 def test_regional_ef_and_curves(beat):
     frames, times, es, cycle = beat
     table = cycle.volumes_ml()
@@ -103,8 +131,10 @@ def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom, monk
     assert passes[:2] == [1, 10] and len(passes) == 3
     assert cycle.report[0].startswith("frame 1: the carried ED volume mesh would invert")
     assert any(line.startswith("the ED volume mesh of one optimisation pass would turn over more than 0.01% of the "
-                               "cavity on frame 1: meshed again with up to 10 passes") for line in cycle.report)
+                               "cavity on frame 1; meshed again with up to 10 passes, on frame 1: that one kept")
+               for line in cycle.report)
     assert len(cycle.frames[1].error_ml) == 3
+    assert cycle.frames[1].timings_s["tetrahedralise"] > 0  # its own fTetWild run is in its timings
     assert cycle.frames[1].total_ml == pytest.approx(cycle.frames[1].enclosed_volume_ml, rel=2e-3)
 
 
@@ -157,6 +187,9 @@ def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
     assert {r["mesh"] for r in rows} == {"ED", "carried"}
     summary = json.loads((tmp_path / "out" / "result.json").read_text())
     assert (summary["ed_frame"], summary["es_frame"]) == (0, 3)
+    # the mesh the beat kept is recorded (the settings say up to ten passes; the one-pass mesh carried it)
+    assert summary["ed_mesh_optimisation_passes"] == 1 and summary["mesh_settings"]["max_iterations"] == 10
+    assert "carried to every frame" in err
     for r in REGIONS:
         ed_ml, es_ml = float(rows[0][f"{r}_ml"]), float(rows[3][f"{r}_ml"])
         assert summary["ejection_fraction_percent"][r] == pytest.approx(100 * (ed_ml - es_ml) / ed_ml, rel=1e-9)
@@ -170,11 +203,18 @@ def test_rvparc_cycle_writes_curves_tables_and_ef(phantom, tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(summary["files"])
 
 
-def test_a_broken_frame_is_left_out_with_a_warning_but_a_broken_es_frame_stops(phantom):
+def test_a_broken_frame_is_left_out_with_a_warning_but_a_broken_es_frame_stops(phantom, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
     frames, times = phantom_sequence(phantom, 5)
     broken = frames.copy()
     broken[3, 0] = [0.0, 0.0, -200.0]  # a vertex pulled through the far wall: frame 3 intersects itself
+    passes = []
+    real = cycle_module.tetrahedralise
+    monkeypatch.setattr(cycle_module, "tetrahedralise", lambda *a: passes.append(a[2].max_iterations) or real(*a))
     cycle = parcellate_cycle(broken, phantom.faces, phantom.landmarks, 0, 2, times)
+    # the broken frame folds every mesh: it did not make the beat pay for a ten-pass mesh of ED as well
+    assert passes == [1] and not any("meshed again" in line for line in cycle.report)
     assert cycle.frames[3].mesh == "failed" and np.isnan(cycle.frames[3].total_ml)
     assert cycle.warnings[0].startswith("warning: frame 3 is left out: frame 3 intersects itself")
     assert np.isfinite(cycle.volumes_ml()[[0, 1, 2, 4]]).all()

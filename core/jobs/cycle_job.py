@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..errors import FrameError
+from ..errors import FrameError, counted
 from ..inputs.sequence import PreparedSequence, load_sequence
 from ..outputs.plots import STRAIN_PANELS
 from ..outputs.results import error_rows, json_finite, json_plain, write_table
@@ -60,6 +60,17 @@ def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dic
             row.update({f"strain_{c}_{r}": json_finite(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
         rows.append(row)
     return rows
+
+
+def _where_carried(cycle: CycleResult) -> str:
+    """'carried to every frame', or how many frames were meshed afresh or left out."""
+    kinds = [f.mesh for f in cycle.frames]
+    other = [counted(kinds.count(kind), "frame", "frames") + f" {word}" for kind, word in
+             (("fresh", "meshed afresh"), ("failed", "left out")) if kind in kinds]
+    if not other:
+        return "carried to every frame"
+    carried = kinds.count("carried") + kinds.count("ED")
+    return f"carried to {counted(carried, 'frame', 'frames')} ({', '.join(other)})"
 
 
 def cycle_strain(sequence: PreparedSequence, cycle: CycleResult) -> BeatStrain:
@@ -156,7 +167,8 @@ def cycle_summary(sequence: PreparedSequence, cycle: CycleResult, mesh_settings:
     method, mesh settings (and ``extra``); :func:`cycle_document` adds the frames and the rest."""
     return {"subject": sequence.name, "regions": list(REGIONS), "report": sequence.report + cycle.report,
             "landmarks": {k: getattr(sequence.landmarks, k) for k in ("apex", "tricuspid", "pulmonary")},
-            "distances": distances, "mesh_settings": asdict(mesh_settings), **(extra or {})}
+            "distances": distances, "mesh_settings": asdict(mesh_settings),
+            "ed_mesh_optimisation_passes": cycle.ed_mesh_passes, **(extra or {})}
 
 
 def cycle_document(sequence: PreparedSequence, cycle: CycleResult, strain: BeatStrain, summary: dict) -> dict:
@@ -269,7 +281,7 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
                              sequence.times_ms, mesh_settings, progress=frame_done)
     if cycle.mesh_levels:
         say(f"{sequence.name}: volume mesh: fTetWild's {cycle.mesh_levels[0]} tetrahedra refined "
-            f"{len(cycle.mesh_levels) - 1}x to {cycle.mesh_levels[-1]}, carried to every frame")
+            f"{len(cycle.mesh_levels) - 1}x to {cycle.mesh_levels[-1]}, {_where_carried(cycle)}")
     for line in dict.fromkeys(cycle.report + cycle.warnings):
         say(f"{sequence.name}: {line}")
     comparison = tomtec_comparison(sequence, cycle)

@@ -81,8 +81,10 @@ class FrameVolumes:
     def progress_line(self) -> str:
         """The line long work tells as this frame is done (``rvparc cycle`` prints it; Blender's status bar
         shows it): 'frame 3 (120 ms): Inlet 41.20, RVOT 20.11, Apical 30.02 ml, carried mesh, 0.21 s'."""
-        volumes = ", ".join(f"{REGION_LABELS[r]} {self.volumes_ml[r]:.2f}" for r in REGIONS)
         when = f" ({self.time_ms:g} ms)" if self.time_ms is not None else ""
+        if self.mesh == "failed":
+            return f"frame {self.frame}{when}: left out (not a valid surface; the report says why)"
+        volumes = ", ".join(f"{REGION_LABELS[r]} {self.volumes_ml[r]:.2f}" for r in REGIONS)
         return f"frame {self.frame}{when}: {volumes} ml, {self.mesh} mesh, {sum(self.timings_s.values()):.2f} s"
 
 
@@ -101,6 +103,9 @@ class CycleResult:
     report : list of str
         How frames were meshed (fresh meshes where the carried one would invert), and frames left out
         ('warning: ...': a frame other than ED and ES that is not a valid surface does not stop the beat).
+    ed_mesh_passes : int or None
+        At most how many optimisation passes fTetWild made the kept ED mesh with: 1 (the one-pass mesh,
+        which carries most beats) or the settings' ``max_iterations`` (:func:`_ed_mesh`).
     mesh_levels : tuple of int
         Tetrahedra of the carried mesh at each level, coarsest first: fTetWild's, then each refinement
         (the frames are parcellated on the last, their error estimated against the one before).
@@ -113,6 +118,7 @@ class CycleResult:
     es_parcellation: Parcellation
     report: list[str] = field(default_factory=list)
     mesh_levels: tuple[int, ...] = ()
+    ed_mesh_passes: int | None = None
 
     def volumes_ml(self) -> np.ndarray:
         """(F, 3) regional volumes (ml), columns in :data:`.clipping.REGIONS` order."""
@@ -218,6 +224,7 @@ class _Beat:
     carried: CarriedMesh
     ed_result: Parcellation | None = None
     notes: list[str] = field(default_factory=list)
+    ed_settings: MeshSettings | None = None
 
     def boundary_values(self, levels: list[VolumeMesh]) -> list[np.ndarray]:
         """The ED fields at each level's boundary points (a level's points are a prefix of the next's)."""
@@ -261,11 +268,14 @@ class _Beat:
 
     def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
         """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
+        start = time.perf_counter()
         coarse = tetrahedralise(vertices_mm, self.faces, replace(self.settings, max_edge_fraction=None))
         own = carry_mesh(coarse, vertices_mm, self.faces, refinements=len(self.carried.refinements))
         _, levels = own.levels(vertices_mm, self.faces)  # its boundary on this frame's surface, as the carried
+        meshing_s = time.perf_counter() - start
         result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
                             name=name)
+        result.timings_s["tetrahedralise"] = meshing_s
         coarse_ml = _regional_ml(levels[-2], result.fields[levels[-2].boundary_nodes()])
         return (result, discretisation_error_ml(result, coarse_ml), "fresh", moved.n_inverted,
                 _change_ml(result, coarse_ml))
@@ -317,30 +327,58 @@ def _carry_all(beat: _Beat, jobs: list[tuple], done: Callable) -> None:
         done(k, outcome)
 
 
-def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names, notes: list[str]) -> CarriedMesh:
-    """The beat's ED mesh, carried and refined once: chosen for the beat's frames, not for ED alone.
+def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names,
+             notes: list[str]) -> tuple[CarriedMesh, MeshSettings]:
+    """The beat's ED mesh, carried and refined once, and the settings it was made with: chosen for the
+    beat's frames, not for ED alone.
 
     fTetWild's mesh with :data:`.tetrahedralise.SURFACE_MESH`'s one optimisation pass is tried first and
     moved to every frame: it is kept when it turns over at most :data:`FOLDS_TOLERATED` of the cavity on
-    each (no frame would be meshed afresh). Otherwise, noted in ``notes``, the ED frame is meshed again with
-    ``settings`` (the beat's ten passes), as it is at once when ``settings`` ask for no more than one pass
-    or leave the optimisation to fTetWild's rule. Measured on the 90 real TomTec beats we have: the one-pass
-    mesh is kept for 84 (1.3-3 s of fTetWild saved each); the other 6 pay for both meshes (README, *The
-    method as implemented*).
+    each valid frame (none would be meshed afresh). Otherwise the ED frame is meshed again with ``settings``
+    (the beat's ten passes) and the mesh that folds on fewer frames is kept, ties going to the ten passes;
+    ``notes`` says so. ``settings`` that ask for no more than one pass, or leave the optimisation to
+    fTetWild's rule, are used at once. Measured on the 90 real TomTec beats we have: the one-pass mesh is
+    kept for 84 (1.3-3 s of fTetWild saved each); the other 6 pay for both meshes (README, *The method as
+    implemented*).
     """
     settings = replace(settings, max_edge_fraction=None)
     quick = replace(settings, stop_energy=SURFACE_MESH.stop_energy, max_iterations=SURFACE_MESH.max_iterations)
-    if settings.optimize and quick != settings:
-        carried = carry_mesh(tetrahedralise(frames_mm[ed], faces, quick), frames_mm[ed], faces, refinements=1)
-        folding = [k for k in range(len(frames_mm))
-                   if k != ed and carried.levels(frames_mm[k], faces)[0].inverted_volume_fraction > FOLDS_TOLERATED]
-        if not folding:
-            return carried
-        more = f" and {counted(len(folding) - 1, 'more frame', 'more frames')}" if len(folding) > 1 else ""
-        notes.append(f"the ED volume mesh of one optimisation pass would turn over more than {FOLDS_TOLERATED:.2%} "
-                     f"of the cavity on {names(folding[0])}{more}: meshed again with up to {settings.max_iterations} "
-                     "passes")
-    return carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1)
+    if not settings.optimize or quick == settings:
+        return carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1), settings
+    first = carry_mesh(tetrahedralise(frames_mm[ed], faces, quick), frames_mm[ed], faces, refinements=1)
+    folding = _folding_frames(first, frames_mm, faces, ed, names)
+    if not folding:
+        return first, quick
+    again = carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1)
+    folding_again = _folding_frames(again, frames_mm, faces, ed, names)
+    kept = "that one" if len(folding_again) <= len(folding) else "the one-pass mesh"
+    notes.append(f"the ED volume mesh of one optimisation pass would turn over more than {FOLDS_TOLERATED:.2%} "
+                 f"of the cavity on {_frames_named(folding, names)}; meshed again with up to {settings.max_iterations} "
+                 f"passes, on {_frames_named(folding_again, names) if folding_again else 'no frame'}: {kept} kept")
+    return (again, settings) if len(folding_again) <= len(folding) else (first, quick)
+
+
+def _folding_frames(carried: CarriedMesh, frames_mm, faces, ed: int, names) -> list[int]:
+    """The frames other than ED on which ``carried`` would turn over more than :data:`FOLDS_TOLERATED` of
+    the cavity, among those a fresh mesh could replace it on (valid surfaces that do not cross themselves:
+    the others are left out, or measured on the carried mesh whatever it is)."""
+    out = []
+    for k in range(len(frames_mm)):
+        if k == ed or carried.levels(frames_mm[k], faces)[0].inverted_volume_fraction <= FOLDS_TOLERATED:
+            continue
+        try:
+            check_surface(frames_mm[k], faces, names(k), carried=True, intersections=False)
+        except RVParcellationError:
+            continue
+        if not find_self_intersections(frames_mm[k], faces, max_pairs=1).count:
+            out.append(k)
+    return out
+
+
+def _frames_named(frames: list[int], names) -> str:
+    """'frame 5', 'frame 5 and 6 more frames'."""
+    more = f" and {counted(len(frames) - 1, 'more frame', 'more frames')}" if len(frames) > 1 else ""
+    return f"{names(frames[0])}{more}"
 
 
 def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], settings: MeshSettings, names,
@@ -352,7 +390,8 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
     """
     start = time.perf_counter()
     notes = []
-    beat = _Beat(faces, settings, _ed_mesh(frames_mm, faces, ed, settings, names, notes), notes=notes)
+    carried, ed_settings = _ed_mesh(frames_mm, faces, ed, settings, names, notes)
+    beat = _Beat(faces, settings, carried, notes=notes, ed_settings=ed_settings)
     meshing_s = time.perf_counter() - start
     while True:
         done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}
@@ -484,7 +523,8 @@ def parcellate_cycle(
     record.report.extend(_accuracy_warnings(record))
     levels = tuple(len(beat.carried.anchors.mesh.tets) * 8**k for k in range(len(beat.carried.refinements) + 1))
     frames = [record.done[k] for k in range(len(frames_mm))]
-    return CycleResult(frames, ed, es, record.results[ed], record.results[es], record.report, levels)
+    return CycleResult(frames, ed, es, record.results[ed], record.results[es], record.report, levels,
+                       beat.ed_settings.max_iterations)
 
 
 def _check_ed_es(n_frames: int, ed: int, es: int) -> None:

@@ -90,6 +90,17 @@ def test_a_curve_is_drawn_where_its_axes_put_its_values(tmp_path):
         assert rows.size and abs(np.median(rows) - py) < 3, frame
 
 
+def test_the_ed_label_of_a_beat_ending_on_ed_stays_inside_the_figure(tmp_path):
+    """'ED (98.' was cut at the right edge when ED was the last frame (a real TomTec export)."""
+    volumes = np.array([[40.0, 20.0, 10.0], [50.0, 25.0, 15.0], [55.0, 28.0, 18.0], [60.0, 30.0, 20.0]])
+    image = read_png(plot_volume_curves(tmp_path / "v.png", volumes, 3, 0))
+    dark = np.abs(image.astype(int)).max(axis=-1) < 90  # the label's glyphs (the total curve is lighter)
+    py = int(Axes(None, (78, 44, 812, 420), (-0.06, 3.06), (0.0, 1.12 * 110.0)).y(110.0))
+    label_rows = dark[py - 14: py - 2]
+    assert not label_rows[:, 812:].any()  # nothing right of the axes at the label's height
+    assert label_rows[:, 600:812].sum() > 30  # the label, left of the point
+
+
 def test_the_regions_figure_has_a_true_scale_bar_and_lists_valves_only_when_seen(tmp_path):
     phantom = make_phantom(resolution=20)
     d = landmark_distances(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks).as_columns()

@@ -125,9 +125,13 @@ class Axes:
 
     def note(self, x: float, y: float, text: str, below: bool = False) -> None:
         """``text`` just above (or below) and right of the data point (x, y), on white (draw it after the
-        curves; below a minimum, above a maximum, it hides none of them)."""
+        curves; below a minimum, above a maximum, it hides none of them); left of it where it would pass
+        the axes' right edge (ED or ES the last frame)."""
+        width = text_width_px(text, FONT_PX - 1)
         px, py = float(self.x(x)) + 4, float(self.y(y)) + (18 if below else -7)
-        self.canvas.fill_rect(px - 2, py - 10, px + 2 + text_width_px(text, FONT_PX - 1), py + 3, (255, 255, 255))
+        if px + width + 2 > self.box[2]:
+            px = float(self.x(x)) - 4 - width
+        self.canvas.fill_rect(px - 2, py - 10, px + 2 + width, py + 3, (255, 255, 255))
         self.canvas.text(px, py, text, FONT_PX - 1, TEXT_RGB)
 
     def hline(self, y: float, rgb=FRAME_RGB, width_px: float = 1.0) -> None:

@@ -151,7 +151,13 @@ def test_frames_are_read_in_natural_order_and_must_share_a_topology(phantom, tmp
     assert read_sequence([tmp_path / "beat_10.vtk", tmp_path / "beat_9.vtk"]).names == ("beat_9.vtk", "beat_10.vtk")
     write_vtk_polydata(tmp_path / "beat_7.vtk", frames[6][:-1], phantom.faces[np.all(phantom.faces < len(frames[6]) - 1,
                                                                                      axis=1)])
-    with pytest.raises(FrameError, match=r"beat_7\.vtk has \d+ vertices, beat_1\.vtk has \d+: every frame"):
+    with pytest.raises(FrameError, match=r"beat_7\.vtk has \d+ vertices, beat_1\.vtk has \d+ \(a truncated or "
+                                         r"incomplete file\?\): every frame"):
+        read_sequence(tmp_path)
+    # cut inside the faces: all the vertices, 8 faces (it said 'other faces')
+    write_vtk_polydata(tmp_path / "beat_7.vtk", frames[6], phantom.faces[:8])
+    expected = rf"beat_7\.vtk has 8 faces, beat_1\.vtk has {len(phantom.faces)} \(a truncated"
+    with pytest.raises(FrameError, match=expected):
         read_sequence(tmp_path)
 
 

@@ -213,13 +213,22 @@ def _read_frames(paths: list[Path]) -> FrameSequence:
     for path in paths[1:]:
         mesh = read_mesh(path)
         if len(mesh.vertices_mm) != len(first.vertices_mm) or not np.array_equal(mesh.faces, first.faces):
-            what = (f"{len(mesh.vertices_mm)} vertices, {paths[0].name} has {len(first.vertices_mm)}"
-                    if len(mesh.vertices_mm) != len(first.vertices_mm) else "other faces")
+            what = _how_it_differs(mesh, first, paths[0].name)
             raise FrameError(f"{path.name} has {what}: every frame of a sequence must be the first frame's mesh "
                              f"tracked over the beat (vertex correspondence); frames in order: "
                              f"{', '.join(p.name for p in paths[:4])}{', ...' if len(paths) > 4 else ''}")
         frames.append(mesh.vertices_mm)
     return FrameSequence(np.stack(frames), first.faces, tuple(p.name for p in paths))
+
+
+def _how_it_differs(mesh, first, first_name: str) -> str:
+    """'870 vertices, f_000.obj has 938 (a truncated or incomplete file?)', '8 faces, ...', 'other faces'."""
+    for what, count, expected in (("vertices", len(mesh.vertices_mm), len(first.vertices_mm)),
+                                  ("faces", len(mesh.faces), len(first.faces))):
+        if count != expected:
+            hint = " (a truncated or incomplete file?)" if count < expected else ""
+            return f"{count} {what}, {first_name} has {expected}{hint}"
+    return "other faces"
 
 
 def _times_source(seq: FrameSequence) -> str:

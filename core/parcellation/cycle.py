@@ -458,8 +458,10 @@ def parcellate_cycle(
 ) -> CycleResult:
     """Parcellate every frame of a sequence on the ED volume mesh carried to each frame.
 
-    The ED cavity is meshed once (fTetWild, optimised: :data:`.tetrahedralise.BEAT_MESH`), tied to the ED
-    surface, moved to every frame and refined there by splits fixed on ED (:class:`.mesh_motion.CarriedMesh`).
+    The ED cavity is meshed once for the beat (fTetWild with one optimisation pass where that mesh carries
+    to every frame, else ``mesh_settings``' passes: :func:`_ed_mesh`), tied to the ED surface, moved to
+    every frame and refined there by splits fixed on ED (:class:`.mesh_motion.CarriedMesh`); the later
+    frames are carried in a child process beside this one where that pays (:func:`_carry_all`).
     Each frame is parcellated on the finest level and on the level below; the difference gives each
     region's error estimate (:func:`discretisation_error_ml`), and the mesh is refined once more while the
     estimate of the ED or ES frame is above ``target_error``. A frame on which the carried mesh would turn
@@ -478,8 +480,8 @@ def parcellate_cycle(
     times_ms : (F,) float array, optional
         Frame times (ms), recorded with the volumes.
     mesh_settings : MeshSettings
-        How fTetWild meshes the ED frame (and any frame meshed afresh); its ``max_edge_fraction`` is not
-        used (the estimate decides the refinement).
+        How fTetWild meshes the ED frame where the one-pass mesh would fold (and any frame meshed afresh);
+        its ``max_edge_fraction`` is not used (the estimate decides the refinement).
     progress : callable, optional
         ``progress(frame_volumes, parcellation)`` as each frame is done (ED first, then ES, then in order;
         the parcellation is None but for ED and ES, and for a frame left out).

@@ -97,6 +97,35 @@ def test_the_volume_mesh_line_says_which_frames_were_not_carried(beat):
     assert frames[7].progress_line().endswith("left out (not a valid surface; the report says why)")
 
 
+def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level_kept(monkeypatch):
+    """HC 42's ES frame crosses itself: the report said so twice, once per level the refinement tried
+    (1,325 and 10,620 tetrahedra turned over), as if they were two findings."""
+    from types import SimpleNamespace
+
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+    from rv_parcellation.core.parcellation import mesh_motion
+
+    phantom = make_phantom(resolution=16)
+    frames, times = phantom_sequence(phantom, 3)
+    real = cycle_module.find_self_intersections
+    crossing = lambda v, f, max_pairs=None: (SimpleNamespace(count=1) if np.array_equal(v, frames[2])  # noqa: E731
+                                            else real(v, f, max_pairs=max_pairs))
+    monkeypatch.setattr(cycle_module, "find_self_intersections", crossing)
+    levels = mesh_motion.CarriedMesh.levels  # and a few slivers turned over there, more on a finer level
+
+    def slivers_turned(carried, vertices_mm, faces):
+        moved, meshes = levels(carried, vertices_mm, faces)
+        return replace(moved, n_inverted=len(moved.mesh.tets) // 1000), meshes
+
+    monkeypatch.setattr(mesh_motion.CarriedMesh, "levels", slivers_turned)
+    cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times, target_error=1e-9)
+    assert len(cycle.mesh_levels) >= 3  # refined more than once: more than one level was tried
+    said = [line for line in cycle.report if "intersects itself" in line]
+    assert len(said) == 1, said
+    assert said[0].startswith(f"the ES frame (frame 2) intersects itself (1 pair of faces cross): parcellated on the "
+                              f"carried ED mesh, which turns over {cycle.mesh_levels[-1] // 1000} tetrahedra")
+
+
 def test_regional_ef_and_curves(beat):
     frames, times, es, cycle = beat
     table = cycle.volumes_ml()

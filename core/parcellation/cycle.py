@@ -394,6 +394,7 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
     beat = _Beat(faces, settings, carried, notes=notes, ed_settings=ed_settings)
     meshing_s = time.perf_counter() - start
     while True:
+        level_notes = len(beat.notes)
         done = {ed: beat.frame(frames_mm[ed], names(ed), landmarks, distance_method)}
         done[ed][0].timings_s["tetrahedralise"] = meshing_s  # fTetWild and the mesh's anchoring, once a beat
         for k in checked:
@@ -402,6 +403,7 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
         worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values())
         if worst <= target_error or 8 * beat.carried.finest_tetrahedra > MAX_BEAT_TETRAHEDRA:
             return beat, done
+        del beat.notes[level_notes:]  # what these frames said of a level not kept (the next one says it again)
         beat.carried = beat.carried.refined_once_more()
 
 

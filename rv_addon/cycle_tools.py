@@ -60,10 +60,13 @@ def read_beat(obj: bpy.types.Object) -> dict:
         found automatically on the ED frame).
     """
     _, faces = mesh_bridge.surface_from_object(obj)
+    beat = obj.rv_beat
+    sources = [frame.source for frame in beat.frames]  # the files, as rvparc cycle names the frames
     return dict(frames_mm=beat_bridge.beat_frames(obj), faces=faces, landmarks=mesh_bridge.landmark_spec(obj),
                 ed=beat_bridge.marked_frame(obj, "ed"), es=beat_bridge.marked_frame(obj, "es"),
-                times_ms=beat_bridge.beat_times_ms(obj), names=tuple(obj.rv_beat.key_names()), name=obj.name,
-                valve_faces=mesh_bridge.valve_triangles(obj))
+                times_ms=beat_bridge.beat_times_ms(obj), names=tuple(sources if all(sources) else beat.key_names()),
+                name=obj.name, valve_faces=mesh_bridge.valve_triangles(obj), tomtec_report=beat.tomtec_report,
+                notes=tuple(beat.import_notes.splitlines()))
 
 
 def cycle_outcome(obj: bpy.types.Object, beat: dict, measured, seconds: float) -> CycleOutcome:

@@ -65,6 +65,8 @@ def _fill_beat(obj, prepared, keys, timeline, source: str) -> None:
     beat.ed = prepared.ed
     beat.es = es_frame(prepared)
     beat.source = source
+    beat.tomtec_report = "" if prepared.reference is None else prepared.reference.to_json()
+    beat.import_notes = "\n".join(prepared.report)
 
 
 def build_beat_object(collection, prepared, key_names, timeline, source: str) -> bpy.types.Object:

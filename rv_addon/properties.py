@@ -26,6 +26,10 @@ class RV_PARCELLATION_PG_beat(bpy.types.PropertyGroup):
     es: IntProperty(name="ES frame", description="End-systolic frame (0-based position, -1: unknown)",
                     default=-1, min=-1)
     source: StringProperty(name="Source", description="What the beat was imported from")
+    tomtec_report: StringProperty(name="TomTec report", description="TomTec's own EDV, ESV, EF and volume curve "
+                                  "from the export's report (JSON, written by the import; empty: none)")
+    import_notes: StringProperty(name="Import notes", description="What the import said (where ED, ES and the "
+                                 "landmarks came from), one line each; the cycle's report starts with them")
 
     def key_names(self) -> list[str]:
         return [frame.key_name for frame in self.frames]

@@ -375,3 +375,43 @@ def test_the_mesh_edge_length_preference_reaches_the_cycles_volume_mesh(blender,
         assert recorded == pytest.approx(edge_length)
     # a coarser first mesh (then refined to the same target): about 1,190 against 1,650 tetrahedra
     assert levels[0.1] < 0.85 * levels[0.05]
+
+
+def test_a_tomtec_obj_export_imported_and_cycled_reports_tomtecs_figures_as_the_command_line(blender, dev_addon,
+                                                                                             tmp_path):
+    """Blender's report after Import and Parcellate Cycle of a TomTec OBJ export had no TomTec comparison
+    (result.json's tomtec_report null), said ED, ES and the landmarks were 'given', named the frames by
+    their shape keys and wrote single-precision times (204.8800048828125); found on a real export."""
+    import csv
+    import json
+
+    from support.shapes import write_tomtec_obj_export
+
+    from rv_parcellation.core.cli import main
+    from rv_parcellation.core.inputs.phantom import make_phantom, phantom_sequence
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    bpy = blender.bpy
+    phantom = make_phantom(resolution=16)
+    frames, times = phantom_sequence(phantom, 5)
+    times = np.round(times + 0.88, 2)  # times with decimals no single-precision float holds exactly
+    folder = write_tomtec_obj_export(tmp_path / "Subject 3", as_blender_floats(frames), phantom.faces, times,
+                                     ed_ms=times[0], es_ms=times[2], stem="Subject 3")
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    assert bpy.ops.rv_parcellation.import_beat(directory=str(folder), landmarks="FILE",
+                                               landmarks_file=str(tmp_path / "lm.json")) == {"FINISHED"}
+    result, reports = _execute(bpy, "RV_PARCELLATION_OT_parcellate_cycle", keyframe=False, show_regions=False)
+    assert result == {"FINISHED"}, reports
+    assert any(message.startswith("TomTec's report: EDV") for _, message in reports)
+    assert bpy.ops.rv_parcellation.export_report(directory=str(tmp_path / "blender")) == {"FINISHED"}
+    assert main(["cycle", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--out", str(tmp_path / "cli")]) == 0
+    ours, theirs = (json.loads((tmp_path / side / "result.json").read_text()) for side in ("blender", "cli"))
+    assert ours["tomtec_report"]["tomtec"] == theirs["tomtec_report"]["tomtec"]
+    for key, value in theirs["tomtec_report"]["ours"].items():  # two fTetWild runs: within their estimates
+        assert ours["tomtec_report"]["ours"][key] == pytest.approx(value, rel=2e-3), key
+    assert ours["frame_names"] == theirs["frame_names"] == [f"Subject 3_{k:03d}.obj" for k in range(5)]
+    assert ours["report"][0].startswith("import: TomTec export: 5 frames")
+    assert any(line.startswith("import: ED = frame 0") and "TomTec's volume curve" in line for line in ours["report"])
+    with open(tmp_path / "blender" / "volumes.csv", newline="") as table:
+        assert [float(row["time_ms"]) for row in csv.DictReader(table)] == list(times)
+    assert ours["mesh_settings"]["edge_length_fraction"] == 0.05

@@ -192,3 +192,22 @@ def test_tomtecs_curve_running_on_past_the_last_frame_gives_ed_and_es_within_the
     prepared = load_sequence(folder, phantom.landmarks)  # refused before: the peak was outside the beat
     assert prepared.ed == len(frames) - 1 and prepared.es == int(np.argmin(volumes))
     assert any("the curve runs on past them" in line for line in prepared.report)
+
+
+def test_tomtecs_report_survives_its_json_round_trip_and_a_broken_one_is_named(beat, tmp_path):
+    from rv_parcellation.core.errors import RVParcellationError
+    from rv_parcellation.core.io.tomtec import TomtecReport
+
+    phantom, frames, times = beat
+    report = read_sequence(write_tomtec_obj_export(tmp_path / "S", frames, phantom.faces, times, ed_ms=0.0,
+                                                   es_ms=times[4])).reference
+    again = TomtecReport.from_json(report.to_json())
+    assert (again.edv_ml, again.esv_ml, again.ef_percent) == (report.edv_ml, report.esv_ml, report.ef_percent)
+    np.testing.assert_array_equal(again.curve_times_ms, report.curve_times_ms)
+    np.testing.assert_array_equal(again.curve_volumes_ml, report.curve_volumes_ml)
+    assert again.es_time_ms == report.es_time_ms and TomtecReport.from_json("") is None
+    without_curve = TomtecReport(100.0, 40.0, 60.0)
+    assert TomtecReport.from_json(without_curve.to_json()) == without_curve
+    for broken in ("{", '{"edv_ml": 1}', '{"edv_ml": 1, "esv_ml": 1, "ef_percent": 0, "curve": [[1, 2], [3]]}'):
+        with pytest.raises(RVParcellationError, match="TomTec report.*import the export again"):
+            TomtecReport.from_json(broken)

@@ -84,6 +84,35 @@ class TomtecReport:
             return None
         return float(np.interp(time_ms, self.curve_times_ms, self.curve_volumes_ml))
 
+    def to_json(self) -> str:
+        """The report as JSON text (its curve included), to keep with a beat imported into Blender;
+        :meth:`from_json` reads it back."""
+        import json
+
+        curve = None if self.curve_times_ms is None else [self.curve_times_ms.tolist(), self.curve_volumes_ml.tolist()]
+        return json.dumps({"edv_ml": self.edv_ml, "esv_ml": self.esv_ml, "ef_percent": self.ef_percent, "curve": curve})
+
+    @staticmethod
+    def from_json(text: str) -> "TomtecReport | None":
+        """The report :meth:`to_json` wrote; None for empty text (a beat without one). MeshFileError for
+        anything else that is not such a report (a hand-edited property, say)."""
+        import json
+
+        if not text:
+            return None
+        try:
+            d = json.loads(text)
+            curve = d["curve"]
+            times, volumes = (None, None) if curve is None else (np.asarray(c, dtype=np.float64) for c in curve)
+            report = TomtecReport(float(d["edv_ml"]), float(d["esv_ml"]), float(d["ef_percent"]), times, volumes)
+        except (ValueError, TypeError, KeyError) as error:
+            raise MeshFileError("the beat's TomTec report", f"not a stored TomTec report ({error}); import the "
+                                "export again") from None
+        if times is not None and (times.shape != volumes.shape or times.ndim != 1):
+            raise MeshFileError("the beat's TomTec report", "its curve's times and volumes differ in length; "
+                                "import the export again")
+        return report
+
     def as_dict(self) -> dict:
         """EDV, ESV (ml) and EF (%), and the ED and ES times of the curve (ms; None without one)."""
         return {"edv_ml": self.edv_ml, "esv_ml": self.esv_ml, "ef_percent": self.ef_percent,

@@ -12,7 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..inputs.prepare import LandmarkSpec, PreparedSurface, prepare_surface
-from ..jobs.cycle_job import CycleJob, cycle_document, cycle_rows, cycle_strain, cycle_summary
+from ..io.tomtec import TomtecReport
+from ..jobs.cycle_job import (
+    CycleJob,
+    cycle_document,
+    cycle_rows,
+    cycle_strain,
+    cycle_summary,
+    format_tomtec_comparison,
+    tomtec_comparison,
+)
 from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle, parcellate_surface
 from ..parcellation.mesh_settings import BEAT_MESH, MeshSettings, beat_mesh
 from ..parcellation.single_frame import Parcellation
@@ -105,7 +114,8 @@ def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
                  ed: int | None = None, es: int | None = None, times_ms: np.ndarray | None = None,
                  names: tuple[str, ...] | None = None, name: str = "beat", valve_faces: np.ndarray | None = None,
                  progress: Progress | None = None, distance_method: str = "geodesic",
-                 edge_length_fraction: float | None = None) -> MeasuredBeat:
+                 edge_length_fraction: float | None = None, tomtec_report: str = "",
+                 notes: tuple[str, ...] = ()) -> MeasuredBeat:
     """Prepare a beat held in memory (:func:`.beat_preparation.prepare_beat`), parcellate every frame on one
     carried volume mesh, and take the strain of every frame against ED.
 
@@ -115,10 +125,14 @@ def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
     may raise :class:`~core.progress.Cancelled` to stop. ``distance_method``: the ED frame's distances,
     'geodesic' or 'heat'. ``edge_length_fraction``: fTetWild's edge length for the ED volume mesh
     (:func:`.mesh_settings.beat_mesh`, as ``rvparc cycle --edge-length``; None: the default).
+    ``tomtec_report``: TomTec's own report as its import kept it (:meth:`..io.tomtec.TomtecReport.to_json`;
+    '' for none), set beside ours as ``rvparc cycle`` does (the report line, result.json's
+    ``tomtec_report``); ``notes``: what the import said, first in the report.
     """
-    settings = BEAT_MESH if edge_length_fraction is None else beat_mesh(edge_length_fraction)
+    settings = BEAT_MESH if edge_length_fraction is None else beat_mesh(_from_single(edge_length_fraction))
+    times_ms = None if times_ms is None else np.array([_from_single(t) for t in times_ms])
     beat = prepare_beat(frames_mm, faces, landmarks, ed=ed, es=es, times_ms=times_ms, names=names, name=name,
-                        valve_faces=valve_faces)
+                        valve_faces=valve_faces, reference=TomtecReport.from_json(tomtec_report), notes=notes)
     sequence, say = beat.sequence, teller(progress)
 
     def frame_done(summary: FrameVolumes, _result) -> None:
@@ -128,8 +142,16 @@ def measure_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
                              sequence.times_ms, settings, progress=frame_done, distance_method=distance_method)
     strain = cycle_strain(sequence, cycle)
     regions = face_regions(region_area_fractions(cycle.ed_parcellation.distances.as_columns(), sequence.faces))
-    report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings))
+    comparison = tomtec_comparison(sequence, cycle)
+    compared = [] if comparison is None else [format_tomtec_comparison(comparison)]
+    report = list(dict.fromkeys(sequence.report + cycle.report + cycle.warnings + compared))
     return MeasuredBeat(beat, cycle, strain, cycle_rows(cycle, strain), regions, report, distance_method, settings)
+
+
+def _from_single(value: float) -> float:
+    """A number Blender kept in single precision (a frame time, a preference) as the decimal it was given:
+    204.88, not 204.8800048828125 (7 significant digits, what single precision holds)."""
+    return float(f"{float(value):.7g}")
 
 
 @dataclass(frozen=True)

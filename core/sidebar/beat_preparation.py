@@ -9,13 +9,14 @@ call :func:`.sequence.prepare_frames`. The result is a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..errors import FrameError
 from ..inputs.prepare import LandmarkSpec, PreparedSurface
 from ..inputs.sequence import PreparedSequence, prepare_frames
+from ..io.tomtec import TomtecReport
 from ..mesh.surface_checks import check_frame_correspondence
 
 __all__ = ["PreparedBeat", "prepare_beat"]
@@ -40,7 +41,8 @@ class PreparedBeat:
 def prepare_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSpec = "auto",
                  ed: int | None = None, es: int | None = None, times_ms: np.ndarray | None = None,
                  names: tuple[str, ...] | None = None, name: str = "beat",
-                 valve_faces: np.ndarray | None = None) -> PreparedBeat:
+                 valve_faces: np.ndarray | None = None, reference: TomtecReport | None = None,
+                 notes: tuple[str, ...] = ()) -> PreparedBeat:
     """Repair the ED frame once for every frame, take its landmarks, choose ED and ES.
 
     Parameters
@@ -62,6 +64,12 @@ def prepare_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
     valve_faces : (m,) bool array, optional
         Input faces already known to be valve (e.g. the caps of an earlier repair, which the repair sees
         as wall); added to the repair's and a preset's.
+    reference : TomtecReport, optional
+        TomTec's own report of the beat (read where it was imported), set beside ours as ``rvparc cycle``
+        does (the sequence's ``reference``).
+    notes : tuple of str
+        What the beat's import said (where its ED, ES and landmarks came from), put first in the report,
+        each as 'import: ...' (the preparation below then takes them as given).
 
     Returns
     -------
@@ -82,4 +90,5 @@ def prepare_beat(frames_mm: np.ndarray, faces: np.ndarray, landmarks: LandmarkSp
     names = tuple(names) if names is not None else tuple(f"frame {k}" for k in range(len(frames_mm)))
     sequence, surface = prepare_frames(frames_mm, faces, landmarks, ed, es, times_ms=times_ms, names=names, name=name,
                                        source=name, valve_faces=valve_faces)
-    return PreparedBeat(sequence, surface)
+    imported = [f"import: {line}" for line in notes]
+    return PreparedBeat(replace(sequence, reference=reference, report=[*imported, *sequence.report]), surface)

@@ -97,6 +97,15 @@ def test_the_volume_mesh_line_says_which_frames_were_not_carried(beat):
     assert frames[7].progress_line().endswith("left out (not a valid surface; the report says why)")
 
 
+def _record_of(cycle):
+    """A beat's frames as parcellate_cycle records them (for its warnings)."""
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    record = cycle_module._FrameRecord(len(cycle.frames), cycle.ed, cycle.es, None, None)
+    record.done = dict(enumerate(cycle.frames))
+    return record
+
+
 def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level_kept(monkeypatch):
     """HC 42's ES frame crosses itself: the report said so twice, once per level the refinement tried
     (1,325 and 10,620 tetrahedra turned over), as if they were two findings."""
@@ -122,6 +131,11 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
     assert len(cycle.mesh_levels) >= 3  # refined more than once: more than one level was tried
     said = [line for line in cycle.report if "intersects itself" in line]
     assert len(said) == 1, said
+    # its estimate's warning names the folds, which no refinement removes, not a convergence check
+    monkeypatch.setattr(cycle_module, "ACCURACY_WARNING", 0.0)
+    warned = [line for line in cycle_module._accuracy_warnings(_record_of(cycle)) if "the ES frame" in line]
+    assert warned and warned[0].endswith(f"{cycle.mesh_levels[-1] // 1000} tetrahedra of the carried mesh turn over "
+                                         "there (where the frame's surface folds or crosses itself), counted in full")
     assert said[0].startswith(f"the ES frame (frame 2) intersects itself (1 pair of faces cross): parcellated on the "
                               f"carried ED mesh, which turns over {cycle.mesh_levels[-1] // 1000} tetrahedra")
 

@@ -584,9 +584,13 @@ def _accuracy_warnings(record: _FrameRecord) -> list[str]:
         f = record.done[k]
         if f.error_ml and _worst_relative(f.error_ml, f.volumes_ml) > ACCURACY_WARNING:
             worst = max(REGIONS, key=lambda r: f.error_ml[r] / f.volumes_ml[r])
+            # folds are counted in full and no refinement removes them: a finer mesh is no remedy there
+            why = (f"{f.n_inverted} tetrahedra of the carried mesh turn over there (where the frame's surface folds "
+                   "or crosses itself), counted in full" if f.mesh == "carried" and f.n_inverted
+                   else "check it with rvparc cycle --check-convergence")
             lines.append(f"warning: {record.name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "
                          f"error is {100 * f.error_ml[worst] / f.volumes_ml[worst]:.2f}% (more than "
-                         f"{100 * ACCURACY_WARNING:g}%); check it with rvparc cycle --check-convergence")
+                         f"{100 * ACCURACY_WARNING:g}%); {why}")
     return lines
 
 

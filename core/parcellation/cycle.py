@@ -341,21 +341,26 @@ def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names,
     kept for 84 (1.3-3 s of fTetWild saved each); the other 6 pay for both meshes (README, *The method as
     implemented*).
     """
+    def meshed(with_settings: MeshSettings) -> CarriedMesh:
+        coarse = tetrahedralise(frames_mm[ed], faces, with_settings)
+        return carry_mesh(coarse, frames_mm[ed], faces, refinements=1)
+
     settings = replace(settings, max_edge_fraction=None)
     quick = replace(settings, stop_energy=SURFACE_MESH.stop_energy, max_iterations=SURFACE_MESH.max_iterations)
     if not settings.optimize or quick == settings:
-        return carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1), settings
-    first = carry_mesh(tetrahedralise(frames_mm[ed], faces, quick), frames_mm[ed], faces, refinements=1)
+        return meshed(settings), settings
+    first = meshed(quick)
     folding = _folding_frames(first, frames_mm, faces, ed, names)
     if not folding:
         return first, quick
-    again = carry_mesh(tetrahedralise(frames_mm[ed], faces, settings), frames_mm[ed], faces, refinements=1)
+    again = meshed(settings)
     folding_again = _folding_frames(again, frames_mm, faces, ed, names)
-    kept = "that one" if len(folding_again) <= len(folding) else "the one-pass mesh"
+    keep_again = len(folding_again) <= len(folding)
     notes.append(f"the ED volume mesh of one optimisation pass would turn over more than {FOLDS_TOLERATED:.2%} "
                  f"of the cavity on {_frames_named(folding, names)}; meshed again with up to {settings.max_iterations} "
-                 f"passes, on {_frames_named(folding_again, names) if folding_again else 'no frame'}: {kept} kept")
-    return (again, settings) if len(folding_again) <= len(folding) else (first, quick)
+                 f"passes, on {_frames_named(folding_again, names) if folding_again else 'no frame'}: "
+                 f"{'that one' if keep_again else 'the one-pass mesh'} kept")
+    return (again, settings) if keep_again else (first, quick)
 
 
 def _folding_frames(carried: CarriedMesh, frames_mm, faces, ed: int, names) -> list[int]:

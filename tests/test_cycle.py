@@ -140,6 +140,34 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
                               f"carried ED mesh, which turns over {cycle.mesh_levels[-1] // 1000} tetrahedra")
 
 
+def test_a_frame_that_crosses_itself_does_not_drive_the_refinement(monkeypatch):
+    """HC 42's ES frame crosses itself: its folds, untangled differently on each level, changed its regions
+    by 0.5% between levels, and refining for it took the beat to 275k tetrahedra and 151 s (from 9 s)."""
+    from types import SimpleNamespace
+
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+
+    phantom = make_phantom(resolution=16)
+    frames, times = phantom_sequence(phantom, 3)
+    real = cycle_module.find_self_intersections
+    crossing = lambda v, f, max_pairs=None: (SimpleNamespace(count=1) if np.array_equal(v, frames[2])  # noqa: E731
+                                            else real(v, f, max_pairs=max_pairs))
+    monkeypatch.setattr(cycle_module, "find_self_intersections", crossing)
+    changes = []
+
+    def far_from_converged_but_on_ed(result, coarse_ml):  # each level does ED first, then the checked ES frame
+        changes.append(result)
+        return {r: 0.0 if result is changes[0] or len(changes) % 2 else 0.5 * result.volumes_ml[r] for r in coarse_ml}
+
+    monkeypatch.setattr(cycle_module, "_change_ml", far_from_converged_but_on_ed)
+    monkeypatch.setattr(cycle_module, "MAX_BEAT_TETRAHEDRA", 1_000_000)
+    cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times)
+    assert len(cycle.mesh_levels) == 2  # the first level was kept: ED had converged
+    said = [line for line in cycle.report if "intersects itself" in line]
+    assert cycle.frames[2].mesh == "carried" and said
+    assert "turns over 0 tetrahedra there (0 mm³" in said[0]  # it said '-0 mm³'
+
+
 def test_regional_ef_and_curves(beat):
     frames, times, es, cycle = beat
     table = cycle.volumes_ml()
@@ -151,7 +179,9 @@ def test_regional_ef_and_curves(beat):
     assert cycle.warnings == []
 
 
-def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom, monkeypatch):
+@pytest.fixture(scope="module")
+def dented(phantom):
+    """ED, ED with a sharp dent 14 mm deep in the middle of the free wall, ES."""
     v, f = phantom.ed_vertices_mm, phantom.faces
     tri = v[f]
     normal = np.zeros_like(v)
@@ -160,10 +190,30 @@ def test_a_frame_that_would_fold_the_carried_mesh_is_meshed_afresh(phantom, monk
     centre = np.argmin(v[:, 1])  # the middle of the free wall
     direction = normal[centre] / np.linalg.norm(normal[centre])
     dent = v - 14.0 * np.exp(-np.sum((v - v[centre]) ** 2, axis=1) / 25.0)[:, None] * direction  # a sharp fold in
-    frames = np.stack([v, dent, phantom.es_vertices_mm])
-    # So sharp a dent turns over tetrahedra of the carried (optimised) mesh: frame 1 alone is meshed afresh.
-    from rv_parcellation.core.parcellation import cycle as cycle_module
+    return np.stack([v, dent, phantom.es_vertices_mm])
 
+
+def test_a_dent_that_folds_the_carried_mesh_is_untangled_and_carried(phantom, dented):
+    cycle = parcellate_cycle(dented, phantom.faces, phantom.landmarks, 0, 2)
+    dent = cycle.frames[1]
+    assert [f.mesh for f in cycle.frames] == ["ED", "carried", "carried"] and cycle.report == []
+    # without untangling it is meshed afresh (the next test); any left have their four points on the surface
+    assert dent.n_inverted < 20
+    fresh = volumes(parcellate(dented[1], phantom.faces, distances=cycle.ed_parcellation.distances))
+    error = np.array([dent.error_ml[r] for r in REGIONS])
+    # the fresh default mesh is itself up to 0.23% off converged on the phantom (README's accuracy table)
+    np.testing.assert_array_less(np.abs(volumes(dent) - fresh), error + 3e-3 * fresh)
+    assert dent.total_ml == pytest.approx(dent.enclosed_volume_ml, rel=2e-3)
+
+
+def test_a_fold_the_untangling_cannot_undo_is_meshed_afresh(phantom, dented, monkeypatch):
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+    from rv_parcellation.core.parcellation import mesh_motion
+
+    # Without untangling the dent turns over tetrahedra of the carried (optimised) mesh: frame 1 alone is
+    # meshed afresh.
+    monkeypatch.setattr(mesh_motion, "untangle", lambda mesh, ed_volumes_mm3: mesh)
+    frames, f = dented, phantom.faces
     passes = []
     real = cycle_module.tetrahedralise
     monkeypatch.setattr(cycle_module, "tetrahedralise", lambda *a: passes.append(a[2].max_iterations) or real(*a))

@@ -79,8 +79,12 @@ def test_the_estimate_bounds_the_change_to_a_finer_level_and_is_in_the_target(ha
     estimate = discretisation_error_ml(by_level[0], parcellate(sequence.frames_mm[0], sequence.faces,
                                                                distances=cycle.ed_parcellation.distances,
                                                                volume_mesh=levels[0]).volumes_ml)
-    for r in REGIONS:  # the level-1 volume is within its estimate of the level-2 one (8x the tetrahedra)
-        assert abs(by_level[0].volumes_ml[r] - by_level[1].volumes_ml[r]) <= estimate[r]
+    # the level-1 volume is within its estimate of the level-2 one (8x the tetrahedra), give or take 0.01% of
+    # the region: fTetWild is not deterministic, and the change it leaves is 0.5-0.75 of the estimate run to
+    # run on this beat's RVOT (it failed 1 run in 8 without the allowance; README, *Real beats*)
+    for r in REGIONS:
+        fine_ml = by_level[1].volumes_ml[r]
+        assert abs(by_level[0].volumes_ml[r] - fine_ml) <= estimate[r] + 1e-4 * fine_ml
 
 
 def test_a_frame_above_the_warning_level_is_named(hard, monkeypatch):

@@ -144,9 +144,10 @@ ACCURACY_WARNING = 0.003
 MAX_BEAT_TETRAHEDRA = 400_000
 """No further refinement once the finest level would exceed this many tetrahedra (a solve per frame)."""
 FOLDS_TOLERATED = 1e-4
-"""A carried mesh whose inverted tetrahedra hold more than this fraction of the cavity is not used for
-that frame (meshed afresh); below it, twice their volume is added to every region's error estimate (what
-they can move a region by at most: their signed volumes still add up to the enclosed volume)."""
+"""A carried mesh whose inverted tetrahedra, once untangled (:mod:`.untangling`), still hold more than this
+fraction of the cavity is not used for that frame (meshed afresh); below it, twice their volume is added
+to every region's error estimate (what they can move a region by at most: their signed volumes still add
+up to the enclosed volume)."""
 
 LARGE_SURFACE_FACES = 8_000
 """Above this many faces one surface is meshed without fTetWild's optimisation (which costs about 28 s
@@ -233,7 +234,10 @@ class _Beat:
 
     def frame(self, vertices_mm, name: str, landmarks=None, distance_method="geodesic"):
         """(Parcellation on the finest level, regional error estimate (ml), mesh kind, inverted count, and the
-        Richardson part of that estimate (ml), which refinement shrinks)."""
+        Richardson part of that estimate (ml), which refinement shrinks; None on a frame that crosses itself,
+        whose turned-over tetrahedra, untangled differently on each level, make that change no measure of
+        convergence: HC 42's ES frame, 31 face pairs crossing, changed by 0.5% between levels and would be
+        refined to 275k tetrahedra, 40x the beat's time)."""
         start = time.perf_counter()
         moved, levels = self.carried.levels(vertices_mm, self.faces)
         moving_s = time.perf_counter() - start
@@ -241,7 +245,7 @@ class _Beat:
             result = parcellate(vertices_mm, self.faces, landmarks, volume_mesh=levels[-1], name=name,
                                 distance_method=distance_method)
             self.ed_result = result
-            kind, inverted_ml = "ED", moved.inverted_volume_ml
+            kind, inverted_ml, crossings = "ED", moved.inverted_volume_ml, 0
         else:  # checked before any native library sees it (fTetWild crashes on a frame collapsed to a point)
             check_surface(vertices_mm, self.faces, name, carried=True, intersections=False)
             crossings = find_self_intersections(vertices_mm, self.faces, max_pairs=1000).count
@@ -264,7 +268,7 @@ class _Beat:
         result.timings_s["carry_mesh"] = moving_s
         result.timings_s["estimate"] = time.perf_counter() - start
         return (result, discretisation_error_ml(result, coarse_ml, inverted_ml), kind, moved.n_inverted,
-                _change_ml(result, coarse_ml))
+                None if crossings else _change_ml(result, coarse_ml))
 
     def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
         """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
@@ -337,9 +341,9 @@ def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names,
     each valid frame (none would be meshed afresh). Otherwise the ED frame is meshed again with ``settings``
     (the beat's ten passes) and the mesh that folds on fewer frames is kept, ties going to the ten passes;
     ``notes`` says so. ``settings`` that ask for no more than one pass, or leave the optimisation to
-    fTetWild's rule, are used at once. Measured on the 90 real TomTec beats we have: the one-pass mesh is
-    kept for 84 (1.3-3 s of fTetWild saved each); the other 6 pay for both meshes (README, *The method as
-    implemented*).
+    fTetWild's rule, are used at once. Measured on the real TomTec beats we have: the one-pass mesh,
+    untangled where it folds (:mod:`.untangling`), is kept for all 87 (1.3-3 s of fTetWild saved each;
+    84 of 90 before the untangling; README, *The method as implemented*).
     """
     def meshed(with_settings: MeshSettings) -> CarriedMesh:
         coarse = tetrahedralise(frames_mm[ed], faces, with_settings)
@@ -405,7 +409,8 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
         for k in checked:
             done[k] = beat.frame(frames_mm[k], names(k))
         # refinement can only shrink the part from the change between levels, not the folds' or the boundary's
-        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values())
+        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values()
+                    if change is not None)
         if worst <= target_error or 8 * beat.carried.finest_tetrahedra > MAX_BEAT_TETRAHEDRA:
             return beat, done
         del beat.notes[level_notes:]  # what these frames said of a level not kept (the next one says it again)

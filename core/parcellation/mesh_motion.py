@@ -4,8 +4,10 @@ Frames of a tracked sequence share the ED surface's vertices and faces. The ED v
 the ED surface once: each of its boundary points to the closest point of the ED surface (a face and
 barycentric weights). On another frame a boundary point goes to the same weights on the same face, and
 the interior points follow the boundary by a harmonic extension of the displacement (the ED mesh's P1
-Laplacian, factorised once for all frames). A frame on which any tetrahedron would turn inside out is
-reported, so that the caller meshes it afresh.
+Laplacian, factorised once for all frames). Where that would turn tetrahedra inside out, the interior
+points near them are moved to turn them back (:mod:`.untangling`); a frame on which the tetrahedra that
+stay inverted (those with all four points on the surface) hold too much of the cavity is reported, so
+that the caller meshes it afresh.
 
 The carried mesh keeps each boundary point on the frame's surface where the ED point was on the ED
 surface, so the surface distances carried by correspondence give the same boundary values on every
@@ -13,7 +15,8 @@ frame (the ED fields at the boundary points, :meth:`.cycle._Beat.boundary_values
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,6 +24,7 @@ from ..mesh.closest_points import closest_points
 from ..mesh.volume import tetra_volumes_mm3
 from .harmonic import factorise_spd, stiffness_matrix
 from .tetrahedralise import TetRefinement, VolumeMesh, refinement_of
+from .untangling import untangle
 
 __all__ = ["MeshAnchors", "MovedMesh", "CarriedMesh", "anchor_volume_mesh", "move_volume_mesh", "carry_mesh"]
 
@@ -195,8 +199,10 @@ class CarriedMesh:
     splits on every frame (:class:`.tetrahedralise.TetRefinement`), so the refined mesh keeps one topology over
     the beat. The new boundary points of each refinement are put on the frame's surface (each at the
     place of the ED surface it was closest to), so the refined boundary converges to the surface; the
-    interior midpoints stay at their edges' midpoints. ``levels(...)[L]`` is the mesh refined L times; two
-    successive levels give the discretisation estimate of :mod:`.cycle`.
+    interior midpoints stay at their edges' midpoints. Each level is untangled where it folds
+    (:mod:`.untangling`), and the untangled points are kept per frame: a beat moves its frames twice, once
+    to choose its ED mesh and once to parcellate them (:mod:`.cycle`). ``levels(...)[L]`` is the mesh
+    refined L times; two successive levels give the discretisation estimate of :mod:`.cycle`.
 
     Attributes
     ----------
@@ -211,6 +217,7 @@ class CarriedMesh:
     anchors: MeshAnchors
     refinements: tuple[TetRefinement, ...] = ()
     surface_anchors: tuple[SurfaceAnchors, ...] = ()
+    _untangled: dict = field(default_factory=dict, repr=False, compare=False)
 
     def levels(self, frame_vertices_mm: np.ndarray, faces: np.ndarray) -> tuple[MovedMesh, list[VolumeMesh]]:
         """The mesh and its refinements (coarsest first) on a frame, and how the finest one folds.
@@ -228,32 +235,45 @@ class CarriedMesh:
             The finest level with its inverted tetrahedra counted (against its ED shape), and every level.
         """
         moved = move_volume_mesh(self.anchors, frame_vertices_mm, faces)
-        meshes = self._refined(moved.mesh, frame_vertices_mm, faces)
-        if not self.refinements:
+        meshes = self._refined(moved.mesh, frame_vertices_mm, faces, untangled=True)
+        if meshes[-1] is moved.mesh:  # no refinement, nothing untangled: its folds are counted
             return moved, meshes
-        return _folds(meshes[-1], self._ed_finest_volumes_mm3), meshes
+        return _folds(meshes[-1], self._ed_volumes_mm3(len(meshes) - 1)), meshes
 
-    def _refined(self, coarse: VolumeMesh, frame_vertices_mm, faces) -> list[VolumeMesh]:
-        """``coarse`` and its refinements on a frame, the new boundary points put on its surface."""
-        meshes = [coarse]
-        for refinement, tied in zip(self.refinements, self.surface_anchors):
+    def _refined(self, coarse: VolumeMesh, frame_vertices_mm, faces, untangled: bool) -> list[VolumeMesh]:
+        """``coarse`` and its refinements on a frame, the new boundary points put on its surface; each level
+        :func:`.untangling.untangle`-d where it folds (before the next is made of it) when ``untangled``."""
+        frame = hashlib.blake2b(np.ascontiguousarray(frame_vertices_mm, dtype=np.float64)).hexdigest()
+        meshes = [self._untangled_level(coarse, frame, 0) if untangled else coarse]
+        for level, (refinement, tied) in enumerate(zip(self.refinements, self.surface_anchors), start=1):
             mesh = refinement.apply(meshes[-1].points_mm)
             mesh.points_mm[tied.nodes] = tied.positions(frame_vertices_mm, faces)
-            meshes.append(mesh)
+            meshes.append(self._untangled_level(mesh, frame, level) if untangled else mesh)
         return meshes
+
+    def _untangled_level(self, mesh: VolumeMesh, frame: str, level: int) -> VolumeMesh:
+        """``mesh``, refinement ``level`` on the frame hashed ``frame``, untangled (once per frame and level)."""
+        if (frame, level) in self._untangled:
+            return mesh.with_points(self._untangled[frame, level])
+        untangled = untangle(mesh, self._ed_volumes_mm3(level))
+        if untangled is not mesh:
+            self._untangled[frame, level] = untangled.points_mm
+        return untangled
 
     def _at_ed(self) -> list[VolumeMesh]:
         """Every level on the ED surface."""
         ed, faces = self.anchors.ed_vertices_mm, self.anchors.faces
-        return self._refined(move_volume_mesh(self.anchors, ed, faces).mesh, ed, faces)
+        return self._refined(move_volume_mesh(self.anchors, ed, faces).mesh, ed, faces, untangled=False)
 
-    @property
-    def _ed_finest_volumes_mm3(self) -> np.ndarray:
-        """The finest level's tetrahedron volumes on the ED surface (mm³), worked out once."""
-        cache = self.refinements[-1].cache
+    def _ed_volumes_mm3(self, level: int) -> np.ndarray:
+        """The tetrahedron volumes of refinement ``level`` (0: the coarse mesh) on the ED surface (mm³),
+        worked out once."""
+        if level == 0:
+            return self.anchors.ed_volumes_mm3
+        cache = self.refinements[level - 1].cache
         if cache.ed_volumes_mm3 is None:
-            finest = self._at_ed()[-1]
-            cache.ed_volumes_mm3 = tetra_volumes_mm3(finest.points_mm, finest.tets)
+            mesh = self._at_ed()[level]
+            cache.ed_volumes_mm3 = tetra_volumes_mm3(mesh.points_mm, mesh.tets)
         return cache.ed_volumes_mm3
 
     def refined_once_more(self) -> "CarriedMesh":
@@ -281,7 +301,7 @@ def _folds(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> MovedMesh:
     moved = tetra_volumes_mm3(mesh.points_mm, mesh.tets[solid])
     ratio = moved / ed_volumes_mm3[solid]
     inverted = ratio <= 0
-    fraction = float(-moved[inverted].sum() / max(moved.sum(), 1e-300))
+    fraction = max(0.0, float(-moved[inverted].sum() / max(moved.sum(), 1e-300)))  # not -0.0 (printed '-0')
     return MovedMesh(mesh, int(np.count_nonzero(inverted)), float(ratio.min(initial=np.inf)), fraction)
 
 

@@ -106,7 +106,7 @@ def run_subject(folder, with_reference: bool) -> dict | None:
            "fresh": kinds.count("fresh"), "failed": kinds.count("failed"), "beat_s": beat_s,
            "frame_s": statistics.median(sum(f.timings_s.values()) for f in cycle.frames if f.mesh == "carried"),
            "edv": ed.total_ml, "esv": es.total_ml, "ef": cycle.ejection_fraction_percent["total"],
-           "tetrahedra": len(cycle.ed_parcellation.volume_mesh.tets),
+           "tetrahedra": len(cycle.ed_parcellation.volume_mesh.tets), "ed_mesh_passes": cycle.ed_mesh_passes,
            "worst_estimate_percent": max(100 * f.error_ml[r] / f.volumes_ml[r] for f in cycle.frames if f.error_ml
                                          for r in REGIONS)}
     row["crossing_frames"] = [line for line in cycle.report if "intersects itself" in line]
@@ -133,7 +133,7 @@ def print_row(row: dict) -> None:
         line += (f" | TomTec {row['tomtec_edv']:7.2f} {row['tomtec_esv']:7.2f} {row['tomtec_ef']:5.2f}"
                  f" ({off('edv', 'tomtec_edv')} {off('esv', 'tomtec_esv')} {row['ef'] - row['tomtec_ef']:+.2f} pt;"
                  f" its curve at our frames {off('edv', 'curve_edv')} {off('esv', 'curve_esv')})")
-    line += f" | worst estimate {row['worst_estimate_percent']:.2f}%"
+    line += f" | worst estimate {row['worst_estimate_percent']:.2f}% | ED mesh {row['ed_mesh_passes']} pass(es)"
     if row["crossing_frames"]:
         line += f" | {len(row['crossing_frames'])} frames cross themselves: {row['crossing_frames'][0]}"
     if "ed_error_percent" in row:

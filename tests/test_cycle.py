@@ -469,3 +469,17 @@ def test_a_carried_mesh_pickles_without_its_factorisation_and_moves_alike_after(
     here, _ = beat.carried.levels(vertices_mm, beat.faces)
     there, _ = again.carried.levels(vertices_mm, again.faces)
     np.testing.assert_array_equal(here.mesh.points_mm, there.mesh.points_mm)
+
+
+def test_a_frame_with_points_at_infinity_is_left_out_without_numpy_warnings(monkeypatch):
+    """It was moved, refined and measured for folds before being checked: 'invalid value' warnings."""
+    import warnings
+
+    phantom = make_phantom(resolution=16)
+    frames, times = phantom_sequence(phantom, 5)
+    frames[3, :40] = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times)
+    assert [f.mesh for f in cycle.frames] == ["ED", "carried", "carried", "failed", "carried"]
+    assert "NaN or infinite coordinates" in cycle.warnings[0]

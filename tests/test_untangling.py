@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import pytest
@@ -55,6 +56,14 @@ def test_a_mesh_that_does_not_fold_or_cannot_be_helped_is_returned_as_it_is():
     # a single tetrahedron turned over: all four points are on the boundary, none is free to move
     one = VolumeMesh(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, -1]]), np.array([[0, 1, 2, 3]]))
     assert untangle(one, np.array([1 / 6])) is one
+    # a frame with points at infinity or NaN is for the surface checks to refuse, not for L-BFGS to chew on
+    for bad in (np.inf, np.nan):
+        points = mesh.points_mm.copy()
+        points[13] = bad  # the centre, an interior point
+        broken = mesh.with_points(points)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert untangle(broken, ed_volumes) is broken
 
 
 def test_slivers_turned_over_by_less_than_a_millionth_of_the_volume_are_left_for_the_estimate():

@@ -238,6 +238,8 @@ class _Beat:
         whose turned-over tetrahedra, untangled differently on each level, make that change no measure of
         convergence: HC 42's ES frame, 31 face pairs crossing, changed by 0.5% between levels and would be
         refined to 275k tetrahedra, 40x the beat's time)."""
+        if landmarks is None:  # before the mesh is moved there or fTetWild sees it (it crashes on a frame
+            check_surface(vertices_mm, self.faces, name, carried=True, intersections=False)  # collapsed to a point)
         start = time.perf_counter()
         moved, levels = self.carried.levels(vertices_mm, self.faces)
         moving_s = time.perf_counter() - start
@@ -246,8 +248,7 @@ class _Beat:
                                 distance_method=distance_method)
             self.ed_result = result
             kind, inverted_ml, crossings = "ED", moved.inverted_volume_ml, 0
-        else:  # checked before any native library sees it (fTetWild crashes on a frame collapsed to a point)
-            check_surface(vertices_mm, self.faces, name, carried=True, intersections=False)
+        else:
             crossings = find_self_intersections(vertices_mm, self.faces, max_pairs=1000).count
             if not crossings and moved.inverted_volume_fraction > FOLDS_TOLERATED:
                 return self._fresh(vertices_mm, name, moved)
@@ -373,7 +374,9 @@ def _folding_frames(carried: CarriedMesh, frames_mm, faces, ed: int, names) -> l
     the others are left out, or measured on the carried mesh whatever it is)."""
     out = []
     for k in range(len(frames_mm)):
-        if k == ed or carried.levels(frames_mm[k], faces)[0].inverted_volume_fraction <= FOLDS_TOLERATED:
+        if k == ed or not np.isfinite(frames_mm[k]).all():  # (a frame with points at infinity is left out)
+            continue
+        if carried.levels(frames_mm[k], faces)[0].inverted_volume_fraction <= FOLDS_TOLERATED:
             continue
         try:
             check_surface(frames_mm[k], faces, names(k), carried=True, intersections=False)

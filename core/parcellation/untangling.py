@@ -61,9 +61,11 @@ def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
     -------
     VolumeMesh
         Same tetrahedra and boundary points; ``mesh`` itself when its folds hold at most
-        :data:`LEFT_BELOW` of its volume or nothing near them is free to move.
+        :data:`LEFT_BELOW` of its volume, nothing near them is free to move, or a point is not finite.
     """
     tets = mesh.tets
+    if not np.isfinite(mesh.points_mm).all():
+        return mesh  # a frame with points at infinity is refused by the surface checks, not untangled
     volumes = tetra_volumes_mm3(mesh.points_mm, tets)
     inverted = volumes <= 0
     if -volumes[inverted].sum() <= LEFT_BELOW * volumes.sum():

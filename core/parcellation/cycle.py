@@ -172,7 +172,8 @@ def discretisation_error_ml(fine: Parcellation, coarse_ml: dict[str, float], inv
     A third of the change under the last uniform refinement, ``|V_fine - V_coarse| / 3``: Richardson's
     estimate of the error left at the fine level for second-order convergence (P1 fields, and a boundary
     whose chords approach the surface as h²); on real TomTec frames the error against a mesh 8x finer was
-    0.2-0.35 of the change. To it are added the region's share of the volume mesh's difference from the
+    0.2-0.35 of the change, but 0.65 on HC 28's ES frame, which converges more slowly (README, *Real
+    beats*). To it are added the region's share of the volume mesh's difference from the
     surface's enclosed volume (a boundary error the change does not see) and twice the volume of any
     inverted tetrahedra.
 

@@ -103,6 +103,7 @@ def _record_of(cycle):
 
     record = cycle_module._FrameRecord(len(cycle.frames), cycle.ed, cycle.es, None, None)
     record.done = dict(enumerate(cycle.frames))
+    record.report = list(cycle.report)
     return record
 
 
@@ -131,11 +132,15 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
     assert len(cycle.mesh_levels) >= 3  # refined more than once: more than one level was tried
     said = [line for line in cycle.report if "intersects itself" in line]
     assert len(said) == 1, said
-    # its estimate's warning names the folds, which no refinement removes, not a convergence check
+    # its estimate's warning says it crosses itself and is not refined for, not to check the convergence
     monkeypatch.setattr(cycle_module, "ACCURACY_WARNING", 0.0)
     warned = [line for line in cycle_module._accuracy_warnings(_record_of(cycle)) if "the ES frame" in line]
-    assert warned and warned[0].endswith(f"{cycle.mesh_levels[-1] // 1000} tetrahedra of the carried mesh turn over "
-                                         "there (where the frame's surface folds or crosses itself), counted in full")
+    assert warned and (f"the frame's surface crosses itself, so it is measured across the crossing on the carried "
+                       f"mesh ({cycle.mesh_levels[-1] // 1000} tetrahedra turned over there, counted in full) and not "
+                       "refined for") in warned[0]
+    assert "--check-convergence" not in warned[0]
+    assert not any("crosses itself" in line for line in cycle_module._accuracy_warnings(_record_of(cycle))
+                   if "the ED frame" in line)  # the others: check the convergence
     assert said[0].startswith(f"the ES frame (frame 2) intersects itself (1 pair of faces cross): parcellated on the "
                               f"carried ED mesh, which turns over {cycle.mesh_levels[-1] // 1000} tetrahedra")
 
@@ -166,6 +171,7 @@ def test_a_frame_that_crosses_itself_does_not_drive_the_refinement(monkeypatch):
     said = [line for line in cycle.report if "intersects itself" in line]
     assert cycle.frames[2].mesh == "carried" and said
     assert "turns over 0 tetrahedra there (0 mm³" in said[0]  # it said '-0 mm³'
+    assert said[0].endswith("the mesh is not refined for this frame)")
 
 
 def test_regional_ef_and_curves(beat):
@@ -204,6 +210,21 @@ def test_a_dent_that_folds_the_carried_mesh_is_untangled_and_carried(phantom, de
     # the fresh default mesh is itself up to 0.23% off converged on the phantom (README's accuracy table)
     np.testing.assert_array_less(np.abs(volumes(dent) - fresh), error + 3e-3 * fresh)
     assert dent.total_ml == pytest.approx(dent.enclosed_volume_ml, rel=2e-3)
+
+
+def test_the_untangled_points_kept_for_a_frame_are_not_the_ones_handed_out(phantom, dented):
+    """A frame's untangled points are kept for its second move; the kept array was the returned mesh's."""
+    from rv_parcellation.core.parcellation.mesh_motion import carry_mesh
+    from rv_parcellation.core.parcellation.tetrahedralise import SURFACE_MESH, tetrahedralise
+
+    carried = carry_mesh(tetrahedralise(dented[0], phantom.faces, SURFACE_MESH), dented[0], phantom.faces)
+    first = carried.levels(dented[1], phantom.faces)[1]
+    assert carried._untangled  # the dent folded the mesh, and its untangled points are kept
+    kept = [mesh.points_mm.copy() for mesh in first]
+    for mesh in first:
+        mesh.points_mm[:] *= 2.0  # a caller that moves what it got
+    for mesh, points in zip(carried.levels(dented[1], phantom.faces)[1], kept):
+        np.testing.assert_array_equal(mesh.points_mm, points)
 
 
 def test_a_fold_the_untangling_cannot_undo_is_meshed_afresh(phantom, dented, monkeypatch):

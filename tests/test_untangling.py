@@ -42,7 +42,8 @@ def test_a_point_pushed_through_its_neighbours_is_brought_back_and_nothing_else_
     assert np.count_nonzero(before <= 0) >= 4
     fixed = untangle(mesh.with_points(tangled), ed_volumes)
     after = tetra_volumes_mm3(fixed.points_mm, mesh.tets)
-    assert after.min() >= KEPT_VOLUME_FRACTION * ed_volumes.min() * (1 - 1e-6)  # every one back above the floor
+    # every one turned back, to its floor (a tenth of its ED volume) within what the stop leaves (0.4% here)
+    assert after.min() >= 0.95 * KEPT_VOLUME_FRACTION * ed_volumes.min()
     boundary = mesh.boundary_nodes()
     np.testing.assert_array_equal(fixed.points_mm[boundary], tangled[boundary])  # the surface is not touched
     np.testing.assert_array_equal(fixed.points_mm[far], tangled[far])  # nor anything away from the fold
@@ -87,3 +88,16 @@ def test_slivers_turned_over_by_less_than_a_millionth_of_the_volume_are_left_for
     assert untangle(sliver, ed_volumes) is sliver
     beyond = pushed(high + 0.5)  # half a millimetre beyond: untangled
     assert tetra_volumes_mm3(untangle(beyond, ed_volumes).points_mm, mesh.tets).min() > 0
+
+
+def test_the_result_does_not_depend_on_the_units():
+    """scipy's stop is absolute below 1 (mm⁶ here): a fold of small tetrahedra stopped after a few steps."""
+    mesh = cube_grid(10, 25.0)
+    ed_volumes = tetra_volumes_mm3(mesh.points_mm, mesh.tets)
+    centre = int(np.argmin(np.linalg.norm(mesh.points_mm - 12.5, axis=1)))
+    tangled = mesh.points_mm.copy()
+    tangled[centre] += [4.0, 3.0, 0.0]
+    in_mm = untangle(mesh.with_points(tangled), ed_volumes).points_mm
+    for scale in (1e-3, 1e3):  # metres, micrometres
+        scaled = untangle(mesh.with_points(tangled * scale), ed_volumes * scale**3).points_mm / scale
+        np.testing.assert_allclose(scaled, in_mm, rtol=0, atol=1e-9)

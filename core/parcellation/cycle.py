@@ -138,7 +138,9 @@ class CycleResult:
 
 ACCURACY_TARGET = 0.002
 """The carried mesh is refined until every region's estimated discretisation error on the ED and ES
-frames is below this fraction of the region (or the mesh would pass :data:`MAX_BEAT_TETRAHEDRA`)."""
+frames is below this fraction of the region (or the mesh would pass :data:`MAX_BEAT_TETRAHEDRA`); an ES
+frame that crosses itself does not count (its change between levels is no measure of convergence:
+:meth:`_Beat.frame`), and its note says so."""
 ACCURACY_WARNING = 0.003
 """A frame whose estimate exceeds this fraction of a region is named in a warning."""
 MAX_BEAT_TETRAHEDRA = 400_000
@@ -157,7 +159,8 @@ CROSSINGS_TOLERATED = 1e-2
 when the mesh's inverted tetrahedra there hold at most this fraction of the cavity (its error estimate
 counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
 walls cross over a few faces (5 of the 92 export folders we have; at most 0.31% of the cavity turned over,
-HC 42's ES frame with 31 crossing face pairs, whose estimate, 2.7%, is then named in a warning)."""
+HC 42's ES frame with 31 crossing face pairs, before the untangling; 0.011-0.013% since, its estimate
+0.37-0.76% from run to run, named in a warning)."""
 
 
 def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:
@@ -259,7 +262,7 @@ class _Beat:
                 self.notes.append(f"{name} intersects itself ({counted(crossings, 'pair', 'pairs')} of faces cross): "
                                   f"parcellated on the carried ED mesh, which turns over {moved.n_inverted} "
                                   f"tetrahedra there ({moved.inverted_volume_ml * 1000:.3g} mm³, in its error "
-                                  "estimate)")
+                                  "estimate; the mesh is not refined for this frame)")
             result = parcellate(vertices_mm, self.faces, distances=self.ed_result.distances, volume_mesh=levels[-1],
                                 boundary_values=self.boundary_values(levels[-1:])[0], name=name,
                                 check_intersections=False)
@@ -598,9 +601,12 @@ def _accuracy_warnings(record: _FrameRecord) -> list[str]:
         f = record.done[k]
         if f.error_ml and _worst_relative(f.error_ml, f.volumes_ml) > ACCURACY_WARNING:
             worst = max(REGIONS, key=lambda r: f.error_ml[r] / f.volumes_ml[r])
-            # folds are counted in full and no refinement removes them: a finer mesh is no remedy there
-            why = (f"{f.n_inverted} tetrahedra of the carried mesh turn over there (where the frame's surface folds "
-                   "or crosses itself), counted in full" if f.mesh == "carried" and f.n_inverted
+            # a frame crossing itself is measured across the crossing, and no refinement settles it
+            crossing = any(line.startswith(f"{record.name(k)} intersects itself") for line in record.report)
+            why = (f"the frame's surface crosses itself, so it is measured across the crossing on the carried mesh "
+                   f"({f.n_inverted} tetrahedra turned over there, counted in full) and not refined for: its "
+                   "estimate is no convergence check, and its volumes can move by as much from run to run; "
+                   "fix the crossing in the exporting software for a firm figure" if crossing
                    else "check it with rvparc cycle --check-convergence")
             lines.append(f"warning: {record.name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "
                          f"error is {100 * f.error_ml[worst] / f.volumes_ml[worst]:.2f}% (more than "

@@ -6,8 +6,8 @@ barycentric weights). On another frame a boundary point goes to the same weights
 the interior points follow the boundary by a harmonic extension of the displacement (the ED mesh's P1
 Laplacian, factorised once for all frames). Where that would turn tetrahedra inside out, the interior
 points near them are moved to turn them back (:mod:`.untangling`); a frame on which the tetrahedra that
-stay inverted (those with all four points on the surface) hold too much of the cavity is reported, so
-that the caller meshes it afresh.
+stay inverted (those with all four points on the surface, and some one ring of free points cannot turn
+back) hold too much of the cavity is reported, so that the caller meshes it afresh.
 
 The carried mesh keeps each boundary point on the frame's surface where the ED point was on the ED
 surface, so the surface distances carried by correspondence give the same boundary values on every
@@ -253,11 +253,11 @@ class CarriedMesh:
 
     def _untangled_level(self, mesh: VolumeMesh, frame: str, level: int) -> VolumeMesh:
         """``mesh``, refinement ``level`` on the frame hashed ``frame``, untangled (once per frame and level)."""
-        if (frame, level) in self._untangled:
-            return mesh.with_points(self._untangled[frame, level])
+        if (frame, level) in self._untangled:  # a copy: the caller may move the points it gets
+            return mesh.with_points(self._untangled[frame, level].copy())
         untangled = untangle(mesh, self._ed_volumes_mm3(level))
         if untangled is not mesh:
-            self._untangled[frame, level] = untangled.points_mm
+            self._untangled[frame, level] = untangled.points_mm.copy()
         return untangled
 
     def _at_ed(self) -> list[VolumeMesh]:

@@ -13,8 +13,9 @@ over those points x (the points of the inverted tetrahedra and :data:`RINGS` rin
 not the boundary's; L-BFGS: each V_t is linear in each of its points, so E is smooth and its gradient
 exact), the squared-hinge form of Knupp's untangling objective (P. Knupp, *Hexahedral and tetrahedral
 mesh untangling*, Eng. Comput. 17, 2001). A tetrahedron whose four points are all on the boundary is
-fixed by the surface and stays as it is; its signed volume is still counted in every sum, and what it
-can change a region by stays in the error estimate (:mod:`.cycle`).
+fixed by the surface and stays as it is, and one ring of free points cannot turn back every other one
+(on HC 45's beat a quarter of those left have a free point); their signed volumes are still counted in
+every sum, and what they can change a region by stays in the error estimate (:mod:`.cycle`).
 
 Moving interior points changes neither the mesh's topology nor its boundary, so the enclosed volume
 (the sum of the signed volumes) is unchanged, and the carried mesh keeps one topology over the beat.
@@ -41,10 +42,12 @@ RINGS = 1
 HC 19's and HC 45's beats, 25-30% slower)."""
 MAX_ITERATIONS = 300
 """L-BFGS iterations at most."""
-RELATIVE_DECREASE = 1e-5
-"""L-BFGS stops once an iteration lowers E by less than this fraction: on HC 45's beat (13 frames folding
-up to 0.03% of the cavity, two rings free) 4x faster than to full convergence (1.4 s against 5.7 s over the
-beat), with the same largest fold left (0.0024% of the cavity)."""
+RELATIVE_DECREASE = 1e-4
+"""L-BFGS stops once an iteration lowers E by less than this fraction of its starting value (E is scaled
+by it, and the points by a length of the mesh, so neither the stop nor the steps depend on the units:
+scipy's ``ftol`` alone is absolute below 1). Moving HC 45's and HC 19's beats took 0.74 s and 0.79 s with
+it, against 1.10 s and 2.12 s at 1e-5, the largest fold left 0.002-0.003% of the cavity either way
+(fTetWild's run-to-run spread is as large)."""
 
 
 def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
@@ -78,10 +81,12 @@ def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
     used, local = np.unique(tets[touched], return_inverse=True)
     problem = _Objective(mesh.points_mm[used], local.reshape(-1, 4), free[used],
                          KEPT_VOLUME_FRACTION * np.asarray(ed_volumes_mm3)[touched])
+    if problem.scale == 0.0:  # every tetrahedron a free point touches is above its floor already
+        return mesh
     found = minimize(problem, problem.start, jac=True, method="L-BFGS-B",
-                     options={"maxiter": MAX_ITERATIONS, "ftol": RELATIVE_DECREASE})
+                     options={"maxiter": MAX_ITERATIONS, "ftol": RELATIVE_DECREASE, "gtol": 0.0})
     points = mesh.points_mm.copy()
-    points[used[problem.free]] = found.x.reshape(-1, 3)
+    points[used[problem.free]] = problem.points_mm(found.x)
     return mesh.with_points(points)
 
 
@@ -95,17 +100,28 @@ def _points_near(tets: np.ndarray, inverted: np.ndarray, n_points: int) -> np.nd
 
 
 class _Objective:
-    """E(x) and its gradient over the free points of a small mesh (see the module docstring)."""
+    """E / E(start) and its gradient over the free points of a small mesh (see the module docstring), in
+    units of ``length_mm`` (the cube root of the mean floor), so that neither the stop nor the steps depend
+    on the units; ``scale`` is 1 / E(start), 0 where E(start) is 0. :meth:`points_mm` turns a solution
+    back into points."""
 
     def __init__(self, points_mm: np.ndarray, tets: np.ndarray, free: np.ndarray, floor_mm3: np.ndarray):
         self.points = points_mm.copy()
         self.tets = tets
         self.free = np.flatnonzero(free)
         self.floor = floor_mm3
-        self.start = self.points[self.free].ravel()
+        self.length_mm = float(np.cbrt(np.mean(np.abs(floor_mm3)))) or 1.0
+        self.start = self.points[self.free].ravel() / self.length_mm
+        self.scale = 1.0
+        start_value = self(self.start)[0]
+        self.scale = 1.0 / start_value if start_value > 0 else 0.0
+
+    def points_mm(self, x: np.ndarray) -> np.ndarray:
+        """The free points (f, 3) in mm of a solution ``x``."""
+        return x.reshape(-1, 3) * self.length_mm
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        self.points[self.free] = x.reshape(-1, 3)
+        self.points[self.free] = self.points_mm(x)
         p = self.points
         p0 = p[self.tets[:, 0]]
         e1, e2, e3 = (p[self.tets[:, i]] - p0 for i in (1, 2, 3))
@@ -114,4 +130,4 @@ class _Objective:
         corner = -2.0 * shortfall[:, None, None] * np.stack([-(g1 + g2 + g3), g1, g2, g3], axis=1)
         flat, weights = self.tets.ravel(), corner.reshape(-1, 3)
         gradient = np.stack([np.bincount(flat, weights[:, c], minlength=len(p)) for c in range(3)], axis=1)
-        return float(shortfall @ shortfall), gradient[self.free].ravel()
+        return self.scale * float(shortfall @ shortfall), self.scale * self.length_mm * gradient[self.free].ravel()

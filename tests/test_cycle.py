@@ -107,13 +107,11 @@ def _record_of(cycle):
     return record
 
 
-def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level_kept(monkeypatch):
-    """HC 42's ES frame crosses itself: the report said so twice, once per level the refinement tried
-    (1,325 and 10,620 tetrahedra turned over), as if they were two findings."""
+def _three_frames_whose_es_crosses_itself(monkeypatch):
+    """(phantom, frames, times) of a 3-frame phantom beat whose ES frame (2) is taken to cross itself."""
     from types import SimpleNamespace
 
     from rv_parcellation.core.parcellation import cycle as cycle_module
-    from rv_parcellation.core.parcellation import mesh_motion
 
     phantom = make_phantom(resolution=16)
     frames, times = phantom_sequence(phantom, 3)
@@ -121,6 +119,16 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
     crossing = lambda v, f, max_pairs=None: (SimpleNamespace(count=1) if np.array_equal(v, frames[2])  # noqa: E731
                                             else real(v, f, max_pairs=max_pairs))
     monkeypatch.setattr(cycle_module, "find_self_intersections", crossing)
+    return phantom, frames, times
+
+
+def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level_kept(monkeypatch):
+    """HC 42's ES frame crosses itself: the report said so twice, once per level the refinement tried
+    (1,325 and 10,620 tetrahedra turned over), as if they were two findings."""
+    from rv_parcellation.core.parcellation import cycle as cycle_module
+    from rv_parcellation.core.parcellation import mesh_motion
+
+    phantom, frames, times = _three_frames_whose_es_crosses_itself(monkeypatch)
     levels = mesh_motion.CarriedMesh.levels  # and a few slivers turned over there, more on a finer level
 
     def slivers_turned(carried, vertices_mm, faces):
@@ -148,16 +156,9 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
 def test_a_frame_that_crosses_itself_does_not_drive_the_refinement(monkeypatch):
     """HC 42's ES frame crosses itself: its folds, untangled differently on each level, changed its regions
     by 0.5% between levels, and refining for it took the beat to 275k tetrahedra and 151 s (from 9 s)."""
-    from types import SimpleNamespace
-
     from rv_parcellation.core.parcellation import cycle as cycle_module
 
-    phantom = make_phantom(resolution=16)
-    frames, times = phantom_sequence(phantom, 3)
-    real = cycle_module.find_self_intersections
-    crossing = lambda v, f, max_pairs=None: (SimpleNamespace(count=1) if np.array_equal(v, frames[2])  # noqa: E731
-                                            else real(v, f, max_pairs=max_pairs))
-    monkeypatch.setattr(cycle_module, "find_self_intersections", crossing)
+    phantom, frames, times = _three_frames_whose_es_crosses_itself(monkeypatch)
     changes = []
 
     def far_from_converged_but_on_ed(result, coarse_ml):  # each level does ED first, then the checked ES frame

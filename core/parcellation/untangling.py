@@ -14,8 +14,9 @@ not the boundary's; L-BFGS: each V_t is linear in each of its points, so E is sm
 exact), the squared-hinge form of Knupp's untangling objective (P. Knupp, *Hexahedral and tetrahedral
 mesh untangling*, Eng. Comput. 17, 2001). A tetrahedron whose four points are all on the boundary is
 fixed by the surface and stays as it is, and one ring of free points cannot turn back every other one
-(on HC 45's beat a quarter of those left have a free point); their signed volumes are still counted in
-every sum, and what they can change a region by stays in the error estimate (:mod:`.cycle`).
+(of those left, a quarter to a third have a free point on HC 45's beat, half on HC 19's); their signed
+volumes are still counted in every sum, and what they can change a region by stays in the error estimate
+(:mod:`.cycle`).
 
 Moving interior points changes neither the mesh's topology nor its boundary, so the enclosed volume
 (the sum of the signed volumes) is unchanged, and the carried mesh keeps one topology over the beat.

@@ -160,7 +160,7 @@ when the mesh's inverted tetrahedra there hold at most this fraction of the cavi
 counts them); beyond it the frame is refused as self-intersecting. Real TomTec exports have frames whose
 walls cross over a few faces (5 of the 92 export folders we have; at most 0.31% of the cavity turned over,
 HC 42's ES frame with 31 crossing face pairs, before the untangling; 0.011-0.013% since, its estimate
-0.37-0.76% from run to run, named in a warning)."""
+0.31-0.76% from run to run, named in a warning)."""
 
 
 def _regional_ml(mesh: VolumeMesh, boundary_values: np.ndarray) -> dict[str, float]:

@@ -228,6 +228,32 @@ def test_the_untangled_points_kept_for_a_frame_are_not_the_ones_handed_out(phant
         np.testing.assert_array_equal(mesh.points_mm, points)
 
 
+def test_a_refined_carried_mesh_does_not_untangle_its_coarser_levels_again(phantom, dented, monkeypatch):
+    """Its coarser levels are the unrefined mesh's: they were untangled a second time (review)."""
+    from rv_parcellation.core.parcellation import mesh_motion
+    from rv_parcellation.core.parcellation.tetrahedralise import SURFACE_MESH, tetrahedralise
+
+    untangled = []  # the levels (by their tetrahedra) untangle moved points on
+    real = mesh_motion.untangle
+
+    def counted(mesh, ed_volumes_mm3):
+        out = real(mesh, ed_volumes_mm3)
+        if out is not mesh:
+            untangled.append(len(mesh.tets))
+        return out
+
+    monkeypatch.setattr(mesh_motion, "untangle", counted)
+    carried = mesh_motion.carry_mesh(tetrahedralise(dented[0], phantom.faces, SURFACE_MESH), dented[0],
+                                     phantom.faces)
+    before = carried.levels(dented[1], phantom.faces)[1]
+    first = list(untangled)
+    assert first  # the dent folds the mesh
+    after = carried.refined_once_more().levels(dented[1], phantom.faces)[1]
+    assert not set(untangled[len(first):]) & set(first)  # only the new level, if it folds
+    for old, new in zip(before, after):
+        np.testing.assert_array_equal(old.points_mm, new.points_mm)
+
+
 def test_a_fold_the_untangling_cannot_undo_is_meshed_afresh(phantom, dented, monkeypatch):
     from rv_parcellation.core.parcellation import cycle as cycle_module
     from rv_parcellation.core.parcellation import mesh_motion

@@ -286,7 +286,9 @@ class CarriedMesh:
         boundary = np.intersect1d(refined.boundary_nodes(), new)
         closest = closest_points(refined.points_mm[boundary], ed, faces)
         tied = SurfaceAnchors(boundary, closest.face, closest.barycentric)
-        return CarriedMesh(self.anchors, self.refinements + (refinement,), self.surface_anchors + (tied,))
+        # its coarser levels are this mesh's, so the untangled points kept for them still hold
+        return CarriedMesh(self.anchors, self.refinements + (refinement,), self.surface_anchors + (tied,),
+                           dict(self._untangled))
 
     @property
     def finest_tetrahedra(self) -> int:

@@ -22,8 +22,12 @@ from rv_parcellation.core.parcellation.single_frame import parcellate
 def _defects(vertices_mm, faces) -> dict:
     half = HalfEdges(faces, len(vertices_mm))
     areas = face_areas_mm2(vertices_mm, faces)
+    keys = np.sort(np.asarray(faces), axis=1)
     return {"edges not on two faces": int(np.count_nonzero(half.counts != 2)),
             "vertices with two fans": split_non_manifold(vertices_mm, faces).n_split_vertices,
+            # two faces on the same vertices, turned opposite ways: Blender's Mesh.validate removed one of a
+            # pair now and then, which left a hole (the region objects' test failed about one run in ten)
+            "pillow faces": len(keys) - len(np.unique(keys, axis=0)),
             "slivers": int(np.count_nonzero(areas < SLIVER_AREA_FRACTION * np.median(areas)))}
 
 
@@ -41,6 +45,7 @@ def test_the_hard_beats_region_surfaces_are_manifold_without_slivers_and_keep_th
         vertices, faces = hard_ed.display_surface(region)
         defects = _defects(vertices, faces)
         assert defects["edges not on two faces"] == 0 and defects["vertices with two fans"] == 0, (region, defects)
+        assert defects["pillow faces"] == 0, (region, defects)
         assert defects["slivers"] <= 0.002 * len(faces), (region, defects, raw[region])
         assert enclosed_volume_ml(vertices, faces) == pytest.approx(hard_ed.volumes_ml[region], rel=1e-3), region
 
@@ -57,7 +62,7 @@ def test_two_solids_touching_along_an_edge_or_at_a_vertex_are_split_into_sheets(
             "edges not on two faces"] > 0
         clean = clean_closed_surface(vertices, faces)
         assert clean.n_split_vertices == copies
-        assert _defects(clean.vertices_mm, clean.faces) == {"edges not on two faces": 0,
+        assert _defects(clean.vertices_mm, clean.faces) == {"edges not on two faces": 0, "pillow faces": 0,
                                                             "vertices with two fans": 0, "slivers": 0}
         assert enclosed_volume_ml(clean.vertices_mm, clean.faces) == pytest.approx(2 / 6 / 1000)
 
@@ -74,7 +79,9 @@ def test_a_sliver_is_removed_by_splitting_its_neighbour_and_the_surface_hardly_m
     assert _defects(vertices, faces)["slivers"] == 1
     clean = clean_closed_surface(vertices, faces)
     assert clean.n_slivers == 1
-    assert _defects(clean.vertices_mm, clean.faces) == {"edges not on two faces": 0, "vertices with two fans": 0,
+    assert _defects(clean.vertices_mm, clean.faces) == {"edges not on two faces": 0, "pillow faces": 0,
+                                                        "vertices with two fans": 0,
                                                         "slivers": 0}
     octahedron_ml = 4 / 3 / 1000
     assert enclosed_volume_ml(clean.vertices_mm, clean.faces) == pytest.approx(octahedron_ml, rel=1e-5)
+

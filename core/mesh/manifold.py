@@ -100,8 +100,22 @@ def clean_closed_surface(vertices_mm: np.ndarray, faces: np.ndarray) -> CleanSur
                                                                  np.arange(len(first.faces)),
                                                                  float(np.sqrt(2.0 * sliver_mm2)), refuse_many=False)
     second = split_non_manifold(first.vertices_mm, unslivered)  # a split may have made an edge twice
-    return CleanSurface(second.vertices_mm, second.faces, first.source_vertex[second.source_vertex],
-                        n_split + n_dropped, len(second.vertices_mm) - len(np.unique(faces)))
+    return _without_pillows(CleanSurface(second.vertices_mm, second.faces, first.source_vertex[second.source_vertex],
+                                         n_split + n_dropped, len(second.vertices_mm) - len(np.unique(faces))))
+
+
+def _without_pillows(surface: CleanSurface) -> CleanSurface:
+    """``surface`` without its pillows: two faces on the same three vertices, turned opposite ways, that
+    enclose nothing and touch nothing else (the split separates them once a weld or a sliver's removal has
+    folded two faces onto each other). Most region surfaces of the hard beat's ED frame had 1-5; Blender's
+    ``Mesh.validate`` removed one face of a pair now and then, which left a hole of three edges."""
+    _, pair, counts = np.unique(np.sort(surface.faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    doubled = counts[pair.ravel()] > 1
+    if not doubled.any():
+        return surface
+    used, faces = np.unique(surface.faces[~doubled], return_inverse=True)
+    return CleanSurface(surface.vertices_mm[used], faces.reshape(-1, 3).astype(np.int64),
+                        surface.source_vertex[used], surface.n_slivers, surface.n_split_vertices)
 
 
 def solid_surface(points_mm: np.ndarray, tets: np.ndarray, inside: np.ndarray, max_rounds: int = 8) -> CleanSurface:

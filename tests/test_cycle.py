@@ -236,8 +236,8 @@ def test_a_refined_carried_mesh_does_not_untangle_its_coarser_levels_again(phant
     untangled = []  # the levels (by their tetrahedra) untangle moved points on
     real = mesh_motion.untangle
 
-    def counted(mesh, ed_volumes_mm3):
-        out = real(mesh, ed_volumes_mm3)
+    def counted(mesh, ed_volumes_mm3, volumes_mm3=None):
+        out = real(mesh, ed_volumes_mm3, volumes_mm3)
         if out is not mesh:
             untangled.append(len(mesh.tets))
         return out
@@ -260,7 +260,7 @@ def test_a_fold_the_untangling_cannot_undo_is_meshed_afresh(phantom, dented, mon
 
     # Without untangling the dent turns over tetrahedra of the carried (optimised) mesh: frame 1 alone is
     # meshed afresh.
-    monkeypatch.setattr(mesh_motion, "untangle", lambda mesh, ed_volumes_mm3: mesh)
+    monkeypatch.setattr(mesh_motion, "untangle", lambda mesh, ed_volumes_mm3, volumes_mm3=None: mesh)
     frames, f = dented, phantom.faces
     passes = []
     real = cycle_module.tetrahedralise

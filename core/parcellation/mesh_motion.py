@@ -235,35 +235,44 @@ class CarriedMesh:
             The finest level with its inverted tetrahedra counted (against its ED shape), and every level.
         """
         moved = move_volume_mesh(self.anchors, frame_vertices_mm, faces)
-        meshes = self._refined(moved.mesh, frame_vertices_mm, faces, untangled=True)
+        meshes, finest_mm3 = self._refined(moved.mesh, frame_vertices_mm, faces, untangled=True)
         if meshes[-1] is moved.mesh:  # no refinement, nothing untangled: its folds are counted
             return moved, meshes
-        return _folds(meshes[-1], self._ed_volumes_mm3(len(meshes) - 1)), meshes
+        return _folds(meshes[-1], self._ed_volumes_mm3(len(meshes) - 1), finest_mm3), meshes
 
-    def _refined(self, coarse: VolumeMesh, frame_vertices_mm, faces, untangled: bool) -> list[VolumeMesh]:
+    def _refined(self, coarse: VolumeMesh, frame_vertices_mm, faces,
+                 untangled: bool) -> tuple[list[VolumeMesh], np.ndarray | None]:
         """``coarse`` and its refinements on a frame, the new boundary points put on its surface; each level
-        :func:`.untangling.untangle`-d where it folds (before the next is made of it) when ``untangled``."""
+        :func:`.untangling.untangle`-d where it folds (before the next is made of it) when ``untangled``.
+        With them the finest level's tetrahedron volumes (mm³) where they were worked out on its points
+        (the untangling's check, not made again for its folds), else None."""
         frame = hashlib.blake2b(np.ascontiguousarray(frame_vertices_mm, dtype=np.float64)).hexdigest()
-        meshes = [self._untangled_level(coarse, frame, 0) if untangled else coarse]
+        meshes, volumes_mm3 = [coarse], None
+        if untangled:
+            meshes[0], volumes_mm3 = self._untangled_level(coarse, frame, 0)
         for level, (refinement, tied) in enumerate(zip(self.refinements, self.surface_anchors), start=1):
             mesh = refinement.apply(meshes[-1].points_mm)
             mesh.points_mm[tied.nodes] = tied.positions(frame_vertices_mm, faces)
-            meshes.append(self._untangled_level(mesh, frame, level) if untangled else mesh)
-        return meshes
+            mesh, volumes_mm3 = self._untangled_level(mesh, frame, level) if untangled else (mesh, None)
+            meshes.append(mesh)
+        return meshes, volumes_mm3
 
-    def _untangled_level(self, mesh: VolumeMesh, frame: str, level: int) -> VolumeMesh:
-        """``mesh``, refinement ``level`` on the frame hashed ``frame``, untangled (once per frame and level)."""
+    def _untangled_level(self, mesh: VolumeMesh, frame: str, level: int) -> tuple[VolumeMesh, np.ndarray | None]:
+        """``mesh``, refinement ``level`` on the frame hashed ``frame``, untangled (once per frame and level),
+        and its tetrahedron volumes (mm³) when ``mesh`` comes back as it is (None otherwise)."""
         if (frame, level) in self._untangled:  # a copy: the caller may move the points it gets
-            return mesh.with_points(self._untangled[frame, level].copy())
-        untangled = untangle(mesh, self._ed_volumes_mm3(level))
-        if untangled is not mesh:
-            self._untangled[frame, level] = untangled.points_mm.copy()
-        return untangled
+            return mesh.with_points(self._untangled[frame, level].copy()), None
+        volumes_mm3 = tetra_volumes_mm3(mesh.points_mm, mesh.tets) if np.isfinite(mesh.points_mm).all() else None
+        untangled = untangle(mesh, self._ed_volumes_mm3(level), volumes_mm3)
+        if untangled is mesh:
+            return mesh, volumes_mm3
+        self._untangled[frame, level] = untangled.points_mm.copy()
+        return untangled, None
 
     def _at_ed(self) -> list[VolumeMesh]:
         """Every level on the ED surface."""
         ed, faces = self.anchors.ed_vertices_mm, self.anchors.faces
-        return self._refined(move_volume_mesh(self.anchors, ed, faces).mesh, ed, faces, untangled=False)
+        return self._refined(move_volume_mesh(self.anchors, ed, faces).mesh, ed, faces, untangled=False)[0]
 
     def _ed_volumes_mm3(self, level: int) -> np.ndarray:
         """The tetrahedron volumes of refinement ``level`` (0: the coarse mesh) on the ED surface (mm³),
@@ -296,11 +305,12 @@ class CarriedMesh:
         return len(self.anchors.mesh.tets) * 8 ** len(self.refinements)
 
 
-def _folds(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> MovedMesh:
-    """``mesh`` with its tetrahedra that turned over against their ED volumes counted."""
+def _folds(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray, volumes_mm3: np.ndarray | None = None) -> MovedMesh:
+    """``mesh`` with its tetrahedra that turned over against their ED volumes counted (``volumes_mm3``: its
+    tetrahedron volumes, where already worked out)."""
     edge = np.linalg.norm(mesh.points_mm[mesh.tets[:, 1]] - mesh.points_mm[mesh.tets[:, 0]], axis=1).mean()
     solid = ed_volumes_mm3 > 1e-9 * edge**3
-    moved = tetra_volumes_mm3(mesh.points_mm, mesh.tets[solid])
+    moved = tetra_volumes_mm3(mesh.points_mm, mesh.tets[solid]) if volumes_mm3 is None else volumes_mm3[solid]
     ratio = moved / ed_volumes_mm3[solid]
     inverted = ratio <= 0
     fraction = max(0.0, float(-moved[inverted].sum() / max(moved.sum(), 1e-300)))  # not -0.0 (printed '-0')

@@ -51,7 +51,7 @@ it, against 1.10 s and 2.12 s at 1e-5, the largest fold left 0.002-0.003% of the
 (fTetWild's run-to-run spread is as large)."""
 
 
-def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
+def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray, volumes_mm3: np.ndarray | None = None) -> VolumeMesh:
     """``mesh`` with the interior points near its inverted tetrahedra moved to turn them back.
 
     Parameters
@@ -60,6 +60,8 @@ def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
         A carried mesh on a frame: points (k, 3) in mm, tetrahedra (t, 4).
     ed_volumes_mm3 : (t,) float array
         The same tetrahedra's volumes on ED (mm³), the shape they are pushed back towards.
+    volumes_mm3 : (t,) float array, optional
+        Their volumes on ``mesh``'s points (mm³), where the caller has them already.
 
     Returns
     -------
@@ -70,7 +72,7 @@ def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray) -> VolumeMesh:
     tets = mesh.tets
     if not np.isfinite(mesh.points_mm).all():
         return mesh  # a frame with points at infinity is refused by the surface checks, not untangled
-    volumes = tetra_volumes_mm3(mesh.points_mm, tets)
+    volumes = tetra_volumes_mm3(mesh.points_mm, tets) if volumes_mm3 is None else volumes_mm3
     inverted = volumes <= 0
     if -volumes[inverted].sum() <= LEFT_BELOW * volumes.sum():
         return mesh

@@ -8,7 +8,8 @@ Blender 5.1 ships; pyproject's extra ``blender-py313``), the manifest's cp313 wh
 py313 zip bundles), the package's other dependencies and pytest, with this checkout on its path. It
 skips where no Python 3.13 exists (``RV_PARCELLATION_PYTHON313`` names one; else ``python3.13`` on PATH
 or pyenv's).
-``RV_PARCELLATION_PY313_SCOPE=essential`` runs only :data:`MUST_PASS` there instead of every file.
+By default it runs :data:`UNDER_313` there (each operator's main flow and what Blender's API could change);
+``RV_PARCELLATION_PY313_SCOPE=all`` runs every Blender test file, ``=essential`` only :data:`MUST_PASS`.
 """
 from __future__ import annotations
 
@@ -42,6 +43,24 @@ MUST_PASS = (
     "test_blender.py::test_manifest_wheels_cover_every_platform_without_numpy",
     "test_blender.py::test_built_zip_validates_and_installs_with_its_wheels",
     "test_blender_versions.py::test_enabling_imports_no_numerics_and_registers_every_module",
+)
+# Run under 3.13 by default besides MUST_PASS: each operator's main flow once, and what Blender's API could
+# change between versions (Mesh.validate's manifold checks, modal timers, the render, file handlers,
+# shape keys, attributes, the command line); about a third of the Blender tests' time. Every Blender test
+# file runs there with RV_PARCELLATION_PY313_SCOPE=all (before a release, or after a change in rv_addon/).
+UNDER_313 = MUST_PASS + (
+    "test_blender.py::test_region_objects_are_manifold_without_slivers_by_bmeshs_checks",
+    "test_blender_background.py::test_cycle_run_modal_gives_the_numbers_of_core_and_tells_a_line_per_frame",
+    "test_blender_cli.py::test_the_blender_command_writes_what_rvparc_parcellate_writes",
+    "test_blender_cycle.py::test_cycle_of_the_tomtec_beat_equals_core_on_the_same_frames",
+    "test_blender_import.py::test_a_tomtec_obj_export_imports_with_its_times_and_tomtecs_ed_and_es",
+    "test_blender_import.py::test_file_menu_entry_and_file_handler_are_registered_and_removed_on_disable",
+    "test_blender_remodel.py::test_remodel_adds_a_key_whose_volume_rises_by_the_target[global_scaling]",
+    "test_blender_render.py::test_a_workbench_render_after_parcellate_shows_every_region_the_same_twice_and_at_es",
+    "test_blender_report.py::test_report_writes_the_command_lines_tables_and_a_figure_with_every_colour",
+    "test_blender_strain.py::test_strain_attributes_are_cores_per_face_strain",
+    "test_blender_surface.py::test_distance_maps_are_cores_surface_distances_with_the_nearest_region_as_active_colours",
+    "test_blender_surface.py::test_operators_are_undoable_and_unregister_with_their_panels",
 )
 
 
@@ -174,12 +193,13 @@ print(json.dumps({"python": sys.version.split()[0], "numpy": numpy.__version__, 
     assert f"scipy=={versions['scipy']}" in requirements  # the py313 zip's scipy
     assert Path(versions["rv_parcellation"]).resolve() == (ROOT / "__init__.py").resolve()
 
-    # All the Blender test files (this one included: its enable check runs there too), or with
-    # RV_PARCELLATION_PY313_SCOPE=essential only MUST_PASS, to save time.
-    if os.environ.get("RV_PARCELLATION_PY313_SCOPE") == "essential":
-        selection = [str(ROOT / "tests" / name) for name in MUST_PASS]
-    else:
+    # UNDER_313; with RV_PARCELLATION_PY313_SCOPE=all every Blender test file (this one included: its enable
+    # check runs there too), with =essential only MUST_PASS.
+    scope = os.environ.get("RV_PARCELLATION_PY313_SCOPE", "")
+    if scope == "all":
         selection = sorted(str(p) for p in (ROOT / "tests").glob("test_blender*.py"))
+    else:
+        selection = [str(ROOT / "tests" / name) for name in (MUST_PASS if scope == "essential" else UNDER_313)]
     report = tmp_path / "junit.xml"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTEST_ADDOPTS")}
     env[CHILD] = "1"
@@ -202,5 +222,14 @@ print(json.dumps({"python": sys.version.split()[0], "numpy": numpy.__version__, 
                             f"{(outcome.text or '')[-1500:]}")
     assert run.returncode == 0 and not problems, "under bpy 5.2.3 on Python 3.13:\n" + "\n\n".join(problems) + (
         "" if problems else run.stdout[-3000:] + run.stderr[-3000:])
-    for name in MUST_PASS:
+    for name in MUST_PASS if scope in ("all", "essential") else UNDER_313:  # chosen to run: none may skip
         assert outcomes.get(name) == "passed", (name, outcomes.get(name))
+
+
+def test_the_tests_chosen_for_python_3_13_exist():
+    """A renamed Blender test would drop out of the 3.13 run; this says so wherever the run is skipped."""
+    assert len(set(UNDER_313)) == len(UNDER_313)
+    for node in UNDER_313:
+        file, name = node.split("::")
+        source = (ROOT / "tests" / file).read_text(encoding="utf-8")
+        assert re.search(rf"^def {re.escape(name.split('[')[0])}\(", source, re.MULTILINE), node

@@ -7,7 +7,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from rv_parcellation.core.inputs.phantom import Phantom, make_phantom, subdivide_midpoint, subdivide_phantom
+import rv_parcellation.core.inputs.phantom as phantom_module
+from rv_parcellation.core.inputs.phantom import (
+    Phantom,
+    PhantomShape,
+    make_phantom,
+    subdivide_midpoint,
+    subdivide_phantom,
+)
 from rv_parcellation.core.mesh.volume import enclosed_volume_ml
 from rv_parcellation.core.parcellation.geodesics import geodesic_distance_mm
 
@@ -148,13 +155,30 @@ def test_default_size_and_resolution_scaling(phantom: Phantom):
         make_phantom(resolution=8)
 
 
+ARRAYS = ("ed_vertices_mm", "es_vertices_mm", "faces", "valve_faces", "tricuspid_ring", "pulmonary_ring")
+
+
 def test_deterministic(phantom: Phantom):
-    again = make_phantom()
-    names = ("ed_vertices_mm", "es_vertices_mm", "faces", "valve_faces", "tricuspid_ring", "pulmonary_ring")
-    for name in names:
+    again = phantom_module._built(36, PhantomShape(), 12, "phantom")  # built again, not the process's memo
+    for name in ARRAYS:
         assert np.array_equal(getattr(phantom, name), getattr(again, name)), name
     for name in ("apex", "tricuspid", "pulmonary"):
         assert np.array_equal(getattr(phantom.landmarks, name), getattr(again.landmarks, name)), name
+
+
+def test_each_call_gets_its_own_arrays():
+    """make_phantom is built once per process and arguments: what one caller changes, the next does not see."""
+    first = make_phantom(resolution=16)
+    kept = {name: getattr(first, name).copy() for name in ARRAYS}
+    for name in ARRAYS:
+        getattr(first, name)[...] = 0
+    first.landmarks.apex[...] = 0
+    second = make_phantom(resolution=16)
+    for name in ARRAYS:
+        assert np.array_equal(getattr(second, name), kept[name]), name
+    assert second.landmarks.apex.any()
+    unhashable = make_phantom(resolution=16, shape=PhantomShape(tricuspid_normal=[1.4, -0.1, 1.0]))  # a list
+    assert np.array_equal(unhashable.ed_vertices_mm, second.ed_vertices_mm)
 
 
 # ------------------------------------------------------------------------------------------ geometry

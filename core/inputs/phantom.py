@@ -15,6 +15,8 @@ base.
 """
 from __future__ import annotations
 
+import copy
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -424,6 +426,22 @@ def make_phantom(
     """
     if resolution < 8:
         raise OptionError(f"resolution is {resolution}: it must be at least 8 (vertices on the tricuspid annulus)")
+    try:
+        built = _built_once(resolution, shape, relax_iterations, name)
+    except TypeError:  # unhashable arguments (a list for a normal, say): built without the memo
+        built = _built(resolution, shape, relax_iterations, name)
+    return copy.deepcopy(built)  # the caller's own arrays: the memo's are never handed out
+
+
+@functools.lru_cache(maxsize=16)
+def _built_once(resolution: int, shape: PhantomShape, relax_iterations: int, name: str) -> Phantom:
+    """:func:`_built`, once per process and arguments (0.1-0.3 s a phantom; tests, batches and the demo
+    make the same ones again)."""
+    return _built(resolution, shape, relax_iterations, name)
+
+
+def _built(resolution: int, shape: PhantomShape, relax_iterations: int, name: str) -> Phantom:
+    """The phantom of :func:`make_phantom` (arguments checked there)."""
     body = _Body(shape)
     orifices = [
         _orifice(body, shape.tricuspid_normal, shape.tricuspid_diameter_mm),

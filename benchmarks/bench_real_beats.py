@@ -32,7 +32,7 @@ from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.cycle import parcellate_cycle
 from rv_parcellation.core.parcellation.mesh_motion import carry_mesh
 from rv_parcellation.core.parcellation.single_frame import parcellate
-from rv_parcellation.core.parcellation.tetrahedralise import BEAT_MESH, tetrahedralise
+from rv_parcellation.core.parcellation.tetrahedralise import BEAT_MESH, forget_meshes, tetrahedralise
 
 CACHE = Path.home() / ".cache" / "rv_parcellation" / "references"
 REFERENCE_REFINEMENTS = 2
@@ -49,6 +49,7 @@ def reference_ml(vertices_mm, faces, distances) -> dict:
     path = CACHE / f"{key}.json"
     if path.is_file():
         return json.loads(path.read_text())
+    forget_meshes()  # another fTetWild run, not the mesh the beat kept of this frame
     coarse = tetrahedralise(vertices_mm, faces, BEAT_MESH)
     _, levels = carry_mesh(coarse, vertices_mm, faces, REFERENCE_REFINEMENTS).levels(vertices_mm, faces)
     result = parcellate(vertices_mm, faces, distances=distances, volume_mesh=levels[-1], check_intersections=False)

@@ -18,6 +18,7 @@ from rv_parcellation.core.landmarks import save_landmarks_json
 from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.cycle import parcellate_cycle
 from rv_parcellation.core.parcellation.single_frame import parcellate
+from rv_parcellation.core.parcellation.tetrahedralise import forget_meshes
 
 N_FRAMES = 20
 
@@ -44,7 +45,8 @@ def test_every_frame_on_the_carried_mesh_matches_a_fresh_parcellation(phantom, b
     assert cycle.report == []
     ed = cycle.ed_parcellation
     # fTetWild is not deterministic: the fresh meshes' own spread, from two fresh runs of one frame
-    again = [volumes(parcellate(frames[es], phantom.faces, distances=ed.distances)) for _ in range(2)]
+    again = [forget_meshes() or volumes(parcellate(frames[es], phantom.faces, distances=ed.distances))
+             for _ in range(2)]  # two fTetWild runs, not one kept
     spread = np.abs(again[0] - again[1]) / again[0]
     for k in (3, es, 13, N_FRAMES - 1):
         fresh = volumes(parcellate(frames[k], phantom.faces, distances=ed.distances))

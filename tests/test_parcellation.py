@@ -8,7 +8,7 @@ from support.shapes import equator_landmarks, uv_sphere
 
 from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.single_frame import parcellate
-from rv_parcellation.core.parcellation.tetrahedralise import tetrahedralise
+from rv_parcellation.core.parcellation.tetrahedralise import forget_meshes, tetrahedralise
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +109,7 @@ def test_tetrahedralisation_never_moves_the_process_working_folder(tmp_path, mon
     import pytetwild
 
     monkeypatch.chdir(tmp_path)
+    forget_meshes()  # fTetWild runs, not a mesh an earlier test made of the same sphere
     seen = {}
     original = pytetwild.tetrahedralize
 
@@ -130,8 +131,50 @@ def test_tetrahedralisation_where_a_thread_cannot_have_its_own_folder(tmp_path, 
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(module, "_own_working_folder", lambda: False)
+    forget_meshes()
     same = module.tetrahedralise(*uv_sphere(10.0, 12, 6))
     assert same.volume_ml > 0 and os.getcwd() == str(tmp_path) and list(tmp_path.iterdir()) == []
+
+
+def test_a_surface_meshed_again_with_the_same_settings_gets_the_same_tetrahedra_without_ftetwild(monkeypatch):
+    import pytetwild
+
+    from rv_parcellation.core.errors import MeshingError
+    from rv_parcellation.core.parcellation import tetrahedralise as module
+    from rv_parcellation.core.parcellation.mesh_settings import MeshSettings
+
+    forget_meshes()
+    runs = []
+    original = pytetwild.tetrahedralize
+    monkeypatch.setattr(pytetwild, "tetrahedralize", lambda *a, **k: runs.append(1) or original(*a, **k))
+    vertices, faces = uv_sphere(10.0, 12, 6)
+    first = tetrahedralise(vertices, faces)
+    again = tetrahedralise(vertices.copy(), faces.astype(np.int32))  # equal arrays, other objects and dtype
+    assert len(runs) == 1
+    assert np.array_equal(first.points_mm, again.points_mm) and np.array_equal(first.tets, again.tets)
+    first.points_mm[:] = 0  # a caller's arrays are its own
+    assert np.array_equal(tetrahedralise(vertices, faces).points_mm, again.points_mm) and len(runs) == 1
+    tetrahedralise(vertices, faces, MeshSettings(optimize=True))  # other settings: fTetWild runs
+    moved = vertices + [0.0, 0.0, 1e-9]  # another surface, however close
+    tetrahedralise(moved, faces)
+    assert len(runs) == 3
+    forget_meshes()
+    tetrahedralise(vertices, faces)
+    assert len(runs) == 4
+    monkeypatch.setattr(module._KeptMeshes, "COUNT", 2)  # the least recently used goes first
+    tetrahedralise(moved, faces)  # kept: the sphere, moved
+    tetrahedralise(vertices, faces)  # kept: moved, the sphere
+    assert len(runs) == 5
+    tetrahedralise(vertices * 2, faces)  # kept: the sphere, twice the sphere
+    tetrahedralise(vertices, faces)
+    assert len(runs) == 6
+    tetrahedralise(moved, faces)
+    assert len(runs) == 7
+    flat = vertices * [1.0, 1.0, 0.0]  # refused every time: a failure is not kept
+    for _ in range(2):
+        with pytest.raises(MeshingError):
+            tetrahedralise(flat, faces)
+    assert len(runs) == 9
 
 
 def test_bad_landmarks_and_mismatched_distances_are_refused(sphere):

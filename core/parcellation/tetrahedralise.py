@@ -181,6 +181,83 @@ def _ftetwild():
     return pytetwild
 
 
+def _run_ftetwild(vertices: np.ndarray, triangles: np.ndarray, options: dict) -> tuple[np.ndarray, np.ndarray]:
+    """fTetWild's points (k, 3) and tetrahedra (t, 4), compacted and positively oriented; MeshingError."""
+    pytetwild = _ftetwild()
+    with _signal_handlers_kept():
+        try:
+            points, tets = _in_scratch_folder(lambda: pytetwild.tetrahedralize(vertices, triangles, **options))
+        except RuntimeError as error:  # fTetWild's own failures come back as RuntimeError
+            raise MeshingError(f"fTetWild could not tetrahedralise the surface ({quoted(error)}): check that it is "
+                               "closed and does not intersect itself") from error
+    tets = np.asarray(tets, dtype=np.int64).reshape(-1, 4)
+    if len(tets) == 0:
+        raise MeshingError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")
+    used, tets = compact(tets)
+    points = np.asarray(points, dtype=np.float64)[used]
+    # fTetWild orients all tetrahedra alike; flip them all, never one by one: the sign of a sliver's
+    # rounded volume says nothing about its orientation.
+    if tetra_volumes_mm3(points, tets).sum() < 0:
+        tets = tets[:, [1, 0, 2, 3]]
+    return points, tets
+
+
+class _KeptMeshes:
+    """fTetWild's last meshes in this process, by surface and options: the same surface meshed again with
+    the same settings (Parcellate run again on an unchanged object, a test's or a script's repeats) gets
+    the same tetrahedra at once, not another run (0.5-20 s) whose mesh, fTetWild not being deterministic,
+    would differ by up to 0.002% in its regional volumes. At most ``COUNT`` meshes and
+    ``TETRAHEDRA`` tetrahedra in all (about 40 MB); callers get copies."""
+
+    COUNT = 8
+    TETRAHEDRA = 1_000_000
+
+    def __init__(self) -> None:
+        self._meshes: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # oldest first
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(vertices: np.ndarray, triangles: np.ndarray, options: dict) -> bytes:
+        import hashlib
+
+        digest = hashlib.sha256(repr(sorted(options.items())).encode())
+        for array in (vertices, triangles):
+            digest.update(repr(array.shape).encode())
+            digest.update(array.tobytes())
+        return digest.digest()
+
+    def get(self, key: bytes) -> tuple[np.ndarray, np.ndarray] | None:
+        with self._lock:
+            kept = self._meshes.pop(key, None)
+            if kept is None:
+                return None
+            self._meshes[key] = kept  # the most recent now
+        return kept[0].copy(), kept[1].copy()
+
+    def put(self, key: bytes, points: np.ndarray, tets: np.ndarray) -> None:
+        if len(tets) > self.TETRAHEDRA:
+            return
+        with self._lock:
+            self._meshes.pop(key, None)
+            self._meshes[key] = (points.copy(), tets.copy())
+            while (len(self._meshes) > self.COUNT
+                   or sum(len(t) for _, t in self._meshes.values()) > self.TETRAHEDRA):
+                del self._meshes[next(iter(self._meshes))]
+
+    def clear(self) -> None:
+        with self._lock:
+            self._meshes.clear()
+
+
+_MESHED = _KeptMeshes()
+
+
+def forget_meshes() -> None:
+    """Drop the meshes :func:`tetrahedralise` keeps, so that the next call runs fTetWild again (an
+    independent mesh of the same surface: a reference, a measure of fTetWild's spread)."""
+    _MESHED.clear()
+
+
 def _own_working_folder() -> bool:
     """Give the calling thread a working folder of its own (Linux ``unshare(CLONE_FS)``); False elsewhere."""
     if not sys.platform.startswith("linux"):
@@ -249,7 +326,8 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
     fTetWild does not keep the input vertices. Its surface simplification is off: on finely subdivided
     surfaces it takes minutes (158 s of 171 s on a 40k-vertex surface) and it is slower on 1k-vertex ones
     too. It runs in a temporary working folder of its own thread (it writes a scratch file into the current
-    one; :func:`_in_scratch_folder`), so the process's working folder stays where it is.
+    one; :func:`_in_scratch_folder`), so the process's working folder stays where it is. The same surface
+    with the same settings is meshed once per process (:class:`_KeptMeshes`; :func:`forget_meshes`).
 
     Parameters
     ----------
@@ -271,39 +349,21 @@ def tetrahedralise(vertices_mm: np.ndarray, faces: np.ndarray, settings: MeshSet
     MeshingError
         fTetWild fails on the surface, or makes no tetrahedra.
     """
-    pytetwild = _ftetwild()
+    vertices = np.ascontiguousarray(vertices_mm, dtype=np.float64)
+    triangles = np.ascontiguousarray(faces, dtype=np.int32)
     optimize = settings.optimize
     if optimize is None:
-        optimize = median_triangle_aspect(vertices_mm, faces) > POOR_TRIANGLES
-    def run():
-        return pytetwild.tetrahedralize(
-            np.ascontiguousarray(vertices_mm, dtype=np.float64),
-            np.ascontiguousarray(faces, dtype=np.int32),
-            edge_length_fac=settings.edge_length_fraction,
-            epsilon=settings.envelope_fraction,
-            optimize=optimize,
-            stop_energy=settings.stop_energy,
-            num_opt_iter=settings.max_iterations,
-            num_threads=settings.threads,
-            simplify=False,
-            quiet=True,
-        )
-
-    with _signal_handlers_kept():
-        try:
-            points, tets = _in_scratch_folder(run)
-        except RuntimeError as error:  # fTetWild's own failures come back as RuntimeError
-            raise MeshingError(f"fTetWild could not tetrahedralise the surface ({quoted(error)}): check that it is "
-                               "closed and does not intersect itself") from error
-    tets = np.asarray(tets, dtype=np.int64).reshape(-1, 4)
-    if len(tets) == 0:
-        raise MeshingError("fTetWild produced no tetrahedra: is the surface closed and does it enclose a volume?")
-    used, tets = compact(tets)
-    points = np.asarray(points, dtype=np.float64)[used]
-    # fTetWild orients all tetrahedra alike; flip them all, never one by one: the sign of a sliver's
-    # rounded volume says nothing about its orientation.
-    if tetra_volumes_mm3(points, tets).sum() < 0:
-        tets = tets[:, [1, 0, 2, 3]]
+        optimize = median_triangle_aspect(vertices, triangles) > POOR_TRIANGLES
+    options = dict(edge_length_fac=settings.edge_length_fraction, epsilon=settings.envelope_fraction,
+                   optimize=bool(optimize), stop_energy=settings.stop_energy, num_opt_iter=settings.max_iterations,
+                   num_threads=settings.threads, simplify=False, quiet=True)
+    key = _MESHED.key(vertices, triangles, options)
+    kept = _MESHED.get(key)
+    if kept is not None:
+        points, tets = kept
+    else:
+        points, tets = _run_ftetwild(vertices, triangles, options)
+        _MESHED.put(key, points, tets)
     mesh = VolumeMesh(points, tets)
     if settings.max_edge_fraction is not None:
         v = np.asarray(vertices_mm, dtype=np.float64)

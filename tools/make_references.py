@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Recompute the converged references the accuracy tests compare with, into tests/data/accuracy_references.json.
 
-    python tools/make_references.py          # about 5 minutes on 2 cores
+    python tools/make_references.py          # about 2 minutes on 2 cores
 
 The reference of each case is :data:`REFINED_REFERENCE_MESH` (half fTetWild's default edge length, fully
 optimised, refined once; within 0.11% of the quarter-edge mesh, benchmarks/bench_accuracy.py). Computing

@@ -21,8 +21,14 @@ PHANTOM_CASES = ["phantom", "phantom, anisotropic", "phantom, jittered", "phanto
 TOMTEC_CASES = ["shared TomTec frame", "shared TomTec frame, fan-capped valves"]
 
 
+ANISOTROPIC_RESOLUTION = 20
+"""The anisotropic phantom's resolution: its triangles are as poor as at 30 (median aspect 3.6, so the
+default mesh optimises; unoptimised it is 0.5% off), and fTetWild's optimisation takes 6 s, not 21 s."""
+
+
 def phantom_case(name: str) -> PreparedSurface:
-    return prepare_surface(*irregular_variants(make_phantom(resolution=30))[name])
+    resolution = ANISOTROPIC_RESOLUTION if name == "phantom, anisotropic" else 30
+    return prepare_surface(*irregular_variants(make_phantom(resolution=resolution))[name])
 
 
 def tomtec_case(fan_capped: bool) -> PreparedSurface:

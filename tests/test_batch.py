@@ -1,7 +1,9 @@
 """Cohorts: one row per subject and frame, errors per subject, resumable, parallel, on Dask."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 import os
 import signal
@@ -42,10 +44,19 @@ def summary(out) -> dict:
     return {row["subject"]: row for row in csv.DictReader(open(out / "cohort_summary.csv"))}
 
 
-def test_a_broken_subject_gets_an_error_row_and_the_others_finish(cohort, tmp_path, capsys):
-    out = tmp_path / "out"
-    status = main(["batch", str(cohort / "manifest.csv"), "--out", str(out)])
-    _, err = capsys.readouterr()
+@pytest.fixture(scope="module")
+def one_process_run(cohort, tmp_path_factory):
+    """``rvparc batch`` over the manifest in this process, once for the tests that read its results:
+    (exit status, what it wrote to stderr, its output folder)."""
+    out = tmp_path_factory.mktemp("one_process") / "out"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        status = main(["batch", str(cohort / "manifest.csv"), "--out", str(out)])
+    return status, err.getvalue(), out
+
+
+def test_a_broken_subject_gets_an_error_row_and_the_others_finish(one_process_run):
+    status, err, out = one_process_run
     assert status == 3  # some subjects failed
     rows = summary(out)
     assert [rows[s]["status"] for s in (*SCALES, "broken")] == ["done", "done", "done", "failed"]
@@ -112,14 +123,19 @@ def _total_edv(out) -> dict:
     return {s: float(r["total_edv_ml"]) for s, r in summary(out).items() if r["status"] != "failed"}
 
 
-def test_two_processes_and_a_dask_cluster_give_the_results_of_one(cohort, tmp_path):
+def _regional_ef(out) -> dict:
+    return {s: [float(r[f"{k}_ef_percent"]) for k in ("inlet", "outflow", "apical")]
+            for s, r in summary(out).items() if r["status"] != "failed"}
+
+
+def test_two_processes_and_a_dask_cluster_give_the_results_of_one(cohort, one_process_run, tmp_path):
     distributed = pytest.importorskip("distributed", reason="Dask distributed is not installed")
     tasks = [t for t in read_manifest(cohort / "manifest.csv") if t.subject != "broken"]
-    run_batch(tasks, tmp_path / "one")
     run_batch(tasks, tmp_path / "two", jobs=2)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         run_batch(tasks, tmp_path / "dask", dask_address=cluster.scheduler_address)
-    one = _total_edv(tmp_path / "one")
+    one, reference = _total_edv(one_process_run[2]), _regional_ef(one_process_run[2])
+    assert sorted(one) == sorted(SCALES)
     # fTetWild's meshes differ between processes (not between runs in one process): agreement within its
     # run-to-run spread, not bit for bit
     for other in ("two", "dask"):
@@ -127,10 +143,7 @@ def test_two_processes_and_a_dask_cluster_give_the_results_of_one(cohort, tmp_pa
         assert got.keys() == one.keys()
         for subject, value in one.items():
             assert got[subject] == pytest.approx(value, rel=5e-4), (other, subject)
-        regional = {r["subject"]: [float(r[f"{k}_ef_percent"]) for k in ("inlet", "outflow", "apical")]
-                    for r in summary(tmp_path / other).values()}
-        reference = {r["subject"]: [float(r[f"{k}_ef_percent"]) for k in ("inlet", "outflow", "apical")]
-                     for r in summary(tmp_path / "one").values()}
+        regional = _regional_ef(tmp_path / other)
         for subject in one:
             np.testing.assert_allclose(regional[subject], reference[subject], atol=0.05)
 

@@ -18,6 +18,7 @@ import math
 
 import bpy
 from bpy.props import (
+    BoolProperty,
     CollectionProperty,
     FloatProperty,
     FloatVectorProperty,
@@ -64,6 +65,10 @@ class RV_PARCELLATION_PG_cycle_frame(bpy.types.PropertyGroup):
     outflow_error_ml: _volume("RVOT error", "Estimated discretisation error of the RVOT volume (ml)")
     apical_error_ml: _volume("Apical error", "Estimated discretisation error of the apical volume (ml)")
     mesh: StringProperty(name="Mesh", description="ED, carried (the ED mesh moved here), fresh or failed")
+    turned_over_tetrahedra: IntProperty(name="Turned over", description="Tetrahedra the carried mesh leaves "
+                                        "turned over on this frame (counted in its error estimate)")
+    crosses_itself: BoolProperty(name="Crosses itself", description="The frame's surface crosses itself: "
+                                 "measured across the crossing, the mesh not refined for it")
     strain: CollectionProperty(type=RV_PARCELLATION_PG_named_value, name="Strain",
                                description="Regional mean strain against ED, by volumes.csv column")
 
@@ -115,9 +120,10 @@ def _plain(value: float):
 def cycle_rows(obj: bpy.types.Object) -> list[dict]:
     """The stored cycle as the rows of ``rvparc cycle``'s volumes.csv (:data:`core.jobs.cycle_job.CYCLE_COLUMNS`).
 
-    ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml`` and the
-    error estimates (None for a frame left out), ``mesh`` and the strain columns (None where a region has no
-    myocardium); [] when the cycle has not been run. Values are single precision, as Blender stores them.
+    ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml``, the
+    error estimates, ``turned_over_tetrahedra`` and ``crosses_itself`` (None for a frame left out), ``mesh``
+    and the strain columns (None where a region has no myocardium); [] when the cycle has not been run.
+    Values are single precision, as Blender stores them.
     """
     rows = []
     for frame in obj.rv_cycle.frames:
@@ -125,6 +131,9 @@ def cycle_rows(obj: bpy.types.Object) -> list[dict]:
         fields = (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS)
         row.update({field: _plain(getattr(frame, field)) for field in fields})
         row["mesh"] = frame.mesh
+        measured = frame.mesh != "failed"
+        row["turned_over_tetrahedra"] = frame.turned_over_tetrahedra if measured else None
+        row["crosses_itself"] = frame.crosses_itself if measured else None
         row.update({item.name: _plain(item.value) for item in frame.strain})
         rows.append(row)
     return rows

@@ -94,6 +94,8 @@ def store_cycle(obj: bpy.types.Object, outcome: CycleOutcome) -> None:
         for field in (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS):
             setattr(frame, field, _float(row[field]))
         frame.mesh = row["mesh"]
+        frame.turned_over_tetrahedra = row["turned_over_tetrahedra"] or 0
+        frame.crosses_itself = bool(row["crosses_itself"])
         for column in (c for c in row if c.startswith("strain_")):
             item = frame.strain.add()
             item.name, item.value = column, _float(row[column])

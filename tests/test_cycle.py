@@ -153,6 +153,18 @@ def test_an_es_frame_measured_across_its_crossing_is_reported_once_for_the_level
                    if "the ED frame" in line)  # the others: check the convergence
     assert said[0].startswith(f"the ES frame (frame 2) intersects itself (1 pair of faces cross): parcellated on the "
                               f"carried ED mesh, which turns over {cycle.mesh_levels[-1] // 1000} tetrahedra")
+    # the frame says it crosses itself, the report's words aside (the warning read them before), and so do
+    # volumes.csv and result.json, with the tetrahedra turned over on each frame
+    assert [f.crosses_itself for f in cycle.frames] == [False, False, True]
+    quiet = _record_of(cycle)
+    quiet.report = []
+    assert "crosses itself" in next(w for w in cycle_module._accuracy_warnings(quiet) if "the ES frame" in w)
+    from rv_parcellation.core.jobs.cycle_job import cycle_rows
+
+    rows = cycle_rows(cycle)
+    assert [r["crosses_itself"] for r in rows] == [False, False, True]
+    assert [r["turned_over_tetrahedra"] for r in rows] == [f.n_inverted for f in cycle.frames]
+    assert rows[2]["turned_over_tetrahedra"] == cycle.mesh_levels[-1] // 1000
 
 
 def test_a_frame_that_crosses_itself_does_not_drive_the_refinement(monkeypatch):
@@ -411,6 +423,7 @@ def test_a_collapsed_or_broken_middle_frame_is_not_taken_as_es_and_the_beat_is_w
         with open(out / "volumes.csv", newline="") as table:
             row = list(csv.DictReader(table))[where]
         assert all(row[c] == "" for c in row if c.startswith("strain_")), row
+        assert row["turned_over_tetrahedra"] == row["crosses_itself"] == "" and row["mesh"] == "failed", row
 
 
 def test_without_matplotlib_cycle_strain_and_batch_write_every_file_figures_included(phantom, tmp_path, capsys,

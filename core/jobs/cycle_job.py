@@ -40,7 +40,7 @@ STRAIN_COLUMNS = tuple(f"strain_{c}_{r}" for c, r in PEAK_COLUMNS)
 ERROR_COLUMNS = tuple(f"{r}_error_ml" for r in REGIONS)
 """Each region's estimated discretisation error (ml) of each frame, in ``volumes.csv``."""
 CYCLE_COLUMNS = ("frame", "time_ms", *(f"{r}_ml" for r in REGIONS), "total_ml", "enclosed_ml", *ERROR_COLUMNS,
-                 "mesh", *STRAIN_COLUMNS)
+                 "mesh", "turned_over_tetrahedra", "crosses_itself", *STRAIN_COLUMNS)
 CYCLE_OUTPUTS = ["volumes.csv", "volumes.png", "strain.png", "ed_regions.png", "es_regions.png", "result.json"]
 CONVERGENCE_LIMIT_PERCENT = 0.3
 
@@ -48,7 +48,10 @@ CONVERGENCE_LIMIT_PERCENT = 0.3
 def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dict]:
     """One row per frame: ``frame``, ``time_ms``, regional volumes and their sum ``total_ml``, the surface's
     ``enclosed_ml`` (ml), each region's estimated error :data:`ERROR_COLUMNS` (ml), ``mesh`` ('ED', 'carried',
-    'fresh' or 'failed') and, given ``strain``, the :data:`STRAIN_COLUMNS`."""
+    'fresh' or 'failed'), ``turned_over_tetrahedra`` (those the carried mesh leaves turned over on the frame,
+    counted in its error; on a fresh frame, those that made it fresh), ``crosses_itself`` (the frame's
+    surface crosses itself: measured across the crossing) and, given ``strain``, the :data:`STRAIN_COLUMNS`.
+    A frame left out has None for all but its frame, time and mesh."""
     rows = []
     for k, f in enumerate(cycle.frames):
         measured = f.mesh != "failed"  # a frame left out has no volumes (empty in the CSV, null in JSON)
@@ -56,6 +59,8 @@ def cycle_rows(cycle: CycleResult, strain: BeatStrain | None = None) -> list[dic
                **{f"{r}_ml": f.volumes_ml[r] if measured else None for r in REGIONS}}
         row.update(total_ml=f.total_ml if measured else None, enclosed_ml=f.enclosed_volume_ml if measured else None)
         row.update({f"{r}_error_ml": f.error_ml.get(r) for r in REGIONS}, mesh=f.mesh)
+        row.update(turned_over_tetrahedra=f.n_inverted if measured else None,
+                   crosses_itself=f.crosses_itself if measured else None)
         if strain is not None:
             row.update({f"strain_{c}_{r}": json_finite(strain.curve(c, r)[k]) for c, r in PEAK_COLUMNS})
         rows.append(row)

@@ -61,6 +61,9 @@ class FrameVolumes:
     error_ml : dict
         Each region's estimated discretisation error (ml, :func:`discretisation_error_ml`); empty for a
         frame left out.
+    crosses_itself : bool
+        The frame's surface crosses itself: measured across the crossing on the carried mesh, which is not
+        refined for it (the report says where).
     """
 
     frame: int
@@ -72,6 +75,7 @@ class FrameVolumes:
     n_inverted: int = 0
     timings_s: dict[str, float] = field(default_factory=dict)
     error_ml: dict[str, float] = field(default_factory=dict)
+    crosses_itself: bool = False
 
     @property
     def total_ml(self) -> float:
@@ -214,10 +218,12 @@ def _worst_relative(error_ml: dict, volumes_ml: dict) -> float:
     return max(error_ml[r] / max(volumes_ml[r], 1e-12) for r in REGIONS)
 
 
-def _summary(frame: int, time_ms, result: Parcellation, mesh: str, n_inverted: int = 0,
-             error_ml: dict | None = None) -> FrameVolumes:
+def _summary(frame: int, time_ms, outcome: tuple) -> FrameVolumes:
+    """The FrameVolumes of :meth:`_Beat.frame`'s ``outcome`` (a change of None: the frame crosses itself)."""
+    result, error_ml, mesh, n_inverted, change = outcome
     return FrameVolumes(frame, time_ms, dict(result.volumes_ml), result.enclosed_volume_ml,
-                        result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s), error_ml or {})
+                        result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s), error_ml or {},
+                        crosses_itself=change is None)
 
 
 @dataclass
@@ -304,8 +310,7 @@ def _carry_frames(beat: _Beat, jobs: list[tuple], done: Callable | None = None) 
     out = []
     for k, vertices_mm, name, time_ms in jobs:
         try:
-            result, error_ml, kind, n_inverted, _ = beat.frame(vertices_mm, name)
-            outcome = _summary(k, time_ms, result, kind, n_inverted, error_ml)
+            outcome = _summary(k, time_ms, beat.frame(vertices_mm, name))
         except RVParcellationError as error:
             outcome = error
         out.append((k, outcome))
@@ -575,9 +580,9 @@ class _FrameRecord:
     def finish(self, k: int, outcome) -> None:
         """Frame k (ED or ES) parcellated, kept whole: ``outcome`` is (parcellation, error_ml, mesh kind,
         inverted tets, _)."""
-        result, error_ml, kind, n_inverted, _ = outcome
+        result, error_ml, *_ = outcome
         self.results[k] = replace(result, error_ml=error_ml)
-        self.settle(k, _summary(k, self.times[k], result, kind, n_inverted, error_ml), result)
+        self.settle(k, _summary(k, self.times[k], outcome), result)
 
     def settle(self, k: int, outcome, result: Parcellation | None = None) -> None:
         """Frame k done: ``outcome`` is its FrameVolumes, or the RVParcellationError that left it out (NaN
@@ -602,11 +607,10 @@ def _accuracy_warnings(record: _FrameRecord) -> list[str]:
         if f.error_ml and _worst_relative(f.error_ml, f.volumes_ml) > ACCURACY_WARNING:
             worst = max(REGIONS, key=lambda r: f.error_ml[r] / f.volumes_ml[r])
             # a frame crossing itself is measured across the crossing, and no refinement settles it
-            crossing = any(line.startswith(f"{record.name(k)} intersects itself") for line in record.report)
             why = (f"the frame's surface crosses itself, so it is measured across the crossing on the carried mesh "
                    f"({f.n_inverted} tetrahedra turned over there, counted in full) and not refined for: its "
                    "estimate is no convergence check, and its volumes can move by as much from run to run; "
-                   "fix the crossing in the exporting software for a firm figure" if crossing
+                   "fix the crossing in the exporting software for a firm figure" if f.crosses_itself
                    else "check it with rvparc cycle --check-convergence")
             lines.append(f"warning: {record.name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "
                          f"error is {100 * f.error_ml[worst] / f.volumes_ml[worst]:.2f}% (more than "

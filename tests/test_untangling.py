@@ -101,3 +101,14 @@ def test_the_result_does_not_depend_on_the_units():
     for scale in (1e-3, 1e3):  # metres, micrometres
         scaled = untangle(mesh.with_points(tangled * scale), ed_volumes * scale**3).points_mm / scale
         np.testing.assert_allclose(scaled, in_mm, rtol=0, atol=1e-9)
+
+
+def test_the_beat_does_not_import_the_optimiser_until_it_untangles():
+    """scipy.optimize costs 60 ms of imports; a single frame (nothing to untangle) never needs it."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import rv_parcellation.core.parcellation.cycle, rv_parcellation.core.jobs.parcellate_job; "
+            "print('scipy.optimize' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr

@@ -24,7 +24,6 @@ Moving interior points changes neither the mesh's topology nor its boundary, so 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..mesh.vectors import cross
 from ..mesh.volume import tetra_volumes_mm3
@@ -86,6 +85,8 @@ def untangle(mesh: VolumeMesh, ed_volumes_mm3: np.ndarray, volumes_mm3: np.ndarr
                          KEPT_VOLUME_FRACTION * np.asarray(ed_volumes_mm3)[touched])
     if problem.scale == 0.0:  # every tetrahedron a free point touches is above its floor already
         return mesh
+    from scipy.optimize import minimize  # here: 60 ms of imports a process that untangles nothing is spared
+
     found = minimize(problem, problem.start, jac=True, method="L-BFGS-B",
                      options={"maxiter": MAX_ITERATIONS, "ftol": RELATIVE_DECREASE, "gtol": 0.0})
     points = mesh.points_mm.copy()

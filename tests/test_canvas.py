@@ -112,10 +112,16 @@ def test_the_regions_figure_has_a_true_scale_bar_and_lists_valves_only_when_seen
     image = read_png(regions_figure(tmp_path / "r.png", phantom.ed_vertices_mm, phantom.faces, d,
                                     phantom.valve_faces, volumes, title="phantom"))
     h, w = views.image.shape[:2]
-    # the bar: the longest run of the text's grey in the band above the views' bottom right corner
-    band = np.abs(image[34 + h - 26:34 + h - 18].astype(int) - 40).max(axis=-1) <= 3
-    row = band[np.argmax(band.sum(axis=1))]
-    length_px = row.sum()
+    # the bar: the longest run of the text's grey just below the views (on them, it hid a surface that
+    # reached their bottom right corner: HC 42's ES frame), and nothing of it on the views
+    band = np.abs(image[34 + h:34 + h + 12].astype(int) - 40).max(axis=-1) <= 3
+    on_views = np.abs(image[34:34 + h].astype(int) - 40).max(axis=-1) <= 3
+    assert on_views.sum(axis=1).max() < 0.5 * min(mm * views.px_per_mm for mm in (100, 50, 20, 10, 5))
+    def longest_run(row):
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], row.astype(int), [0]])))
+        return int((edges[1::2] - edges[::2]).max(initial=0))
+
+    length_px = max(longest_run(row) for row in band)  # the bar, not its label beside it
     assert any(abs(length_px - mm * views.px_per_mm) <= 2 for mm in (100, 50, 20, 10, 5))
     for rgb in (*REGION_RGB.values(), VALVE_RGB):  # the legend's swatches (12 x 10 px) below the views
         assert _solid_pixels(image[34 + h:], rgb) >= 60, rgb

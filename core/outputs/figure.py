@@ -118,32 +118,33 @@ def regions_figure(path, vertices_mm: np.ndarray, faces: np.ndarray, distances_m
     if views.valves_seen:
         entries.append(("Valves", VALVE_RGB))
     top = 34
-    canvas = Canvas(int(max(w, legend_width_px(entries) + 24)), top + h + 62)
+    canvas = Canvas(int(max(w, legend_width_px(entries) + 24)), top + h + 72)
     left = 0.5 * (canvas.width_px - w)
     canvas.text(0.5 * canvas.width_px, 20, title or "Regions", TITLE_PX, TEXT_RGB, "center", "middle")
     canvas.image(left, top, views.image)
     for k, label in enumerate(("view A", "view B (turned 180°)")):
         canvas.text(left + (k + 0.5) * w / 2, top + h - 4, label, 10, (110, 110, 110), "center", "bottom")
-    legend(canvas, 0.5 * canvas.width_px, top + h + 16, entries, bars=True)
+    scale_bar(canvas, left + w - 12, top + h + 6, views.px_per_mm, w / 2)  # below the views: never on the surface
+    legend(canvas, 0.5 * canvas.width_px, top + h + 26, entries, bars=True)
     summary = []
     if volumes_ml is not None:
         summary.append(f"total {sum(volumes_ml[r] for r in REGIONS):.1f} ml")
     if ef_percent is not None and "total" in ef_percent:
         summary.append(f"EF {ef_percent['total']:.1f}%")
     if summary:
-        canvas.text(0.5 * canvas.width_px, top + h + 42, ", ".join(summary), 11, TEXT_RGB, "center", "middle")
-    scale_bar(canvas, left + w - 12, top + h - 22, views.px_per_mm, w / 2)
+        canvas.text(0.5 * canvas.width_px, top + h + 52, ", ".join(summary), 11, TEXT_RGB, "center", "middle")
     return canvas.save(path)
 
 
 def scale_bar(canvas, right_px: float, y_px: float, px_per_mm: float, view_px: float) -> None:
-    """A bar of a round length (mm) ending at ``right_px``, at most a quarter of a view wide."""
+    """A bar of a round length (mm) ending at ``right_px`` on the line ``y_px``, at most a quarter of a view
+    wide, its length written left of it: one line of text high, to be set below a picture, not on it."""
     from .charts import TEXT_RGB
 
     length = next((mm for mm in (100, 50, 20, 10, 5, 2, 1) if mm * px_per_mm <= 0.25 * view_px), 1)
     bar = length * px_per_mm
     canvas.fill_rect(right_px - bar, y_px - 2, right_px, y_px + 1, TEXT_RGB)
-    canvas.text(right_px - 0.5 * bar, y_px - 5, f"{length} mm", 10, TEXT_RGB, "center", "bottom")
+    canvas.text(right_px - bar - 4, y_px, f"{length} mm", 10, TEXT_RGB, "right", "middle")
 
 
 def render_face_colours(vertices_mm: np.ndarray, faces: np.ndarray, face_rgb: np.ndarray, apex_vertex: int,

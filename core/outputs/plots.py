@@ -236,14 +236,14 @@ def plot_face_maps(path, vertices_mm: np.ndarray, faces: np.ndarray, maps: dict[
     height, width = rows[0][1].image.shape[:2]
     top = 40 if title else 12
     row_px = height + 34
-    canvas = Canvas(width + 130, top + row_px * len(rows))
+    canvas = Canvas(width + 130, top + row_px * len(rows) + 10)  # the last row's scale bar
     if title:
         canvas.text(0.5 * canvas.width_px, 22, title, TITLE_PX, TEXT_RGB, "center", "middle")
     for k, (label, views, low, limit) in enumerate(rows):
         y = top + k * row_px
         canvas.text(0.5 * width, y + 14, label, TITLE_PX - 1, TEXT_RGB, "center", "middle")
         canvas.image(0, y + 28, views.image)
-        scale_bar(canvas, width - 12, y + 28 + height - 10, views.px_per_mm, width / 2)
+        scale_bar(canvas, width - 12, y + 28 + height + 6, views.px_per_mm, width / 2)  # below the views
         colour_bar(canvas, (width + 12, y + 48, width + 28, y + 28 + height - 20), low, limit,
                    "diverging" if symmetric else "viridis", unit)
     return canvas.save(path)

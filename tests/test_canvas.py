@@ -14,7 +14,7 @@ from rv_parcellation.core.inputs.phantom import make_phantom
 from rv_parcellation.core.outputs.canvas import Canvas, text_width_px
 from rv_parcellation.core.outputs.charts import Axes, colour_map, nice_ticks
 from rv_parcellation.core.outputs.figure import REGION_RGB, VALVE_RGB, _region_views, regions_figure
-from rv_parcellation.core.outputs.plots import TOTAL_RGB, plot_volume_curves
+from rv_parcellation.core.outputs.plots import REFERENCE_RGB, TOTAL_RGB, plot_volume_curves
 from rv_parcellation.core.parcellation.geodesics import landmark_distances
 
 
@@ -88,6 +88,24 @@ def test_a_curve_is_drawn_where_its_axes_put_its_values(tmp_path):
         px, py = int(axes.x(frame)), float(axes.y(total))
         rows = 44 + np.flatnonzero(total_like[44:420, px])  # inside the axes (the tick labels are dark too)
         assert rows.size and abs(np.median(rows) - py) < 3, frame
+
+
+def test_tomtecs_curve_is_drawn_dashed_over_its_times_where_its_values_are(tmp_path):
+    volumes = np.array([[60.0, 30.0, 20.0], [50.0, 25.0, 15.0], [40.0, 20.0, 10.0], [55.0, 28.0, 18.0]])
+    times = np.array([0.0, 100.0, 200.0, 300.0])
+    curve_ms = np.linspace(-50.0, 350.0, 81)  # runs past our frames on both sides: drawn over ours only
+    curve_ml = np.interp(curve_ms, times, volumes.sum(axis=1)) + 8.0
+    image = read_png(plot_volume_curves(tmp_path / "v.png", volumes, 0, 2, times, reference=(curve_ms, curve_ml, "X")))
+    theirs = np.abs(image.astype(int) - REFERENCE_RGB).max(axis=-1) < 30
+    axes = Axes(None, (78, 44, 812, 420), (-6.0, 306.0), (0.0, 1.12 * 118.0))  # the box, x with 2% room
+    for t in (40.0, 150.0, 260.0):
+        rows = 44 + np.flatnonzero(theirs[44:420, int(axes.x(t)) - 3:int(axes.x(t)) + 4].any(axis=1))
+        assert rows.size and abs(np.median(rows) - axes.y(np.interp(t, curve_ms, curve_ml))) < 4, t
+    assert not theirs[44:420, :int(axes.x(0.0)) - 2].any()  # nothing before our first frame
+    plain = read_png(plot_volume_curves(tmp_path / "p.png", volumes, 0, 2, times))
+    assert not (np.abs(plain.astype(int) - REFERENCE_RGB).max(axis=-1) < 30).any()
+    untimed = read_png(plot_volume_curves(tmp_path / "u.png", volumes, 0, 2, None, reference=(curve_ms, curve_ml, "X")))
+    assert not (np.abs(untimed.astype(int) - REFERENCE_RGB).max(axis=-1) < 30).any()  # frames on x: no ms
 
 
 def test_the_ed_label_of_a_beat_ending_on_ed_stays_inside_the_figure(tmp_path):

@@ -173,6 +173,12 @@ def test_rvparc_cycle_and_batch_set_tomtecs_figures_beside_ours(beat, tmp_path, 
     ours, theirs = document["tomtec_report"]["ours"], document["tomtec_report"]["tomtec"]
     assert ours["edv_ml"] == pytest.approx(theirs["edv_ml"], rel=3e-3)
     assert ours["ef_percent"] == pytest.approx(theirs["ef_percent"], abs=0.3)
+    from support.png import read_png
+
+    from rv_parcellation.core.outputs.plots import REFERENCE_RGB
+
+    curves = read_png(tmp_path / "out" / "volumes.png")  # TomTec's curve drawn beside ours
+    assert (np.abs(curves.astype(int) - REFERENCE_RGB).max(axis=-1) < 30).sum() > 200
     rows = list(csv.DictReader(open(tmp_path / "out" / "volumes.csv")))
     for r in REGIONS:
         errors = [float(row[f"{r}_error_ml"]) for row in rows]

@@ -212,8 +212,11 @@ def write_cycle_outputs(folder: Path, job: CycleJob) -> list[Path]:
 
     folder, sequence, cycle = Path(folder), job.sequence, job.cycle
     write_table(folder / "volumes.csv", job.document["frames"], CYCLE_COLUMNS)
+    report = sequence.reference
+    tomtec = None if report is None or report.curve_times_ms is None else (
+        report.curve_times_ms, report.curve_volumes_ml, "TomTec's total")
     plot_volume_curves(folder / "volumes.png", cycle.volumes_ml(), cycle.ed, cycle.es, sequence.times_ms,
-                       title=f"{sequence.name}: regional volumes over the beat")
+                       title=f"{sequence.name}: regional volumes over the beat", reference=tomtec)
     plot_strain_curves(folder / "strain.png", {c: job.strain.curves[:, COMPONENTS.index(c)] for c in STRAIN_PANELS},
                        cycle.ed, cycle.es, sequence.times_ms,
                        title=f"{sequence.name}: regional strain against ED (circles: peaks)")

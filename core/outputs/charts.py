@@ -104,10 +104,12 @@ class Axes:
         if title:
             c.text(0.5 * (left + right), top - 8, title, TITLE_PX, TEXT_RGB, "center", "bottom")
 
-    def curve(self, x, y, rgb, width_px: float = 1.6, marker_px: float | None = 2.2) -> None:
-        """A curve through (x, y) data points (NaN: a gap), dots at the points unless ``marker_px`` is None."""
+    def curve(self, x, y, rgb, width_px: float = 1.6, marker_px: float | None = 2.2,
+              dash_px: tuple[float, float] | None = None) -> None:
+        """A curve through (x, y) data points (NaN: a gap), dots at the points unless ``marker_px`` is None,
+        dashed with ``dash_px`` = (on, off)."""
         px, py = self.x(x), self.y(y)
-        self.canvas.polyline(px, py, rgb, width_px)
+        self.canvas.polyline(px, py, rgb, width_px, dash_px=dash_px)
         if marker_px:
             self.canvas.markers(px, py, rgb, marker_px)
 

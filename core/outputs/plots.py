@@ -19,6 +19,8 @@ __all__ = ["plot_volume_curves", "plot_cohort_ef", "plot_strain_curves", "plot_s
            "STRAIN_PANELS"]
 
 TOTAL_RGB = (60, 60, 60)
+REFERENCE_RGB = (170, 70, 160)
+"""The other software's total volume curve (TomTec's), dashed beside ours."""
 CURVE_RGB = [REGION_RGB[r] for r in REGIONS] + [TOTAL_RGB]
 
 
@@ -41,7 +43,8 @@ def _limits(values: np.ndarray, include_zero: bool = True, room: float = 0.08) -
     return low - room * span * (low < 0), high + room * span
 
 
-def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=None, title: str = "") -> Path:
+def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=None, title: str = "",
+                       reference: tuple | None = None) -> Path:
     """Regional and total volume over the beat, ED and ES marked, as a PNG.
 
     Parameters
@@ -56,6 +59,9 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
         Frame times (ms) for the x axis; frame numbers otherwise.
     title : str
         A title (the subject's name).
+    reference : (times_ms (K,), volumes_ml (K,), label), optional
+        Another total volume curve over the same times (TomTec's, from its report), drawn dashed beside
+        ours; only with ``times_ms``.
 
     Returns
     -------
@@ -65,7 +71,15 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
     x, xlabel = _x_axis(len(volumes_ml), times_ms)
     total = volumes_ml.sum(axis=1)
     canvas = Canvas(840, 504)
+    if reference is not None and times_ms is not None:
+        reference_ms, reference_ml = (np.asarray(a, dtype=np.float64) for a in reference[:2])
+        inside = (reference_ms >= np.min(x)) & (reference_ms <= np.max(x))  # over our frames' times only
+        reference_ms, reference_ml = reference_ms[inside], reference_ml[inside]
+    else:
+        reference = None
     largest = float(np.nanmax(total)) if np.isfinite(total).any() else 1.0  # a frame left out is NaN
+    if reference is not None and np.isfinite(reference_ml).any():
+        largest = max(largest, float(np.nanmax(reference_ml)))
     axes = Axes(canvas, (78, 44, 812, 420), _limits(x, include_zero=False, room=0.02), (0.0, 1.12 * max(largest, 1e-9)))
     axes.frame(xlabel, "volume (ml)", title or "Regional volumes over the beat")
     for frame in (ed, es):
@@ -73,9 +87,12 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
     for k, region in enumerate(REGIONS):
         axes.curve(x, volumes_ml[:, k], REGION_RGB[region])
     axes.curve(x, total, TOTAL_RGB, width_px=2.2)
+    if reference is not None:  # on top of ours, dashed: where the two agree, both show
+        axes.curve(reference_ms, reference_ml, REFERENCE_RGB, width_px=1.4, marker_px=None, dash_px=(6, 4))
     for frame, label in ((ed, "ED"), (es, "ES")):  # ED the largest volume, ES the smallest
         axes.note(x[frame], total[frame], f"{label} ({total[frame]:.1f} ml)", below=label == "ES")
-    legend(canvas, 445, 482, [("Total", TOTAL_RGB)] + [(REGION_LABELS[r], REGION_RGB[r]) for r in REGIONS])
+    entries = [("Total", TOTAL_RGB)] + [(REGION_LABELS[r], REGION_RGB[r]) for r in REGIONS]
+    legend(canvas, 445, 482, entries + ([(reference[2], REFERENCE_RGB)] if reference is not None else []))
     return canvas.save(path)
 
 def plot_cohort_ef(path, subjects: list[str], ef_percent: np.ndarray) -> Path:

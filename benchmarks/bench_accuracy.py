@@ -30,6 +30,7 @@ from rv_parcellation.core.parcellation.tetrahedralise import (
     DEFAULT_MESH,
     REFINED_REFERENCE_MESH,
     MeshSettings,
+    forget_meshes,
 )
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
@@ -67,7 +68,9 @@ def accuracy_surfaces(frames=("ed",)) -> dict:
 
 
 def regional_ml(vertices, faces, landmarks, settings) -> tuple[np.ndarray, float, int]:
-    """(regional volumes (3,) ml, seconds, tetrahedra)."""
+    """(regional volumes (3,) ml, seconds, tetrahedra) on a mesh of fTetWild's own (not one kept from a
+    candidate of the same options)."""
+    forget_meshes()
     start = time.perf_counter()
     result = parcellate(vertices, faces, landmarks, mesh_settings=settings)
     return (np.array([result.volumes_ml[r] for r in REGIONS]), time.perf_counter() - start,

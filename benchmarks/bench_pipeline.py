@@ -23,7 +23,12 @@ from rv_parcellation.core.landmarks import landmarks_preset
 from rv_parcellation.core.parcellation.clipping import REGIONS
 from rv_parcellation.core.parcellation.cycle import parcellate_ed_es
 from rv_parcellation.core.parcellation.single_frame import parcellate
-from rv_parcellation.core.parcellation.tetrahedralise import CONVERGED_MESH, REFINED_REFERENCE_MESH, tetrahedralise
+from rv_parcellation.core.parcellation.tetrahedralise import (
+    CONVERGED_MESH,
+    REFINED_REFERENCE_MESH,
+    forget_meshes,
+    tetrahedralise,
+)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tomtec_synthetic"
 REFERENCE_ML = {"ed": (11.99, 7.16, 4.68), "es": (26.87, 12.37, 11.83)}
@@ -42,7 +47,8 @@ def tomtec_figures(repeats: int) -> None:
     ed, es = (read_mesh(SHARED / f"synthetic_{f}.vtk") for f in ("ed", "es"))
     landmarks = landmarks_preset("tomtec_rv_938", n_vertices=len(ed.vertices_mm))
     singles, walls = [], []
-    for _ in range(repeats):
+    for _ in range(repeats):  # each with fTetWild's own run, not the mesh the last one kept
+        forget_meshes()
         start = time.perf_counter()
         singles.append(parcellate(ed.vertices_mm, ed.faces, landmarks))
         walls.append(time.perf_counter() - start)
@@ -50,6 +56,7 @@ def tomtec_figures(repeats: int) -> None:
           f"(min {min(walls):.3f}, max {max(walls):.3f}); stages: {median_stages(singles)}")
     pairs, pair_walls = [], []
     for _ in range(repeats):
+        forget_meshes()
         start = time.perf_counter()
         pairs.append(parcellate_ed_es(ed.vertices_mm, es.vertices_mm, ed.faces, landmarks))
         pair_walls.append(time.perf_counter() - start)

@@ -66,7 +66,8 @@ class RV_PARCELLATION_PG_cycle_frame(bpy.types.PropertyGroup):
     apical_error_ml: _volume("Apical error", "Estimated discretisation error of the apical volume (ml)")
     mesh: StringProperty(name="Mesh", description="ED, carried (the ED mesh moved here), fresh or failed")
     turned_over_tetrahedra: IntProperty(name="Turned over", description="Tetrahedra the carried mesh leaves "
-                                        "turned over on this frame (counted in its error estimate)")
+                                        "turned over on this frame (counted in its error estimate); on a fresh "
+                                        "frame, those that made it fresh")
     crosses_itself: BoolProperty(name="Crosses itself", description="The frame's surface crosses itself: "
                                  "measured across the crossing, the mesh not refined for it")
     strain: CollectionProperty(type=RV_PARCELLATION_PG_named_value, name="Strain",

@@ -93,6 +93,7 @@ def test_volume_mesh_boundary_values_come_from_the_closest_surface_point(sphere)
 
 def test_tetrahedralisation_leaves_the_working_folder_alone(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    forget_meshes()  # fTetWild runs here, not a mesh kept from another test of the same sphere
     vertices, faces = uv_sphere(10.0, 12, 6)
     mesh = tetrahedralise(vertices, faces)
     assert mesh.volume_ml > 0

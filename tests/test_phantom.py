@@ -166,6 +166,15 @@ def test_deterministic(phantom: Phantom):
         assert np.array_equal(getattr(phantom.landmarks, name), getattr(again.landmarks, name)), name
 
 
+@pytest.mark.parametrize("resolution", [16.0, "16", None, True, 7])
+def test_a_resolution_that_is_no_whole_number_of_at_least_8_is_refused_in_words(resolution):
+    """16.0 gave an IndexError (or, once 16 was built, the phantom of 16), None a TypeError."""
+    from rv_parcellation.core.errors import OptionError
+
+    with pytest.raises(OptionError, match="resolution is"):
+        make_phantom(resolution=resolution)
+
+
 def test_each_call_gets_its_own_arrays():
     """make_phantom is built once per process and arguments: what one caller changes, the next does not see."""
     first = make_phantom(resolution=16)

@@ -424,13 +424,17 @@ def make_phantom(
         ``resolution`` below 8, orifices less than two edges apart, an orifice plane that cuts no dome
         off the surface, or annuli that are not clean loops of the wall triangulation.
     """
+    for label, value in (("resolution", resolution), ("relax_iterations", relax_iterations)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise OptionError(f"{label} is {value!r}: it must be a whole number")
+    resolution, relax_iterations = int(resolution), int(relax_iterations)
     if resolution < 8:
         raise OptionError(f"resolution is {resolution}: it must be at least 8 (vertices on the tricuspid annulus)")
     try:
-        built = _built_once(resolution, shape, relax_iterations, name)
+        hash((shape, name))
     except TypeError:  # unhashable arguments (a list for a normal, say): built without the memo
-        built = _built(resolution, shape, relax_iterations, name)
-    return copy.deepcopy(built)  # the caller's own arrays: the memo's are never handed out
+        return _built(resolution, shape, relax_iterations, name)
+    return copy.deepcopy(_built_once(resolution, shape, relax_iterations, name))  # the caller's own arrays
 
 
 @functools.lru_cache(maxsize=16)

@@ -609,7 +609,8 @@ def _accuracy_warnings(record: _FrameRecord) -> list[str]:
             # a frame crossing itself is measured across the crossing, and no refinement settles it
             why = (f"the frame's surface crosses itself, so it is measured across the crossing on the carried mesh "
                    f"({f.n_inverted} tetrahedra turned over there, counted in full) and not refined for: its "
-                   "estimate is no convergence check, and its volumes can move by as much from run to run; "
+                   "estimate is no convergence check, and its volumes can move by as much from one session to the next "
+                   "(fTetWild's mesh differs between processes); "
                    "fix the crossing in the exporting software for a firm figure" if f.crosses_itself
                    else "check it with rvparc cycle --check-convergence")
             lines.append(f"warning: {record.name(k)}: the {REGION_LABELS[worst]} volume's estimated discretisation "

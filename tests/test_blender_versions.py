@@ -34,6 +34,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
 # bpy 5.2.3 (Blender 5.2 LTS as a module; Python 3.13 only) and numpy 2.3 (what Blender 5.1 ships;
 # bpy 5.2.3 asks for >= 2.2, < 3): the extra blender-py313 of pyproject.toml.
 BLENDER_313 = PYPROJECT["optional-dependencies"]["blender-py313"]
+SHARED_DATA_SKIP = "shared test data not found"  # conftest's skip where ../shared is absent (a fresh clone)
 CHILD = "RV_PARCELLATION_IN_VERSIONS_VENV"  # set in the inner run, so that it does not start another
 # Must pass (not skip) under 3.13 as well: enable, Parcellate, the built py313 zip, enabling imports.
 MUST_PASS = (
@@ -217,18 +218,23 @@ print(json.dumps({"python": sys.version.split()[0], "numpy": numpy.__version__, 
         name = f"{case.get('classname').rsplit('.', 1)[-1]}.py::{case.get('name')}"
         outcome = next((child for child in case if child.tag in ("failure", "error", "skipped")), None)
         outcomes[name] = "passed" if outcome is None else outcome.tag
+        if outcome is not None and outcome.tag == "skipped" and SHARED_DATA_SKIP in (outcome.get("message") or ""):
+            outcomes[name] = "skipped: no ../shared"
         if outcome is not None and outcome.tag != "skipped":
             problems.append(f"{name}: {outcome.tag}: {(outcome.get('message') or '')[:300]}\n"
                             f"{(outcome.text or '')[-1500:]}")
     assert run.returncode == 0 and not problems, "under bpy 5.2.3 on Python 3.13:\n" + "\n\n".join(problems) + (
         "" if problems else run.stdout[-3000:] + run.stderr[-3000:])
-    for name in MUST_PASS if scope in ("all", "essential") else UNDER_313:  # chosen to run: none may skip
+    for name in MUST_PASS:
         assert outcomes.get(name) == "passed", (name, outcomes.get(name))
+    for name in UNDER_313 if scope not in ("all", "essential") else ():  # chosen to run: they skip only for
+        assert outcomes.get(name) in ("passed", "skipped: no ../shared"), (name, outcomes.get(name))  # the data
 
 
 def test_the_tests_chosen_for_python_3_13_exist():
     """A renamed Blender test would drop out of the 3.13 run; this says so wherever the run is skipped."""
     assert len(set(UNDER_313)) == len(UNDER_313)
+    assert SHARED_DATA_SKIP in (ROOT / "tests" / "conftest.py").read_text(encoding="utf-8")  # the skip it allows
     for node in UNDER_313:
         file, name = node.split("::")
         source = (ROOT / "tests" / file).read_text(encoding="utf-8")

@@ -187,3 +187,35 @@ def test_workers_run_with_one_blas_thread_each():
 
     seen = dict(results_as_done(os.getenv, [(name,) for name in THREAD_VARIABLES], 2, lambda k: None))
     assert [seen[k] for k in range(len(THREAD_VARIABLES))] == ["1"] * len(THREAD_VARIABLES)
+
+
+def test_parallel_workers_take_the_largest_subjects_first_and_the_tables_keep_the_manifests_order(tmp_path,
+                                                                                                   monkeypatch):
+    import rv_parcellation.core.jobs.batch as batch
+    from rv_parcellation.core.jobs.batch import TaskOutcome
+
+    sizes = {"small": 10, "large": 5000, "folder": 400, "pattern": 900}
+    for name, size in sizes.items():
+        if name == "folder":
+            (tmp_path / "frames").mkdir()
+            for k in range(3):  # a folder of frames counts its files: 3 x 400
+                (tmp_path / "frames" / f"f{k}.vtk").write_bytes(b"x" * size)
+        else:
+            (tmp_path / f"{name}.vtk").write_bytes(b"x" * size)
+    tasks = [SubjectTask("small", (str(tmp_path / "small.vtk"),)),
+             SubjectTask("folder", (str(tmp_path / "frames"),)),
+             SubjectTask("large", (str(tmp_path / "large.vtk"),)),
+             SubjectTask("pattern", (str(tmp_path / "pat*.vtk"),)),
+             SubjectTask("missing", (str(tmp_path / "nowhere.vtk"),))]
+    submitted = []
+
+    def in_order(function, argument_lists, jobs, lost):  # the pool, without processes
+        for k, (task, *_) in enumerate(argument_lists):
+            submitted.append(task.subject)
+            yield k, TaskOutcome(task.subject, "failed", "not run here", 0.0)
+
+    monkeypatch.setattr(batch, "results_as_done", in_order)
+    result = run_batch(tasks, tmp_path / "out", jobs=2)
+    assert submitted == ["large", "folder", "pattern", "small", "missing"]
+    assert [o.subject for o in result.outcomes] == [t.subject for t in tasks]
+    assert [r["subject"] for r in summary(tmp_path / "out").values()] == [t.subject for t in tasks]

@@ -250,9 +250,36 @@ def _run_local(tasks, out, settings, force, jobs, done: Callable[[TaskOutcome], 
         for task in tasks:
             done(run_task(task, out, settings, force))
         return
-    arguments = [(task, str(out), settings, force) for task in tasks]
-    for _, outcome in results_as_done(run_task, arguments, jobs, lambda k: _lost(tasks[k])):
+    ordered = _largest_first(tasks)
+    arguments = [(task, str(out), settings, force) for task in ordered]
+    for _, outcome in results_as_done(run_task, arguments, jobs, lambda k: _lost(ordered[k])):
         done(outcome)
+
+
+def _largest_first(tasks: list[SubjectTask]) -> list[SubjectTask]:
+    """The order parallel workers take subjects in: the largest inputs first, so that the last to start are
+    the quickest and no worker waits long at the end for another's (8 phantom subjects of 1.9-4.7 s left
+    one idle 1.6 s). The tables keep the manifest's order."""
+    return sorted(tasks, key=_input_bytes, reverse=True)
+
+
+def _input_bytes(task: SubjectTask) -> int:
+    """The size of a subject's input files (bytes; a folder's files, a pattern's matches): its work, roughly."""
+    import glob
+
+    total = 0
+    for given in task.inputs:
+        path = Path(given)
+        try:
+            if path.is_dir():
+                total += sum(entry.stat().st_size for entry in os.scandir(path) if entry.is_file())
+            elif path.is_file():
+                total += path.stat().st_size
+            else:
+                total += sum(Path(match).stat().st_size for match in glob.glob(given) if Path(match).is_file())
+        except OSError:  # unreadable: its own error comes when it runs
+            continue
+    return total
 
 
 def _lost(task: SubjectTask) -> TaskOutcome:
@@ -272,8 +299,8 @@ def _run_dask(tasks, out, settings, force, address: str, done: Callable[[TaskOut
         raise OptionError(f"cannot reach the Dask scheduler at {address} ({error}): start it (dask scheduler) and its "
                           "workers (dask worker ADDRESS), or check the address") from None
     with client:
-        futures = client.map(run_task, tasks, out_root=str(Path(out).resolve()), settings=settings, force=force,
-                             pure=False)
+        futures = client.map(run_task, _largest_first(tasks), out_root=str(Path(out).resolve()), settings=settings,
+                             force=force, pure=False)
         try:
             for future in as_completed(futures):
                 done(future.result())

@@ -264,22 +264,12 @@ def _largest_first(tasks: list[SubjectTask]) -> list[SubjectTask]:
 
 
 def _input_bytes(task: SubjectTask) -> int:
-    """The size of a subject's input files (bytes; a folder's files, a pattern's matches): its work, roughly."""
-    import glob
-
-    total = 0
-    for given in task.inputs:
-        path = Path(given)
-        try:
-            if path.is_dir():
-                total += sum(entry.stat().st_size for entry in os.scandir(path) if entry.is_file())
-            elif path.is_file():
-                total += path.stat().st_size
-            else:
-                total += sum(Path(match).stat().st_size for match in glob.glob(given) if Path(match).is_file())
-        except OSError:  # unreadable: its own error comes when it runs
-            continue
-    return total
+    """The size of a subject's input files (bytes; :func:`_input_files`, as its hash reads them): its work,
+    roughly. 0 where they cannot be found or read (its own error comes when it runs)."""
+    try:
+        return sum(path.stat().st_size for path in _input_files(task))
+    except (RVParcellationError, OSError):
+        return 0
 
 
 def _lost(task: SubjectTask) -> TaskOutcome:

@@ -71,15 +71,14 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
     x, xlabel = _x_axis(len(volumes_ml), times_ms)
     total = volumes_ml.sum(axis=1)
     canvas = Canvas(840, 504)
-    if reference is not None and times_ms is not None:
+    if reference is not None and times_ms is not None:  # over our frames' times only
         reference_ms, reference_ml = (np.asarray(a, dtype=np.float64) for a in reference[:2])
-        inside = (reference_ms >= np.min(x)) & (reference_ms <= np.max(x))  # over our frames' times only
-        reference_ms, reference_ml = reference_ms[inside], reference_ml[inside]
+        inside = (reference_ms >= np.min(x)) & (reference_ms <= np.max(x))
+        reference = (reference_ms[inside], reference_ml[inside], reference[2])
     else:
         reference = None
-    largest = float(np.nanmax(total)) if np.isfinite(total).any() else 1.0  # a frame left out is NaN
-    if reference is not None and np.isfinite(reference_ml).any():
-        largest = max(largest, float(np.nanmax(reference_ml)))
+    drawn = np.concatenate([total, reference[1] if reference is not None else []])
+    largest = float(np.nanmax(drawn)) if np.isfinite(drawn).any() else 1.0  # a frame left out is NaN
     axes = Axes(canvas, (78, 44, 812, 420), _limits(x, include_zero=False, room=0.02), (0.0, 1.12 * max(largest, 1e-9)))
     axes.frame(xlabel, "volume (ml)", title or "Regional volumes over the beat")
     for frame in (ed, es):
@@ -88,7 +87,7 @@ def plot_volume_curves(path, volumes_ml: np.ndarray, ed: int, es: int, times_ms=
         axes.curve(x, volumes_ml[:, k], REGION_RGB[region])
     axes.curve(x, total, TOTAL_RGB, width_px=2.2)
     if reference is not None:  # on top of ours, dashed: where the two agree, both show
-        axes.curve(reference_ms, reference_ml, REFERENCE_RGB, width_px=1.4, marker_px=None, dash_px=(6, 4))
+        axes.curve(reference[0], reference[1], REFERENCE_RGB, width_px=1.4, marker_px=None, dash_px=(6, 4))
     for frame, label in ((ed, "ED"), (es, "ES")):  # ED the largest volume, ES the smallest
         axes.note(x[frame], total[frame], f"{label} ({total[frame]:.1f} ml)", below=label == "ES")
     entries = [("Total", TOTAL_RGB)] + [(REGION_LABELS[r], REGION_RGB[r]) for r in REGIONS]

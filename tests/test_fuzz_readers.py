@@ -69,3 +69,30 @@ def test_fuzz_readers(tmp_path):
     assert not summary.offenders, summary.report()
     assert all(s.ok and s.refused for s in summary.stats.values()), "every format both reads and refuses"
     assert summary.peak_rss < fuzz.MEMORY_CAP
+
+
+def test_a_file_identical_to_an_earlier_one_gets_its_verdict_without_a_reading(tmp_path, monkeypatch):
+    """Mutations recur byte for byte (each zip bomb is built once; short files recur): each distinct file is read
+    once, and a repeat gets the verdict that reading it again gives."""
+    import hashlib
+
+    reads = []
+    read_one = fuzz.read_one
+    monkeypatch.setattr(fuzz, "read_one", lambda fmt, path, hang: reads.append((fmt, path.read_bytes())) or
+                        read_one(fmt, path, hang))
+    counts = {"stl_ascii": 300, "ply_binary": 300}  # quick formats with repeats among their first 300
+    records = []
+    fuzz.worker({"counts": counts, "seed": SEED, "folder": str(tmp_path), "hang": fuzz.HANG_SECONDS,
+                 "memory": fuzz.MEMORY_CAP}, records.append)
+    files = {(r["format"], r["index"]): r for r in records if "format" in r}
+    made = {key: fuzz.mutate(key[0], fuzz.FORMATS[key[0]][1](), fuzz.file_rng(SEED, *key))[0] for key in files}
+    distinct = {(fmt, hashlib.sha256(data).digest()) for (fmt, _), data in made.items()}
+    assert len(files) == sum(counts.values()) and len(reads) == len(distinct) < len(files)
+    checked = set()
+    for key in (k for k, r in files.items() if r.get("repeat")):
+        if made[key] not in checked:
+            checked.add(made[key])
+            path = tmp_path / f"again{fuzz.FORMATS[key[0]][0]}"
+            path.write_bytes(made[key])
+            assert read_one(key[0], path, fuzz.HANG_SECONDS)["status"] == files[key]["status"], key
+    assert checked

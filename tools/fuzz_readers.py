@@ -17,13 +17,16 @@ All files are read in ONE worker process (this script with ``--worker``) under a
 and a per-file alarm (15 s); neither exists on Windows, where the parent's watchdog still stops a worker that
 goes silent. Per file the worker reports OK, refused (an RVParcellationError with a one-line message), or an
 offender: another exception (type, message, traceback), a hang, MemoryError, or a message that is not one
-short line, with the format, seed, index and mutations that reproduce it. The offending files are kept.
+short line, with the format, seed, index and mutations that reproduce it. The offending files are kept. A file
+whose bytes equal an earlier one of its format (each kind of zip bomb is built once, and short files recur) gets
+that file's verdict without being read again: the readers are deterministic.
 
 The test suite runs the same engine (tests/test_fuzz_readers.py imports this file).
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import io
 import json
 import os
@@ -462,19 +465,25 @@ def worker(job: dict, emit) -> None:
     if hasattr(signal, "SIGALRM"):
         signal.signal(signal.SIGALRM, _on_alarm)
     folder = Path(job["folder"])
+    verdicts: dict[tuple[str, bytes], dict] = {}  # (format, digest of the bytes): what reading them gave
     for fmt, count in job["counts"].items():
         suffix, seeds = FORMATS[fmt]
         seed_files = seeds()
         for index in range(count):
             data, steps = mutate(fmt, seed_files, file_rng(job["seed"], fmt, index))
+            record = {"format": fmt, "index": index, "mutation": steps, "size": len(data)}
+            seen = (fmt, hashlib.sha256(data).digest())
+            if seen in verdicts:  # the same bytes again (a zip bomb is built once): the readers are deterministic
+                emit({**record, **verdicts[seen], "repeat": True})
+                continue
             path = folder / f"{fmt}_{index}{suffix}"
             path.write_bytes(data)
-            record = {"format": fmt, "index": index, "mutation": steps, "size": len(data),
-                      **read_one(fmt, path, job["hang"])}
+            record.update(read_one(fmt, path, job["hang"]))
             if record["status"] == "offender":
                 record["path"] = str(path)
             else:
                 path.unlink()
+                verdicts[seen] = {k: record[k] for k in ("status", "error", "seconds") if k in record}
             emit(record)
     emit({"done": True, "peak_rss": _peak_rss(), "memory_capped": capped})
 
@@ -509,6 +518,7 @@ class Summary:
     peak_rss: int = 0
     memory_capped: bool = False
     seconds: float = 0.0
+    repeats: int = 0  # files identical to an earlier one of their format, given its verdict without a reading
 
     @property
     def files(self) -> int:
@@ -517,6 +527,7 @@ class Summary:
     def add(self, record: dict) -> None:
         s = self.stats.setdefault(record["format"], FormatStats())
         s.files += 1
+        self.repeats += bool(record.get("repeat"))
         key = record["status"] if record["status"] in ("ok", "refused") else "offenders"
         setattr(s, key, getattr(s, key) + 1)
         if record["seconds"] > s.slowest:
@@ -532,7 +543,8 @@ class Summary:
                          f"{s.slowest_file}")
         cap = "" if self.memory_capped else " (no memory cap on this platform)"
         lines.append(f"{self.files} files in {self.seconds:.1f} s; worker peak RSS {self.peak_rss / 2**20:.0f} MiB"
-                     f"{cap}; {len(self.offenders)} offenders")
+                     f"{cap}; {len(self.offenders)} offenders; {self.repeats} files identical to an earlier one "
+                     "not read again")
         if self.peak_rss > MEMORY_CAP:
             lines.append(f"FLAG: the worker's peak RSS is over {MEMORY_CAP >> 30} GiB")
         for r in self.offenders:

@@ -75,6 +75,7 @@ def test_a_file_identical_to_an_earlier_one_gets_its_verdict_without_a_reading(t
     """Mutations recur byte for byte (each zip bomb is built once; short files recur): each distinct file is read
     once, and a repeat gets the verdict that reading it again gives."""
     import hashlib
+    import signal
 
     reads = []
     read_one = fuzz.read_one
@@ -82,8 +83,10 @@ def test_a_file_identical_to_an_earlier_one_gets_its_verdict_without_a_reading(t
                         read_one(fmt, path, hang))
     counts = {"stl_ascii": 300, "ply_binary": 300}  # quick formats with repeats among their first 300
     records = []
+    alarm = signal.getsignal(signal.SIGALRM)
     fuzz.worker({"counts": counts, "seed": SEED, "folder": str(tmp_path), "hang": fuzz.HANG_SECONDS,
-                 "memory": fuzz.MEMORY_CAP}, records.append)
+                 "memory": None}, records.append)  # no cap on this process's address space
+    assert signal.getsignal(signal.SIGALRM) == alarm
     files = {(r["format"], r["index"]): r for r in records if "format" in r}
     made = {key: fuzz.mutate(key[0], fuzz.FORMATS[key[0]][1](), fuzz.file_rng(SEED, *key))[0] for key in files}
     distinct = {(fmt, hashlib.sha256(data).digest()) for (fmt, _), data in made.items()}

@@ -459,11 +459,24 @@ def read_one(fmt: str, path: Path, hang: float) -> dict:
 
 
 def worker(job: dict, emit) -> None:
-    """Generate and read the files of a job; emit(record) per file, then a final record with the peak RSS."""
+    """Generate and read the files of a job; emit(record) per file, then a final record with the peak RSS.
+
+    The worker process caps its own address space at ``job["memory"]`` bytes and takes SIGALRM; a job with
+    ``"memory": None`` (run inside another process, a test's) caps nothing and puts SIGALRM's handler back.
+    """
     import signal
-    capped = _limit(job["memory"])
-    if hasattr(signal, "SIGALRM"):
-        signal.signal(signal.SIGALRM, _on_alarm)
+    capped = job["memory"] is not None and _limit(job["memory"])
+    previous = signal.signal(signal.SIGALRM, _on_alarm) if hasattr(signal, "SIGALRM") else None
+    try:
+        _read_mutations(job, emit)
+    finally:
+        if previous is not None and job["memory"] is None:
+            signal.signal(signal.SIGALRM, previous)
+    emit({"done": True, "peak_rss": _peak_rss(), "memory_capped": capped})
+
+
+def _read_mutations(job: dict, emit) -> None:
+    """The files of a job, generated and read (or given the verdict of identical bytes read before)."""
     folder = Path(job["folder"])
     verdicts: dict[tuple[str, bytes], dict] = {}  # (format, digest of the bytes): what reading them gave
     for fmt, count in job["counts"].items():
@@ -485,7 +498,6 @@ def worker(job: dict, emit) -> None:
                 path.unlink()
                 verdicts[seen] = {k: record[k] for k in ("status", "error", "seconds") if k in record}
             emit(record)
-    emit({"done": True, "peak_rss": _peak_rss(), "memory_capped": capped})
 
 
 def _worker_main() -> None:

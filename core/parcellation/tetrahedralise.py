@@ -209,7 +209,7 @@ class _KeptMeshes:
     would differ by up to 0.002% in its regional volumes. At most ``COUNT`` meshes and
     ``TETRAHEDRA`` tetrahedra in all (about 40 MB); callers get copies."""
 
-    COUNT = 8
+    COUNT = 32
     TETRAHEDRA = 1_000_000
 
     def __init__(self) -> None:

@@ -67,9 +67,11 @@ class RV_PARCELLATION_PG_cycle_frame(bpy.types.PropertyGroup):
     mesh: StringProperty(name="Mesh", description="ED, carried (the ED mesh moved here), fresh or failed")
     turned_over_tetrahedra: IntProperty(name="Turned over", description="Tetrahedra the carried mesh leaves "
                                         "turned over on this frame (counted in its error estimate); on a fresh "
-                                        "frame, those that made it fresh")
+                                        "frame, those that made it fresh. -1: not recorded (a frame left out, or "
+                                        "a cycle stored by a version before 0.3.1; run Cycle again)", default=-1)
     crosses_itself: BoolProperty(name="Crosses itself", description="The frame's surface crosses itself: "
-                                 "measured across the crossing, the mesh not refined for it")
+                                 "measured across the crossing, the mesh not refined for it (recorded with "
+                                 "Turned over: not when that is -1)")
     strain: CollectionProperty(type=RV_PARCELLATION_PG_named_value, name="Strain",
                                description="Regional mean strain against ED, by volumes.csv column")
 
@@ -122,7 +124,8 @@ def cycle_rows(obj: bpy.types.Object) -> list[dict]:
     """The stored cycle as the rows of ``rvparc cycle``'s volumes.csv (:data:`core.jobs.cycle_job.CYCLE_COLUMNS`).
 
     ``frame``, ``time_ms`` (None without times), the regional volumes, ``total_ml``, ``enclosed_ml``, the
-    error estimates, ``turned_over_tetrahedra`` and ``crosses_itself`` (None for a frame left out), ``mesh``
+    error estimates, ``turned_over_tetrahedra`` and ``crosses_itself`` (None for a frame left out, and for a
+    cycle stored by a version that did not record them: blank, not 0 and False), ``mesh``
     and the strain columns (None where a region has no myocardium); [] when the cycle has not been run.
     Values are single precision, as Blender stores them.
     """
@@ -132,9 +135,9 @@ def cycle_rows(obj: bpy.types.Object) -> list[dict]:
         fields = (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS)
         row.update({field: _plain(getattr(frame, field)) for field in fields})
         row["mesh"] = frame.mesh
-        measured = frame.mesh != "failed"
-        row["turned_over_tetrahedra"] = frame.turned_over_tetrahedra if measured else None
-        row["crosses_itself"] = frame.crosses_itself if measured else None
+        recorded = frame.mesh != "failed" and frame.turned_over_tetrahedra >= 0
+        row["turned_over_tetrahedra"] = frame.turned_over_tetrahedra if recorded else None
+        row["crosses_itself"] = frame.crosses_itself if recorded else None
         row.update({item.name: _plain(item.value) for item in frame.strain})
         rows.append(row)
     return rows

@@ -94,7 +94,8 @@ def store_cycle(obj: bpy.types.Object, outcome: CycleOutcome) -> None:
         for field in (*VOLUME_FIELDS, "enclosed_ml", *ERROR_FIELDS):
             setattr(frame, field, _float(row[field]))
         frame.mesh = row["mesh"]
-        frame.turned_over_tetrahedra = row["turned_over_tetrahedra"] or 0
+        turned_over = row["turned_over_tetrahedra"]
+        frame.turned_over_tetrahedra = -1 if turned_over is None else turned_over
         frame.crosses_itself = bool(row["crosses_itself"])
         for column in (c for c in row if c.startswith("strain_")):
             item = frame.strain.add()

@@ -129,6 +129,8 @@ def test_after_the_cycle_the_report_has_the_cycle_commands_columns(blender, parc
     cycle_rows = importlib.import_module(f"{DEV_MODULE}.rv_addon.cycle_properties").cycle_rows(obj)
     assert rows == [{k: "" if v is None else str(v) for k, v in row.items()} for row in cycle_rows]
     assert rows[1]["inlet_ml"] == "40.25" and rows[1]["strain_area_whole"] == "-0.125"
+    # frames stored without the crossing fields (so are a cycle's from a .blend of 0.3.0): blank, not 0 and False
+    assert all(row["turned_over_tetrahedra"] == row["crosses_itself"] == "" for row in rows)
     document = json.loads((folder / "result.json").read_text())
     assert (document["ed_frame"], document["es_frame"]) == (0, 1)
     assert document["ejection_fraction_percent"]["inlet"] == pytest.approx(42.9, rel=1e-6)

@@ -546,3 +546,24 @@ def test_a_frame_with_points_at_infinity_is_left_out_without_numpy_warnings(monk
         cycle = parcellate_cycle(frames, phantom.faces, phantom.landmarks, 0, 2, times)
     assert [f.mesh for f in cycle.frames] == ["ED", "carried", "carried", "failed", "carried"]
     assert "NaN or infinite coordinates" in cycle.warnings[0]
+
+
+def test_carried_frames_that_keep_tetrahedra_turned_over_are_named_in_one_line():
+    """HC 45's export keeps 1-59 tetrahedra turned over on 24 frames that do not cross themselves (folds with
+    all four points on the surface, which the untangling cannot reach): volumes.csv counted them, and the
+    report said nothing of them. Frames crossing themselves have their own line; ED and fresh frames none."""
+    from rv_parcellation.core.parcellation.cycle import FrameVolumes, _FrameRecord, _turned_over_note
+
+    record = _FrameRecord(8, 0, 3, None, None)
+    kinds = [("ED", 0, False), ("carried", 2, False), ("carried", 5, False), ("carried", 0, False),
+             ("carried", 7, True), ("carried", 1, False), ("fresh", 900, False), ("carried", 3, False)]
+    for k, (mesh, turned_over, crosses) in enumerate(kinds):
+        record.done[k] = FrameVolumes(k, None, {r: 10.0 for r in REGIONS}, 30.0, 30.0, mesh, turned_over,
+                                      crosses_itself=crosses)
+    (line,) = _turned_over_note(record)
+    assert line.startswith("frames 1-2, 5 and 7: the carried ED mesh keeps 1-5 tetrahedra turned over"), line
+    assert "0.01% of the cavity" in line and "error estimate" in line
+    record.done = {k: replace(f, n_inverted=0) if k != 5 else f for k, f in record.done.items()}
+    assert _turned_over_note(record)[0].startswith("frame 5: the carried ED mesh keeps 1 tetrahedra")
+    record.done[5] = replace(record.done[5], n_inverted=0)
+    assert _turned_over_note(record) == []

@@ -55,9 +55,12 @@ def test_the_old_unoptimised_mesh_folds_on_the_hard_beat_and_the_beat_mesh_carri
                              sequence.frames_mm[0], sequence.faces)
     folding = [move_volume_mesh(old, f, sequence.faces).n_inverted > 0 for f in sequence.frames_mm[1:]]
     assert sum(folding) >= len(folding) // 2  # the mesh the old code carried turns tetrahedra over
-    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * (len(cycle.frames) - 1) and cycle.report == []
+    assert [f.mesh for f in cycle.frames] == ["ED"] + ["carried"] * (len(cycle.frames) - 1)
     # fTetWild is not deterministic: a run may turn over a tetrahedron or two of the ~40k on some frame, which
-    # is tolerated (below FOLDS_TOLERATED of the cavity, in the estimate); the old one folds on most frames
+    # is tolerated (below FOLDS_TOLERATED of the cavity, in the estimate; the report's one line names them);
+    # the old one folds on most frames
+    left = [line for line in cycle.report if "tetrahedra turned over that the untangling could not" in line]
+    assert len(left) == any(f.n_inverted for f in cycle.frames) and len(cycle.report) == len(left), cycle.report
     tets = len(cycle.ed_parcellation.volume_mesh.tets)
     assert max(f.n_inverted for f in cycle.frames) <= 1e-4 * tets
     for f in cycle.frames:

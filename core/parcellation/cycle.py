@@ -546,6 +546,7 @@ def parcellate_cycle(
     _carry_all(beat, [(k, frames_mm[k], record.name(k), record.times[k]) for k in range(len(frames_mm))
                       if k not in record.done], record.settle)
     record.report.extend(dict.fromkeys(beat.notes))
+    record.report.extend(_turned_over_note(record))
     record.report.extend(_accuracy_warnings(record))
     levels = tuple(len(beat.carried.anchors.mesh.tets) * 8**k for k in range(len(beat.carried.refinements) + 1))
     frames = [record.done[k] for k in range(len(frames_mm))]
@@ -597,6 +598,31 @@ class _FrameRecord:
         self.done[k] = outcome
         if self.progress:
             self.progress(outcome, result)
+
+
+def _frame_list(frames: list[int]) -> str:
+    """Sorted frame numbers as runs: 'frames 4-13, 15 and 20-22' ('frame 4' for one)."""
+    runs, start = [], frames[0]
+    for previous, k in zip(frames, frames[1:] + [None]):
+        if k is None or k != previous + 1:
+            runs.append(f"{start}" if start == previous else f"{start}-{previous}")
+            start = k
+    return ("frame " if len(frames) == 1 else "frames ") + (runs[0] if len(runs) == 1 else
+                                                             ", ".join(runs[:-1]) + " and " + runs[-1])
+
+
+def _turned_over_note(record: _FrameRecord) -> list[str]:
+    """One line naming the carried frames, not crossing themselves, on which tetrahedra stay turned over
+    (each within :data:`FOLDS_TOLERATED` of the cavity, or the frame would have been meshed afresh)."""
+    kept = sorted(k for k, f in record.done.items()
+                  if f.mesh == "carried" and not f.crosses_itself and f.n_inverted > 0)
+    if not kept:
+        return []
+    counts = [record.done[k].n_inverted for k in kept]
+    spread = f"{min(counts)}-{max(counts)}" if min(counts) != max(counts) else f"{counts[0]}"
+    return [f"{_frame_list(kept)}: the carried ED mesh keeps {spread} tetrahedra turned over that the untangling "
+            f"could not undo (at most {FOLDS_TOLERATED:.2%} of the cavity a frame, counted in full in its error "
+            "estimate; turned_over_tetrahedra in volumes.csv)"]
 
 
 def _accuracy_warnings(record: _FrameRecord) -> list[str]:

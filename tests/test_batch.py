@@ -92,6 +92,29 @@ def test_a_second_run_skips_what_is_done_and_force_redoes_it(cohort, tmp_path):
     changed = [SubjectTask("s1", tasks[0].inputs, tasks[0].landmarks, ed=0, es=3), tasks[1]]  # other options
     assert [o.status for o in run_batch(changed, tmp_path).outcomes] == ["done", "skipped"]
     assert [o.status for o in run_batch(tasks, tmp_path, force=True).outcomes] == ["done", "done"]
+    # a run whose only subject fails plots nothing: the last run's plot, of subjects no longer in the tables, goes
+    broken = [t for t in read_manifest(cohort / "manifest.csv") if t.subject == "broken"]
+    assert [o.status for o in run_batch(broken, tmp_path).outcomes] == ["failed"]
+    assert not (tmp_path / "cohort_ef.png").exists()
+    assert json.loads((tmp_path / "batch.json").read_text())["files"] == ["cohort_volumes.csv", "cohort_summary.csv",
+                                                                         "batch.json"]
+
+
+def test_a_folder_holding_another_commands_results_is_refused_before_any_work(cohort, tmp_path, capsys):
+    """A batch took a folder of ``rvparc parcellate`` results for its own and deleted them, exit status 0."""
+    from rv_parcellation.core.errors import OutputError
+
+    earlier = {"result.json": json.dumps({"files": ["ed_regions.png", "volumes.csv", "result.json"]}),
+               "ed_regions.png": "png", "volumes.csv": "frame\n", "notes.txt": "mine"}
+    for name, text in earlier.items():
+        (tmp_path / name).write_text(text)
+    tasks = read_manifest(cohort / "manifest.csv")[:1]
+    with pytest.raises(OutputError, match="holds the results of another command .*choose another --out"):
+        run_batch(tasks, tmp_path)
+    assert main(["batch", str(cohort / "manifest.csv"), "--out", str(tmp_path)]) == 2
+    assert "another command" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(earlier)
+    assert all((tmp_path / name).read_text() == text for name, text in earlier.items())
 
 
 def test_a_killed_run_finishes_the_rest_when_started_again(cohort, tmp_path):

@@ -28,10 +28,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from .. import __version__ as TOOL_VERSION
-from ..errors import OptionError, RVParcellationError, quoted
+from ..errors import OptionError, OutputError, RVParcellationError, listed, quoted
 from ..io import READERS
 from ..outputs.folder_lock import FolderLock, sweep
-from ..outputs.output_folder import OutputFolder
+from ..outputs.output_folder import MANIFEST, OutputFolder, previous_outputs
 from ..parcellation.clipping import REGIONS
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
 from ..progress import Progress, teller
@@ -330,7 +330,8 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     Raises
     ------
     OutputError
-        Another batch is writing ``out``.
+        Another batch is writing ``out``, or ``out`` holds the results of another command (its
+        ``result.json``), which the batch would mix its tables with.
 
     Examples
     --------
@@ -354,6 +355,7 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     if len(set(names)) != len(names):
         raise OptionError("two subjects have the same name (after making them safe as folder names): rename one")
     out = Path(out)
+    _refuse_other_results(out)
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out) as lock:  # one batch at a time in a cohort folder
         removed = _sweep_subjects(out)
@@ -367,6 +369,15 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
         except KeyboardInterrupt:
             _sweep_subjects(out)  # what the stopped workers were writing
             raise
+
+
+def _refuse_other_results(out: Path) -> None:
+    """OutputError when ``out`` holds another command's results (``parcellate``, ``cycle`` ... write a
+    ``result.json``; a batch writes ``batch.json`` and its subjects' folders)."""
+    if os.path.lexists(out / MANIFEST):
+        others = previous_outputs(out)
+        raise OutputError(f"{out} holds the results of another command ({listed(others or [MANIFEST])}), not of a "
+                          "batch: choose another --out for the cohort")
 
 
 def _sweep_subjects(out: Path) -> list[str]:
@@ -474,8 +485,9 @@ def write_cohort_tables(out: Path, tasks: list[SubjectTask], outcomes: list[Task
 
     plotted = ["cohort_ef.png"] if ef_rows else []
     names = ["cohort_volumes.csv", "cohort_summary.csv", *plotted, "batch.json"]
-    record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION}
-    with OutputFolder(out, names, overwrite=True) as folder:  # links in the cohort folder are replaced, not followed
+    record = {"subjects": [asdict(o) for o in outcomes], "tool_version": TOOL_VERSION, "files": names}
+    # links in the cohort folder are replaced, not followed; only a batch's own files are replaced or removed
+    with OutputFolder(out, names, overwrite=True, manifest="batch.json") as folder:
         table(volume_rows, volume_columns)(folder.path("cohort_volumes.csv"))
         table(summary_rows, summary_columns)(folder.path("cohort_summary.csv"))
         if plotted:

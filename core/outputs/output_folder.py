@@ -34,9 +34,10 @@ def _exists(path: Path) -> bool:
     return os.path.lexists(path)  # True for a dangling link too
 
 
-def previous_outputs(folder: Path) -> list[str]:
-    """Names the previous run listed in ``result.json`` (a regular file; links are not read)."""
-    manifest = folder / MANIFEST
+def previous_outputs(folder: Path, manifest: str = MANIFEST) -> list[str]:
+    """Names the previous run listed in its manifest, ``result.json`` unless named (a regular file; links are
+    not read)."""
+    manifest = folder / manifest
     if not manifest.is_file() or manifest.is_symlink():
         return []
     try:
@@ -77,6 +78,10 @@ class OutputFolder:
         nor ``target`` itself, may be a link.
     progress : callable, optional
         Told, one line each, what stale staging folders and locks of dead runs were removed.
+    manifest : str
+        The file of ``names`` whose ``"files"`` list names the previous run's outputs (written last):
+        ``result.json``, or batch's ``batch.json`` (so that a batch never counts another command's
+        files as its own).
 
     Raises
     ------
@@ -85,15 +90,17 @@ class OutputFolder:
         folder where a result goes, is being written by another run, or cannot be written.
     """
 
-    def __init__(self, target, names: list[str], overwrite: bool = False, root=None, progress=None):
+    def __init__(self, target, names: list[str], overwrite: bool = False, root=None, progress=None,
+                 manifest: str = MANIFEST):
         self.target = Path(target)
         self.names = list(names)
+        self.manifest = manifest
         self.staging = None
         if root is not None:
             _refuse_links(Path(root), self.target)
         if _exists(self.target) and not self.target.is_dir():
             raise OutputError(f"{self.target} exists and is not a folder: choose another --out")
-        old = previous_outputs(self.target) if self.target.is_dir() else []
+        old = previous_outputs(self.target, manifest) if self.target.is_dir() else []
         self.stale = [n for n in old if n not in self.names]
         present = [n for n in dict.fromkeys(self.names + old) if _exists(self.target / n)]
         if present and not overwrite:
@@ -154,7 +161,7 @@ class OutputFolder:
                 if _exists(self.target / name) and not (self.target / name).is_dir():
                     os.replace(self.target / name, previous / name)
                     moved_aside.append(name)
-            for name in sorted(self.names, key=lambda n: n == MANIFEST):
+            for name in sorted(self.names, key=lambda n: n == self.manifest):
                 os.replace(self.staging / name, self.target / name)
                 moved_in.append(name)
         except OSError:

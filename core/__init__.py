@@ -10,7 +10,7 @@ command); ``sidebar`` (the bpy-free half of the Blender panels); ``cli``. Every 
 """
 from importlib import import_module
 
-__version__ = "0.3.1"
+__version__ = "0.3.2"
 """The package's version (also in pyproject.toml and blender_manifest.toml; a test keeps them equal)."""
 
 # Public names and the module each comes from; imported on first use, so that importing one step

@@ -356,7 +356,8 @@ def load_landmarks_json(
     return read_landmarks_json(path, vertices_mm, n_vertices, max_snap_mm).landmarks
 
 
-def save_landmarks_json(path: str | Path, landmarks: Landmarks, n_vertices: int | None = None) -> Path:
+def save_landmarks_json(path: str | Path, landmarks: Landmarks, n_vertices: int | None = None,
+                        valve_vertices: np.ndarray | None = None) -> Path:
     """Write the three sets as 0-based vertex index lists (the format :func:`load_landmarks_json` reads).
 
     Parameters
@@ -368,6 +369,9 @@ def save_landmarks_json(path: str | Path, landmarks: Landmarks, n_vertices: int 
     n_vertices : int, optional
         The mesh's vertex count, written as ``"n_vertices"`` so that the file is refused on a mesh of another
         topology (where its vertex numbers would name other places).
+    valve_vertices : (k,) int array, optional
+        The vertices of the faces that close the valves, written as ``"valve_vertices"``: a face whose
+        vertices are all among them is valve when the file is read.
 
     Returns
     -------
@@ -384,6 +388,8 @@ def save_landmarks_json(path: str | Path, landmarks: Landmarks, n_vertices: int 
     data = {name: [int(i) for i in np.asarray(getattr(landmarks, name))] for name in LANDMARK_NAMES}
     if n_vertices is not None:
         data["n_vertices"] = int(n_vertices)
+    if valve_vertices is not None:
+        data["valve_vertices"] = [int(i) for i in np.unique(valve_vertices)]
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     return path
 

@@ -328,11 +328,39 @@ def _landmarks_file(folder, stl_path, p):
     return path
 
 
-def test_tomtec_regional_volumes_survive_remeshing(tmp_path, shared_data):
+def test_tomtec_regional_volumes_survive_remeshing_with_their_valves(tmp_path, shared_data):
+    """TomTec's surface is closed, its valves faces of the surface (the landmarks' valve_vertices): they were
+    remeshed into the myocardium, so the remeshed surface had no valves and its regions took the valve discs
+    (the landmarks file written had none either). They are remeshed as a group of their own, rims kept.
+    (3 mm edges cross this 24 ml surface's rims; a real RV's, 90-320 ml, remeshes at 3 mm.)"""
+    from rv_parcellation.core.landmarks import valve_faces_from_vertices
+
     folder = shared_data / "tomtec_synthetic"
-    document = run_remesh(folder / "synthetic_ed.vtk", [2.0, 3.0], None, folder / "landmarks.json").document
-    _assert_below_the_paper(document)
-    assert document["original"]["vertices"] == 938
+    job = run_remesh(folder / "synthetic_ed.vtk", [2.0, 2.5], tmp_path, folder / "landmarks.json")
+    _assert_below_the_paper(job.document)
+    assert job.document["original"]["vertices"] == 938
+    original = json.loads((folder / "landmarks.json").read_text())["valve_vertices"]
+    v0, f0 = _tomtec_ed(folder)
+    valve_area = _areas(v0, f0)[valve_faces_from_vertices(np.array(original), f0, np.arange(len(v0)))].sum()
+    for edge, remeshed in job.surfaces.items():
+        r, valve = remeshed.result, remeshed.valve_faces
+        assert valve is not None and 0.95 < _areas(r.vertices_mm, r.faces)[valve].sum() / valve_area < 1.05, edge
+        assert remeshed.prepared.valve_faces.sum() == valve.sum()  # what the parcellation leaves out
+        written = json.loads((tmp_path / f"synthetic_ed_remeshed_{edge:g}mm_landmarks.json").read_text())
+        again = valve_faces_from_vertices(np.array(written["valve_vertices"]), r.faces, np.arange(len(r.vertices_mm)))
+        np.testing.assert_array_equal(again, valve)  # the file read back marks the same faces valve
+
+
+def _tomtec_ed(folder):
+    from rv_parcellation.core.io import read_mesh
+
+    mesh = read_mesh(folder / "synthetic_ed.vtk")
+    return mesh.vertices_mm, mesh.faces
+
+
+def _areas(vertices, faces):
+    t = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
 
 
 # ---------------------------------------------------------------- command line

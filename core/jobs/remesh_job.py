@@ -4,14 +4,17 @@ and after (the paper's remeshing table, §3.4).
 The surface is read and prepared as for ``parcellate`` (repaired, landmarks chosen). What is remeshed is
 the surface as the user's pipeline made it: a surface whose valves were open is remeshed open (its rims
 kept where they were) and capped again by the same repair; a closed surface (TomTec's, valves closed by
-faces) is remeshed whole. The landmarks are carried by closest point (:func:`.landmark_transfer.transfer_landmarks`);
-where the original valve sets held their cap centres (automatic detection), the remeshed ones get theirs.
+faces) is remeshed whole, its valve faces (a preset's, a landmarks file's ``valve_vertices``) remeshed as
+their own group, the borders between valve and myocardium kept, so that the remeshed surface has its valves
+where the original had them. The landmarks are carried by closest point
+(:func:`.landmark_transfer.transfer_landmarks`); where the original valve sets held their cap centres
+(automatic detection), the remeshed ones get theirs.
 Both surfaces are parcellated as by ``rvparc parcellate`` (:func:`.cycle.parcellate_surface`) and the regional
 volumes compared.
 
 Writes, per edge length X: ``<stem>_remeshed_<X>mm.<ext>`` (the input's format, UCD for a TomTec zip; an
 STL's vertices numbered as an STL reader rebuilds them) and ``.vtk``, ``<stem>_remeshed_<X>mm_landmarks.json``
-(vertex indices of those files); and
+(vertex indices of those files, with the remeshed valve faces' vertices as ``valve_vertices``); and
 ``remesh.json``, ``remesh.csv`` and ``remesh.md`` (the table, with the paper's figures beside ours).
 """
 from __future__ import annotations
@@ -58,28 +61,35 @@ class RemeshedSurface:
         The carried landmarks, in ``result``'s numbering (what the landmarks file holds).
     prepared : PreparedSurface
         ``result`` prepared for the parcellation (capped again if open), with the carried landmarks (and
-        the new cap centres where the original sets held theirs).
+        the new cap centres where the original sets held theirs) and the remeshed valve faces.
+    valve_faces : (m,) bool array or None
+        Which of ``result``'s faces are valve (the original's valve faces remeshed as a group); None when
+        the surface given to the remeshing had none (an open one: its valves are holes).
     """
 
     result: RemeshResult
     landmarks: Landmarks
     prepared: PreparedSurface
+    valve_faces: np.ndarray | None = None
 
 
-def open_surface(prepared: PreparedSurface) -> tuple[np.ndarray, np.ndarray, Landmarks]:
-    """The prepared surface without the caps its repair added: (vertices (n, 3) mm, faces (m, 3), landmarks).
+def open_surface(prepared: PreparedSurface) -> tuple[np.ndarray, np.ndarray, Landmarks, np.ndarray]:
+    """The prepared surface without the caps its repair added: (vertices (n, 3) mm, faces (m, 3), landmarks,
+    valve (m,) bool: the faces marked valve that are left, a closed surface's preset valves).
 
     A surface that was closed is returned whole. Landmarks lose the cap centres (they are not vertices of
     the open surface).
     """
     repair = prepared.repair
     if not repair.holes:
-        return prepared.vertices_mm, prepared.faces, prepared.landmarks
-    used, faces = compact(prepared.faces[~repair.valve_faces])
+        return prepared.vertices_mm, prepared.faces, prepared.landmarks, np.asarray(prepared.valve_faces, bool)
+    kept = ~repair.valve_faces
+    used, faces = compact(prepared.faces[kept])
     index = np.full(len(prepared.vertices_mm), -1, dtype=np.int64)
     index[used] = np.arange(len(used))
     sets = {name: index[getattr(prepared.landmarks, name)] for name in LANDMARK_NAMES}
-    return prepared.vertices_mm[used], faces, Landmarks(**{k: v[v >= 0] for k, v in sets.items()})
+    return (prepared.vertices_mm[used], faces, Landmarks(**{k: v[v >= 0] for k, v in sets.items()}),
+            np.asarray(prepared.valve_faces, bool)[kept])
 
 
 def _with_cap_centres(prepared: PreparedSurface, original: PreparedSurface) -> PreparedSurface:
@@ -106,14 +116,16 @@ def remesh_prepared(prepared: PreparedSurface, edge_mm: float, iterations: int =
     RVParcellationError
         An edge length that makes no sense, or landmarks that cannot be carried.
     """
-    vertices, faces, landmarks = open_surface(prepared)
-    result = remesh(vertices, faces, edge_mm, iterations)
+    vertices, faces, landmarks, valve = open_surface(prepared)
+    groups = valve if valve.any() else None  # the valve faces remeshed apart, their rims kept
+    result = remesh(vertices, faces, edge_mm, iterations, face_groups=groups)
     if result.self_intersections:
         raise RemeshError(f"remeshed to {edge_mm:g} mm edges, the surface crosses itself ({result.self_intersections} "
                           "pairs of faces): two sheets of it lie closer than about an edge; give a smaller edge length")
     carried = transfer_landmarks(landmarks, vertices, result.vertices_mm, faces, result.faces)
-    again = prepare_surface(result.vertices_mm, result.faces, carried)
-    return RemeshedSurface(result, carried, _with_cap_centres(again, prepared))
+    new_valve = None if groups is None else np.asarray(result.face_groups, bool)
+    again = prepare_surface(result.vertices_mm, result.faces, carried, valve_faces=new_valve)
+    return RemeshedSurface(result, carried, _with_cap_centres(again, prepared), new_valve)
 
 
 def prepare_file(mesh, landmarks: LandmarkSpec = "auto") -> tuple[str, PreparedSurface]:
@@ -211,7 +223,7 @@ def run_remesh(mesh, edges_mm: list[float], folder=None, landmarks: LandmarkSpec
     name, prepared = prepare_file(mesh, landmarks)
     for line in prepared.report:
         say(f"{name}: {line}")
-    vertices, faces, _ = open_surface(prepared)
+    vertices, faces, _, _ = open_surface(prepared)
     remeshed_surfaces = {}
     for edge in edges:  # every remeshing before any parcellation: a refused edge length costs nothing
         remeshed_surfaces[edge] = remesh_prepared(prepared, edge, iterations)
@@ -246,14 +258,16 @@ def _write(folder: Path, mesh: Path, document: dict, remeshed_surfaces: dict) ->
     for edge, remeshed in remeshed_surfaces.items():
         stem = f"{document['subject']}_remeshed_{_tag(edge)}"
         v, f, landmarks = remeshed.result.vertices_mm, remeshed.result.faces, remeshed.landmarks
+        valve = None if remeshed.valve_faces is None else np.unique(f[remeshed.valve_faces])
         if suffix == ".stl":  # STL keeps no numbering: number as its reader will, so the landmarks fit
             used, f = first_occurrence_order(f)
             new_index = np.full(len(v), -1, dtype=np.int64)
             new_index[used] = np.arange(len(used))
             v, landmarks = v[used], remap_landmarks(landmarks, new_index)
+            valve = None if valve is None else np.sort(new_index[valve])
         for ext in {suffix, ".vtk"}:
             write_surface(folder / (stem + ext), v, f)
-        save_landmarks_json(folder / f"{stem}_landmarks.json", landmarks, len(v))
+        save_landmarks_json(folder / f"{stem}_landmarks.json", landmarks, len(v), valve_vertices=valve)
     (folder / "remesh.json").write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
     _write_csv(folder / "remesh.csv", document)
     (folder / "remesh.md").write_text(remesh_markdown(document))

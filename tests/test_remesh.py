@@ -330,8 +330,9 @@ def _landmarks_file(folder, stl_path, p):
 
 def test_tomtec_regional_volumes_survive_remeshing_with_their_valves(tmp_path, shared_data):
     """TomTec's surface is closed, its valves faces of the surface (the landmarks' valve_vertices): they were
-    remeshed into the myocardium, so the remeshed surface had no valves and its regions took the valve discs
-    (the landmarks file written had none either). They are remeshed as a group of their own, rims kept.
+    remeshed into the myocardium, so the remeshed surface had no valves (its pictures, strain and remodelling
+    took the discs for myocardium; the landmarks file written listed none). They are remeshed as a group of
+    their own, rims kept.
     (3 mm edges cross this 24 ml surface's rims; a real RV's, 90-320 ml, remeshes at 3 mm.)"""
     from rv_parcellation.core.landmarks import valve_faces_from_vertices
 

@@ -160,6 +160,22 @@ def test_a_tomtec_export_numbered_from_1_takes_the_timestamps_of_its_numbers(bea
     np.testing.assert_allclose([seq.reference.curve_at(t) for t in seq.times_ms], volumes, atol=0.006)
 
 
+def test_a_frame_missing_from_a_tomtec_exports_numbering_is_warned_with_what_frame_k_then_is(beat, tmp_path):
+    """A folder without its _004.obj read as 9 frames with no word: the result's frame 4 was file _005."""
+    phantom, frames, times = beat
+    folder = write_tomtec_obj_export(tmp_path / "s", frames, phantom.faces, times, ed_ms=0, es_ms=0)
+    (folder / "Subject 1_004.obj").unlink()
+    seq = read_sequence(folder)
+    assert len(seq.names) == 9 and seq.names[4] == "Subject 1_005.obj"
+    np.testing.assert_allclose(seq.times_ms, np.delete(times, 4))  # each at its own timestamp
+    (warning,) = [line for line in seq.notes if line.startswith("warning:")]
+    assert "1 frame missing from the numbering (Subject 1_004.obj)" in warning
+    assert "frame 4 is Subject 1_005.obj" in warning
+    assert warning in load_sequence(folder, phantom.landmarks).report
+    whole = write_tomtec_obj_export(tmp_path / "whole", frames, phantom.faces, times, ed_ms=0, es_ms=0)
+    assert not [line for line in read_sequence(whole).notes if line.startswith("warning:")]
+
+
 def test_rvparc_cycle_and_batch_set_tomtecs_figures_beside_ours(beat, tmp_path, capsys):
     phantom, frames, times = beat
     cohort = tmp_path / "cohort"

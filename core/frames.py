@@ -121,7 +121,8 @@ def pick_ed_es(total_volumes_ml) -> tuple[int, int]:
 
 def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: float | None = None,
                  header_es_ms: float | None = None, ed: int | None = None, es: int | None = None,
-                 source: str = "the header") -> FrameChoice:
+                 source: str = "the header", roles: tuple[str, str] = ("ED", "ES"),
+                 given: str = "given") -> FrameChoice:
     """ED and ES frames from user frame numbers, header times, or the volume extremes, each reported.
 
     Parameters
@@ -139,6 +140,12 @@ def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: floa
         Frame positions given by the user; they take precedence.
     source : str
         Where the header times come from, for messages.
+    roles : (str, str)
+        What the two frames are called in messages about the given ones (``strain``: the reference and
+        the deformed frame).
+    given : str
+        How the given frames were given, for the report ('given'; ``strain`` of two files: 'in the order
+        given').
 
     Raises
     ------
@@ -149,10 +156,11 @@ def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: floa
     chosen: dict[str, int] = {}
     volumes = None
     cases = (("ED", "end-diastole", ed, header_ed_ms), ("ES", "end-systole", es, header_es_ms))
-    for what, long, given, header in cases:
-        if given is not None:
-            chosen[what] = check_frame_number(given, n_frames, what)
-            report.append(f"{what} = frame {chosen[what]} (given)")
+    label = dict(zip(("ED", "ES"), roles))
+    for what, long, number, header in cases:
+        if number is not None:
+            chosen[what] = check_frame_number(number, n_frames, label[what])
+            report.append(f"{label[what]} = frame {chosen[what]} ({given})")
         elif header is not None and times_ms is not None:
             chosen[what], note = frame_at_time(times_ms, header, long, source)
             report.append(note or f"{what} = frame {chosen[what]} ({times_ms[chosen[what]]:g} ms), from {source}")
@@ -167,5 +175,7 @@ def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: floa
         report.append(f"warning: not taken as ED or ES by volume: {frames}, more than {PLAUSIBLE_VOLUME_RATIO:g}x "
                       "from the median volume: check the export")
     if chosen["ED"] == chosen["ES"]:
-        raise FrameError(f"ED and ES are both frame {chosen['ED']}: give two different frames (--ed N --es N)")
+        options = " (--ed N --es N)" if roles == ("ED", "ES") else ""
+        raise FrameError(f"{roles[0]} and {roles[1]} are both frame {chosen['ED']}: give two different "
+                         f"frames{options}")
     return FrameChoice(chosen["ED"], chosen["ES"], report)

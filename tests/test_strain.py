@@ -260,6 +260,8 @@ def test_rvparc_strain_takes_the_first_file_as_the_reference_whatever_their_name
     out = tmp_path / "out"
     assert main(["strain", str(reference), str(deformed), "--landmarks", str(tmp_path / "lm.json"),
                  "--out", str(out)]) == 0, capsys.readouterr().err
+    err = capsys.readouterr().err  # no frame was given: the report said "ED = frame 0 (given)"
+    assert "reference = frame" in err and "(the files in the order given)" in err and "(given)" not in err, err
     document = json.loads((out / "strain.json").read_text())
     assert document["frame_names"] == list(names)
     assert document["mean_strain"]["small"]["longitudinal"]["whole"] == pytest.approx(0.1, abs=1e-6)
@@ -274,3 +276,17 @@ def test_rvparc_strain_refuses_a_mirrored_deformed_frame(phantom, tmp_path, caps
     assert main(["strain", str(tmp_path / "ed.vtk"), str(tmp_path / "mirror.vtk"), "--landmarks",
                  str(tmp_path / "lm.json")]) == 2
     assert "mirrored or turned inside out" in capsys.readouterr().err
+
+
+def test_rvparc_strain_names_a_frame_that_does_not_exist_by_its_option(phantom, tmp_path, capsys):
+    """``--deformed 99`` on a sequence was refused as 'ES frame 99 does not exist'."""
+    from rv_parcellation.core.inputs.phantom import write_phantom_beat
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    p, folder = write_phantom_beat(tmp_path, 3)
+    save_landmarks_json(tmp_path / "lm.json", p.landmarks)
+    for option, role in (("--deformed", "deformed"), ("--reference", "reference")):
+        assert main(["strain", str(folder), "--landmarks", str(tmp_path / "lm.json"), option, "99"]) == 2
+        assert f"{role} frame 99 does not exist: the sequence has frames 0..2" in capsys.readouterr().err
+    assert main(["strain", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--deformed", "0"]) == 2
+    assert "reference and deformed are both frame 0" in capsys.readouterr().err  # the reference by volume: 0

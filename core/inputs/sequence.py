@@ -239,7 +239,7 @@ def _times_source(seq: FrameSequence) -> str:
 
 
 def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = None,
-                  es: int | None = None) -> PreparedSequence:
+                  es: int | None = None, **naming) -> PreparedSequence:
     """Read a sequence, repair its ED surface once for every frame, find its landmarks, choose ED and ES.
 
     Parameters
@@ -251,6 +251,8 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     ed, es : int, optional
         Frame positions (0-based); default: the header's times, else the largest and smallest volume
         (measured on the repaired, closed frames).
+    **naming
+        ``roles`` and ``given``: what the given frames are called in messages (:func:`.frames.choose_ed_es`).
 
     Returns
     -------
@@ -278,7 +280,7 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     name = seq.source.split(".")[0] or "sequence"
     sequence, _ = prepare_frames(seq.frames_mm, seq.faces, landmarks, ed, es, times_ms=seq.times_ms,
                                  header_ed_ms=seq.header_ed_ms, header_es_ms=seq.header_es_ms, names=seq.names,
-                                 name=name, source=_times_source(seq))
+                                 name=name, source=_times_source(seq), **naming)
     sequence = replace(sequence, report=[*seq.notes, *sequence.report], reference=seq.reference)
     n_frames, names = len(seq.names), seq.names
     if n_frames < 3 or seq.times_ms is not None:
@@ -291,7 +293,7 @@ def prepare_frames(frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmark
                    ed: int | None = None, es: int | None = None, *, times_ms: np.ndarray | None = None,
                    header_ed_ms: float | None = None, header_es_ms: float | None = None,
                    names: tuple[str, ...], name: str, source: str,
-                   valve_faces: np.ndarray | None = None) -> tuple[PreparedSequence, PreparedSurface]:
+                   valve_faces: np.ndarray | None = None, **naming) -> tuple[PreparedSequence, PreparedSurface]:
     """Frames in correspondence (from files or from memory) repaired once on ED, landmarks, ED and ES.
 
     The ED surface is repaired and its landmarks found, and every frame is carried through that repair.
@@ -321,6 +323,8 @@ def prepare_frames(frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmark
     valve_faces : (m,) bool array, optional
         Input faces already known to be valve (e.g. the caps of an earlier repair, which the repair sees
         as wall); added to the repair's and a preset's.
+    **naming
+        ``roles`` and ``given`` for the messages of :func:`.frames.choose_ed_es`.
 
     Returns
     -------
@@ -352,7 +356,7 @@ def prepare_frames(frames_mm: np.ndarray, faces: np.ndarray, landmarks: Landmark
     else:
         choice = choose_ed_es(n_frames, lambda: [enclosed_volume_ml(f, prepared.faces) for f in frames],
                               times_ms=times_ms, header_ed_ms=header_ed_ms, header_es_ms=header_es_ms,
-                              ed=ed, es=es, source=source)
+                              ed=ed, es=es, source=source, **naming)
         choice_ed, choice_es, choice_report = choice.ed, choice.es, choice.report
         if choice.ed != first_guess:  # the ED surface is the one repaired (and its landmarks found)
             prepared, frames = prepared_on(choice.ed)

@@ -168,7 +168,7 @@ def choose_ed_es(n_frames: int, volumes_ml, *, times_ms=None, header_ed_ms: floa
             volumes = np.asarray(volumes_ml() if volumes is None else volumes, dtype=np.float64)
             chosen[what] = pick_ed_es(volumes)[0 if what == "ED" else 1]
             report.append(f"{what} = frame {chosen[what]} ({'largest' if what == 'ED' else 'smallest'} volume, "
-                          f"{volumes[chosen[what]]:.2f} ml): no {long} time or frame was given")
+                          f"{volumes[chosen[what]]:.2f} ml): no {long} frame or frame time to take it from")
     odd = np.flatnonzero(~plausible_frames(volumes)) if volumes is not None else []
     if len(odd):
         frames = ", ".join(f"frame {k} ({volumes[k]:.3g} ml)" for k in odd)

@@ -134,6 +134,9 @@ def test_a_tomtec_export_without_its_report_uses_header_times_only_when_they_are
     volumes = [enclosed_volume_ml(f, phantom.faces) for f in frames]
     assert (prepared.ed, prepared.es) == (int(np.argmax(volumes)), int(np.argmin(volumes)))
     assert any("not frame times" in line and "taken by volume" in line for line in prepared.report)
+    # and the lines that follow do not say that no time was given
+    assert any(line.startswith("ED = frame") and "no end-diastole frame or frame time" in line
+               for line in prepared.report) and not any("was given" in line for line in prepared.report)
 
 
 def test_a_tomtec_export_with_a_broken_report_or_too_few_timestamps(beat, tmp_path):

@@ -216,3 +216,25 @@ def test_a_surface_of_collinear_vertices_is_refused_quickly():
     with pytest.raises(SurfaceError, match=r"faces have zero area \(collinear vertices\): the surface is degenerate"):
         repair_surface(vertices, faces)
     assert time.perf_counter() - start < 5
+
+
+def test_a_file_cut_off_in_its_faces_is_suspected_of_being_truncated(tmp_path, capsys):
+    """A TomTec frame cut after 24 of its 1,872 faces was refused for its landmarks only ('1 open valve holes
+    ... match 0 presets'), with no word that most of its vertices are used by no face."""
+    from rv_parcellation.core.inputs.phantom import make_phantom
+    from rv_parcellation.core.io import write_obj
+
+    p = make_phantom(resolution=16)
+    path = tmp_path / "cut.obj"
+    write_obj(path, p.ed_vertices_mm, p.faces)
+    lines = path.read_text().splitlines()
+    first_face = next(k for k, line in enumerate(lines) if line.startswith("f "))
+    path.write_text("\n".join(lines[:first_face + 24]) + "\n")
+    assert main(["parcellate", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.rstrip().endswith(f"its 24 faces use {len(np.unique(p.faces[:24]))} of its {len(p.ed_vertices_mm)} "
+                                 "vertices: is the file truncated? re-export it"), err
+    write_obj(path, p.ed_vertices_mm, p.faces)  # whole, with no landmarks to be found: refused without the hint
+    assert main(["parcellate", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot choose landmarks automatically" in err and "truncated" not in err, err

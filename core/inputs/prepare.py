@@ -13,7 +13,7 @@ from typing import Union
 
 import numpy as np
 
-from ..errors import LandmarkError, quoted
+from ..errors import LandmarkError, SurfaceError, counted, quoted
 from ..landmarks import (
     LANDMARK_NAMES,
     Landmarks,
@@ -106,10 +106,16 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
     'nothing to repair: ... vertices, ... faces, closed, manifold, one component, oriented outward (...)'
     """
     check_surface_size(len(vertices_mm))  # before the repair: its checks also grow with the size
-    repaired = repair_surface(vertices_mm, faces, merge_tolerance_mm)
-    report = list(repaired.report)
-    chosen, preset, valve_vertices = _choose_landmarks(landmarks, repaired, np.asarray(vertices_mm, dtype=np.float64),
-                                                       report)
+    try:
+        repaired = repair_surface(vertices_mm, faces, merge_tolerance_mm)
+        report = list(repaired.report)
+        chosen, preset, valve_vertices = _choose_landmarks(landmarks, repaired,
+                                                           np.asarray(vertices_mm, dtype=np.float64), report)
+    except (SurfaceError, LandmarkError) as error:
+        hint = _truncation_hint(len(vertices_mm), faces)
+        if not hint:
+            raise
+        raise type(error)(f"{error}; {hint}") from None
     valve = repaired.valve_faces.copy()
     if valve_vertices is not None:
         marked = valve_faces_from_vertices(valve_vertices, repaired.faces, repaired.vertex_map)
@@ -118,6 +124,16 @@ def prepare_surface(vertices_mm: np.ndarray, faces: np.ndarray, landmarks: Landm
         valve |= marked
     valve = valve_faces_after_repair(valve, valve_faces, repaired.face_map)
     return PreparedSurface(repaired.vertices_mm, repaired.faces, valve, chosen, repaired, preset, report)
+
+
+def _truncation_hint(n_vertices: int, faces: np.ndarray) -> str:
+    """What to add to a refusal when the faces use fewer than half the vertices (a file cut off in its
+    faces: a closed surface has about twice as many faces as vertices, and uses them all); else ''."""
+    used = np.unique(np.asarray(faces)).size if np.size(faces) else 0
+    if used >= n_vertices / 2:
+        return ""
+    return (f"its {counted(len(faces), 'face uses', 'faces use')} {used} of its {n_vertices} vertices: is the file "
+            "truncated? re-export it")
 
 
 def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_vertices_mm: np.ndarray,
@@ -140,10 +156,11 @@ def _choose_landmarks(spec: LandmarkSpec, repaired: RepairedSurface, input_verti
         matching = presets_for_topology(n_input, n_kept_faces)
         if len(matching) != 1:
             raise LandmarkError(
-                f"cannot choose landmarks automatically: the surface had {len(repaired.holes)} open valve "
-                f"holes (automatic detection needs 2) and its {n_input} vertices and {n_kept_faces} faces "
-                f"match {len(matching)} presets; give --landmarks FILE.json with 'apex', 'tricuspid' and "
-                "'pulmonary' vertex indices")
+                f"cannot choose landmarks automatically: the surface had "
+                f"{counted(len(repaired.holes), 'open valve hole', 'open valve holes')} (automatic detection "
+                f"needs 2) and its {n_input} vertices and {n_kept_faces} faces "
+                f"match {len(matching)} presets; give --landmarks FILE.json with 'apex', 'tricuspid' "
+                "and 'pulmonary' vertex indices")
         spec = matching[0]
         report.append(f"the surface has {n_input} vertices and {n_kept_faces} faces, the topology of preset {spec}")
     spec = PRESET_ALIASES.get(spec, spec)

@@ -168,6 +168,19 @@ def test_a_local_case_reaches_its_target_and_the_strain_is_the_imposed_one():
     assert np.abs(stretch[valve] - 1.0).max() < 1e-3
 
 
+def test_a_local_case_shrinks_a_ventricle_to_its_target_and_one_that_grows_it_instead_is_refused_as_such():
+    """A negative target stopped after the first step as 'the volume turns back', the volume having moved
+    towards the goal (a shrinkage's volume rises with λ as a growth's does: the bracket's test took its sign
+    the wrong way)."""
+    phantom = make_phantom(resolution=16)
+    v, f, lm, valve = phantom.ed_vertices_mm, phantom.faces, phantom.landmarks, phantom.valve_faces
+    result = remodel(v, f, lm, load_case("apex_circumferential"), valve, target_ml=-2.0)
+    assert result.volume_after_ml - result.volume_before_ml == pytest.approx(-2.0, abs=0.01)
+    assert result.scale < 0 and len(result.history) > 3  # the bracket grew past its first step
+    # shortening the apex along the axis grows this phantom: refused for moving away from the goal
+    with pytest.raises(SurfaceError, match="the volume moves away from the goal of .* from the start"):
+        remodel(v, f, lm, load_case("apex_longitudinal"), valve, target_ml=-1.0)
+
 
 def _face_stretches(reference, deformed, faces):
     """(m, 3, 2) F of each face from its own reference frame (e1, e2) to the deformed positions."""

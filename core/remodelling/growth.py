@@ -278,12 +278,16 @@ def _regula_falsi(volume: Callable[[float], float], goal_ml: float, largest_weig
                                f"(λ g h = {sign * limit * largest_weight:+.2f}) the volume is {history[-1][1]:.2f} ml, "
                                f"the goal {goal_ml:.2f} ml; choose a smaller target or a wider ω")
         slope = (g_high - g_low) / (high - low)
-        if slope * sign <= 0:  # the volume turned back: the stretch folds the wall instead of growing it
+        if slope <= 0:  # the volume turned back (it must rise with λ: a stretch grows it, a shortening, λ < 0,
+            # shrinks it): the strain folds the wall instead of changing its volume
             best = max(history, key=lambda h: sign * h[1])
-            raise SurfaceError(f"the target volume cannot be reached: the volume turns back near {best[1]:.2f} ml "
-                               f"(λ = {best[0]:.3g}), short of the goal of {goal_ml:.2f} ml; a local "
-                               f"stretch with ω = {omega_mm:g} mm cannot change this ventricle so much: choose a "
-                               "smaller target (--target-ml) or a wider ω")
+            how = (f"the volume moves away from the goal of {goal_ml:.2f} ml from the start (at λ = {high:.3g} it is "
+                   f"{g_high + goal_ml:.2f} ml, against {history[0][1]:.2f} ml unstrained)" if best[0] == 0 else
+                   f"the volume turns back near {best[1]:.2f} ml (λ = {best[0]:.3g}), short of the goal of "
+                   f"{goal_ml:.2f} ml")
+            raise SurfaceError(f"the target volume cannot be reached: {how}; a local strain with ω = {omega_mm:g} mm "
+                               "cannot change this ventricle so: choose a smaller target (--target-ml), another "
+                               "case or a wider ω")
         secant = high - g_high / slope
         low, g_low = high, g_high
         high = sign * min(max(abs(high) * 2.0, 1.25 * abs(secant)), limit)

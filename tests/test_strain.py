@@ -262,6 +262,7 @@ def test_rvparc_strain_takes_the_first_file_as_the_reference_whatever_their_name
                  "--out", str(out)]) == 0, capsys.readouterr().err
     err = capsys.readouterr().err  # no frame was given: the report said "ED = frame 0 (given)"
     assert "reference = frame" in err and "(the files in the order given)" in err and "(given)" not in err, err
+    assert "beyond what a heartbeat does" not in err  # a 10% stretch is a heartbeat's
     document = json.loads((out / "strain.json").read_text())
     assert document["frame_names"] == list(names)
     assert document["mean_strain"]["small"]["longitudinal"]["whole"] == pytest.approx(0.1, abs=1e-6)
@@ -290,3 +291,20 @@ def test_rvparc_strain_names_a_frame_that_does_not_exist_by_its_option(phantom, 
         assert f"{role} frame 99 does not exist: the sequence has frames 0..2" in capsys.readouterr().err
     assert main(["strain", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--deformed", "0"]) == 2
     assert "reference and deformed are both frame 0" in capsys.readouterr().err  # the reference by volume: 0
+
+
+def test_strain_between_two_ventricles_is_warned_as_beyond_a_heartbeat(phantom, tmp_path, capsys):
+    """Two TomTec exports share one topology: HC 22's ES frame against ToF 33's ED ran without a word and
+    reported an area strain of +268%."""
+    from rv_parcellation.core.io import write_surface
+    from rv_parcellation.core.landmarks import save_landmarks_json
+
+    write_surface(tmp_path / "a.vtk", phantom.ed_vertices_mm, phantom.faces)
+    write_surface(tmp_path / "b.vtk", 1.9 * phantom.ed_vertices_mm, phantom.faces)  # another, larger heart
+    save_landmarks_json(tmp_path / "lm.json", phantom.landmarks)
+    out = tmp_path / "out"
+    assert main(["strain", str(tmp_path / "a.vtk"), str(tmp_path / "b.vtk"), "--landmarks", str(tmp_path / "lm.json"),
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "mean strain (longitudinal +90%, circumferential +90%, area +261%) is beyond what a heartbeat does" in err
+    assert any("beyond what a heartbeat does" in w for w in json.loads((out / "strain.json").read_text())["warnings"])

@@ -29,6 +29,10 @@ __all__ = ["STRAIN_OUTPUTS", "StrainJob", "run_strain", "write_strain_outputs", 
 STRAIN_OUTPUTS = ["strain.json", "strain.vtk", "strain.png"]
 NO_DIRECTION_WARNING = 0.01
 """Warn when more than this fraction of the myocardial area has no longitudinal direction."""
+PLAUSIBLE_WHOLE_STRAIN = 0.75
+"""Warn when a whole-myocardium mean strain (small, any component) is larger than this in magnitude: the RV's
+over a beat are about -15 to -30% (longitudinal, circumferential) and -30 to -55% (area); two frames of
+different ventricles that share a topology (two TomTec exports) give +100% and more."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,13 @@ def _warnings(result: RegionalStrain) -> list[str]:
     if lost > NO_DIRECTION_WARNING:
         out.append(f"warning: {100 * lost:.1f}% of the myocardial area has no longitudinal direction (u is flat "
                    "there: a landmark set covers it, or a patch lies beyond a valve); it is left out of the means")
+    whole = {c: result.mean_strain["small"][c]["whole"] for c in ("longitudinal", "circumferential", "area")}
+    large = {c: v for c, v in whole.items() if v is not None and abs(v) > PLAUSIBLE_WHOLE_STRAIN}
+    if large:
+        shown = ", ".join(f"{c} {100 * v:+.0f}%" for c, v in large.items())
+        out.append(f"warning: the whole myocardium's mean strain ({shown}) is beyond what a heartbeat does (within "
+                   f"±{100 * PLAUSIBLE_WHOLE_STRAIN:.0f}%): are the two frames of one ventricle, in vertex "
+                   "correspondence?")
     collapsed = int((result.field.defined & ~np.isfinite(result.field.small[:, 0, 0])).sum())
     if collapsed:
         out.append(f"warning: {collapsed} triangles collapse to a point in the deformed frame; their strain is "

@@ -65,6 +65,20 @@ def test_text_sits_where_it_is_anchored_and_scales_with_its_size():
     assert columns[-1] - columns[0] < 16
 
 
+def test_names_with_accented_latin_letters_are_drawn_with_their_own_glyphs():
+    """'Patiënt Ünï' came out as 'Pati?nt ?n?' in every figure title: the glyphs held ASCII and a few signs."""
+    def drawn(text):
+        canvas = Canvas(300, 40)
+        canvas.text(10, 30, text, 16, (0, 0, 0))
+        return _ink(canvas)
+
+    for name, plain in (("Patiënt Ünï é — Łódź", "Patient Uni e - Lodz"), ("Şule Ørsted Çağ", "Sule Orsted Cag")):
+        accented, question = drawn(name), drawn("".join("?" if c not in plain else c for c in name))
+        assert not np.allclose(accented, question), name  # no letter fell back to '?'
+        assert text_width_px(name, 16) == pytest.approx(text_width_px(plain, 16), rel=0.15)
+    assert np.allclose(drawn("测"), drawn("?"))  # what the glyphs lack is still drawn as '?'
+
+
 def test_round_ticks_cover_the_range_and_colour_maps_end_on_their_tables():
     for low, high in ((0, 124.3), (-41.2, 3.0), (0.0, 0.013), (350, 1010)):
         ticks = nice_ticks(low, high)

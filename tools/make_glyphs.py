@@ -15,7 +15,10 @@ from pathlib import Path
 import numpy as np
 
 EM_PX = 48
-CHARACTERS = "".join(chr(c) for c in range(32, 127)) + "°±×−–·²³µλεωΔ…"
+# ASCII, the signs the figures use, and the Latin letters of names (Latin-1 and Latin Extended-A: "Patiënt",
+# "Łódź", "Şule"), in DejaVu Sans; other characters are drawn as "?"
+CHARACTERS = "".join(dict.fromkeys("".join(chr(c) for c in range(32, 127)) + "°±×−–—‘’“”·²³µλεωΔ…"
+                                   + "".join(chr(c) for c in range(0xC0, 0x180))))
 OUT = Path(__file__).resolve().parents[1] / "core" / "outputs" / "glyphs.npz"
 
 

@@ -261,10 +261,13 @@ def test_rvparc_strain_takes_the_first_file_as_the_reference_whatever_their_name
     assert main(["strain", str(reference), str(deformed), "--landmarks", str(tmp_path / "lm.json"),
                  "--out", str(out)]) == 0, capsys.readouterr().err
     err = capsys.readouterr().err  # no frame was given: the report said "ED = frame 0 (given)"
-    assert "reference = frame" in err and "(the files in the order given)" in err and "(given)" not in err, err
+    assert "reference = frame 0 (the files in the order given)" in err and "(given)" not in err, err
     assert "beyond what a heartbeat does" not in err  # a 10% stretch is a heartbeat's
     document = json.loads((out / "strain.json").read_text())
     assert document["frame_names"] == list(names)
+    # frames numbered in the order given, the subject named after the reference (they were numbered by name)
+    assert (document["reference_frame"], document["deformed_frame"]) == (0, 1), document
+    assert document["subject"] == reference.stem and f"strain of frame 1 ({names[1]}) against frame 0" in err
     assert document["mean_strain"]["small"]["longitudinal"]["whole"] == pytest.approx(0.1, abs=1e-6)
 
 

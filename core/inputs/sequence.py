@@ -114,8 +114,9 @@ def natural_key(name: str) -> list:
     return [int(part) if part.isascii() and part.isdigit() else part.lower() for part in re.split(r"([0-9]+)", name)]
 
 
-def _frame_files(inputs) -> tuple[list[Path], str]:
-    """The frame files of a folder, a glob pattern or a list, in natural order, and what was given."""
+def _frame_files(inputs, keep_order: bool = False) -> tuple[list[Path], str]:
+    """The frame files of a folder, a glob pattern or a list, in natural order (a list of files kept in its
+    own order with ``keep_order``), and what was given."""
     if isinstance(inputs, (str, Path)):
         inputs = [inputs]
     paths: list[Path] = []
@@ -134,13 +135,15 @@ def _frame_files(inputs) -> tuple[list[Path], str]:
             paths += found
         else:
             paths.append(require_file(path))
-    paths = sorted(dict.fromkeys(paths), key=lambda p: natural_key(p.name))
+    paths = list(dict.fromkeys(paths))
+    if not keep_order:
+        paths.sort(key=lambda p: natural_key(p.name))
     single = Path(inputs[0])
     name = single.name if len(inputs) == 1 and single.is_dir() else re.sub(r"[\W_]*\d+$", "", paths[0].stem)
     return paths, name or paths[0].stem
 
 
-def read_sequence(inputs) -> FrameSequence:
+def read_sequence(inputs, keep_order: bool = False) -> FrameSequence:
     """Read a sequence: a TomTec zip, a folder, a glob pattern, a list of files, or one file.
 
     Parameters
@@ -148,6 +151,8 @@ def read_sequence(inputs) -> FrameSequence:
     inputs : str, Path or list of them
         See the module docstring. Files of a folder, pattern or list are taken in natural order of
         their names.
+    keep_order : bool
+        Take a list of files in the order given (``strain``'s reference and deformed frame), not by name.
 
     Returns
     -------
@@ -179,13 +184,13 @@ def read_sequence(inputs) -> FrameSequence:
         seq = read_tomtec_zip(zip_path)
         return FrameSequence(seq.frames_mm, seq.faces, seq.frame_names, seq.times_ms, seq.ed_time_ms,
                              seq.es_time_ms, zip_path.name)
-    tomtec = _tomtec_export(items)
+    tomtec = None if keep_order else _tomtec_export(items)
     if tomtec is not None:
         ed_ms, es_ms, choice = tomtec.ed_es_times()
         frames = _read_frames(tomtec.frames)
         return replace(frames, source=tomtec.frames[0].parent.name, times_ms=tomtec.times_ms, header_ed_ms=ed_ms,
                        header_es_ms=es_ms, reference=tomtec.report, notes=tuple(tomtec.notes + choice))
-    paths, source = _frame_files(items)
+    paths, source = _frame_files(items, keep_order)
     if any(p.name.lower().endswith(".zip") for p in paths):
         raise OptionError("a TomTec zip holds a whole sequence: give it alone")
     return replace(_read_frames(paths), source=source)
@@ -239,7 +244,7 @@ def _times_source(seq: FrameSequence) -> str:
 
 
 def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = None,
-                  es: int | None = None, **naming) -> PreparedSequence:
+                  es: int | None = None, keep_order: bool = False, **naming) -> PreparedSequence:
     """Read a sequence, repair its ED surface once for every frame, find its landmarks, choose ED and ES.
 
     Parameters
@@ -251,6 +256,8 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     ed, es : int, optional
         Frame positions (0-based); default: the header's times, else the largest and smallest volume
         (measured on the repaired, closed frames).
+    keep_order : bool
+        See :func:`read_sequence`.
     **naming
         ``roles`` and ``given``: what the given frames are called in messages (:func:`.frames.choose_ed_es`).
 
@@ -276,7 +283,7 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     (0, 1)
     >>> tmp.cleanup()
     """
-    seq = read_sequence(inputs)
+    seq = read_sequence(inputs, keep_order)
     name = seq.source.split(".")[0] or "sequence"
     sequence, _ = prepare_frames(seq.frames_mm, seq.faces, landmarks, ed, es, times_ms=seq.times_ms,
                                  header_ed_ms=seq.header_ed_ms, header_es_ms=seq.header_es_ms, names=seq.names,

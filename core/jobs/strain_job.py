@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FrameError
-from ..inputs.sequence import PreparedSequence, load_sequence, natural_key
+from ..inputs.sequence import PreparedSequence, load_sequence
 from ..io import READERS
 from ..mesh.surface_checks import check_surface
 from ..outputs.results import json_finite
@@ -118,16 +118,16 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
     if reference is not None and reference == deformed:
         raise FrameError(f"the reference and deformed frames are both frame {reference}: give two different frames")
     naming = {"roles": ("reference", "deformed")}
-    if _two_mesh_files(inputs):  # read in natural order of their names: the user's order is found there
-        read = sorted(range(2), key=lambda i: natural_key(Path(inputs[i]).name))  # as read_sequence sorts (stable)
+    two_files = _two_mesh_files(inputs)
+    if two_files:  # frames 0 and 1 in the order given, whatever their names
         for given in (reference, deformed):
             if given is not None and given not in (0, 1):
                 raise FrameError(f"frame {given} does not exist: two files are frames 0 (the first given) and 1")
         if reference is None and deformed is None:
             naming["given"] = "the files in the order given"
-        reference = read.index(0 if reference is None else reference)
-        deformed = read.index(1 if deformed is None else deformed)
-    sequence = load_sequence(inputs, landmarks, ed=reference, es=deformed, **naming)
+        reference = (1 - deformed if deformed is not None else 0) if reference is None else reference
+        deformed = 1 - reference if deformed is None else deformed
+    sequence = load_sequence(inputs, landmarks, ed=reference, es=deformed, keep_order=two_files, **naming)
     for line in sequence.report:
         say(f"{sequence.name}: {line}")
     ref, other = sequence.ed, sequence.es

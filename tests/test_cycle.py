@@ -567,3 +567,31 @@ def test_carried_frames_that_keep_tetrahedra_turned_over_are_named_in_one_line()
     assert _turned_over_note(record)[0].startswith("frame 5: the carried ED mesh keeps 1 tetrahedra")
     record.done[5] = replace(record.done[5], n_inverted=0)
     assert _turned_over_note(record) == []
+
+
+def test_the_convergence_check_measures_ed_on_a_mesh_finer_than_the_beats(tmp_path, capsys, monkeypatch):
+    """--check-convergence took the single frame's refinement rule, which stops at a fixed edge length while
+    the beat refines until its estimate is met: its "half the edge length" mesh had as few tetrahedra as the
+    beat's (41,976 against 37,216 on ToF 20), or 8x fewer with --edge-length 0.1."""
+    from rv_parcellation.core.inputs.phantom import write_phantom_beat
+    from rv_parcellation.core.jobs import cycle_job
+
+    p, folder = write_phantom_beat(tmp_path, 3, resolution=16)
+    save_landmarks_json(tmp_path / "lm.json", p.landmarks)
+    for edge in ("0.05", "0.1"):
+        out = tmp_path / f"out{edge}"
+        assert main(["cycle", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--check-convergence",
+                     "--edge-length", edge, "--out", str(out)]) == 0
+        document = json.loads((out / "result.json").read_text())
+        check, levels = document["convergence"], document["volume_mesh"]["tetrahedra_per_level"]
+        assert check["finer_refinements"] == len(levels) and check["default_tetrahedra"] == levels[-1]
+        assert check["finer_tetrahedra"] > 4 * levels[-1], (edge, check)  # 8x of another fTetWild run's levels
+        assert check["converged"] and max(abs(c) for c in check["change_percent"].values()) < 0.3
+        assert "on a mesh of half the edge length (" in capsys.readouterr().err
+    monkeypatch.setattr(cycle_job, "CHECK_TETRAHEDRA", 1000)  # too large a check is skipped, and said
+    assert main(["cycle", str(folder), "--landmarks", str(tmp_path / "lm.json"), "--check-convergence",
+                 "--out", str(tmp_path / "skipped")]) == 0
+    document = json.loads((tmp_path / "skipped" / "result.json").read_text())
+    assert document["convergence"]["converged"] is None and "the beat's own estimate is the guide" in document[
+        "convergence"]["skipped"]
+    assert any(w.startswith("warning: the convergence check is skipped") for w in document["warnings"])

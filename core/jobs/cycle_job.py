@@ -21,7 +21,7 @@ from ..inputs.sequence import PreparedSequence, load_sequence
 from ..outputs.plots import STRAIN_PANELS
 from ..outputs.results import error_rows, json_finite, json_plain, write_table
 from ..parcellation.clipping import REGION_LABELS, REGIONS
-from ..parcellation.cycle import CycleResult, FrameVolumes, parcellate_cycle
+from ..parcellation.cycle import CycleResult, FrameVolumes, ed_mesh_settings, parcellate_cycle
 from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
 from ..parcellation.triangle_split import region_area_fractions
 from ..progress import teller
@@ -139,21 +139,45 @@ def format_tomtec_comparison(comparison: dict) -> str:
     return line
 
 
-def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: MeshSettings) -> dict:
-    """The ED frame again on a mesh of half the edge length, fully optimised: the regional change (%)."""
-    from ..parcellation.single_frame import parcellate
+CHECK_TETRAHEDRA = 500_000
+"""The convergence check's largest mesh; beyond it the check is skipped, and says so. Measured here: 322k
+tetrahedra (HC 22's ED, 41k in the beat) 21 s for the whole beat and its check, 0.9 GB at most; 1.4M (ToF
+20's ED at --edge-length 0.1, 173k in the beat) passed 6.6 GB in the direct solve before it was stopped."""
 
-    finer_settings = settings.finer(0.5)
+
+def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: MeshSettings) -> dict:
+    """The ED frame again on an independent mesh of half the edge length, and the regional change (%).
+
+    fTetWild meshes the ED frame again (its kept meshes forgotten: another run, another mesh) with the
+    settings and passes of the beat's ED mesh, and that mesh is refined once more than the beat's: 8x the
+    tetrahedra the beat measured ED on, edges half as long. Skipped (``"skipped"`` says why) beyond
+    :data:`CHECK_TETRAHEDRA`. (Before 0.3.2 the check took the single frame's refinement rule, which stops
+    at a fixed edge length while the beat refines until its estimate is met: its "finer" mesh was as coarse
+    as the beat's, or coarser.)
+    """
+    from ..parcellation.mesh_motion import carry_mesh
+    from ..parcellation.single_frame import parcellate
+    from ..parcellation.tetrahedralise import forget_meshes, tetrahedralise
+
     start = time.perf_counter()
-    finer = parcellate(sequence.frames_mm[cycle.ed], sequence.faces, sequence.landmarks, mesh_settings=finer_settings)
+    frame, used = sequence.frames_mm[cycle.ed], len(cycle.ed_parcellation.volume_mesh.tets)
+    refinements = len(cycle.mesh_levels)  # one more than the beat's (its levels: fTetWild's, then each refinement)
+    record = {"frame": cycle.ed, "finer_refinements": refinements, "default_tetrahedra": used,
+              "within_percent": CONVERGENCE_LIMIT_PERCENT}
+    if 8 * used > CHECK_TETRAHEDRA:
+        return {**record, "converged": None, "skipped": f"a mesh of half the edge length would have about "
+                f"{8 * used:,} tetrahedra, more than the check's {CHECK_TETRAHEDRA:,} (its memory grows faster than "
+                "its size): the beat's own estimate is the guide here, or check with the default --edge-length"}
+    forget_meshes()
+    coarse = tetrahedralise(frame, sequence.faces, ed_mesh_settings(settings, cycle.ed_mesh_passes))
+    _, levels = carry_mesh(coarse, frame, sequence.faces, refinements).levels(frame, sequence.faces)
+    finer = parcellate(frame, sequence.faces, distances=cycle.ed_parcellation.distances, volume_mesh=levels[-1])
     base = cycle.frames[cycle.ed].volumes_ml
     change = {r: 100.0 * (base[r] / finer.volumes_ml[r] - 1.0) for r in REGIONS}
     worst = max(abs(c) for c in change.values())
-    return {"frame": cycle.ed, "finer_edge_length_fraction": finer_settings.edge_length_fraction,
-            "finer_tetrahedra": len(finer.volume_mesh.tets),
-            "default_tetrahedra": len(cycle.ed_parcellation.volume_mesh.tets), "finer_volumes_ml": finer.volumes_ml,
-            "change_percent": change, "within_percent": CONVERGENCE_LIMIT_PERCENT,
-            "converged": worst <= CONVERGENCE_LIMIT_PERCENT, "seconds": time.perf_counter() - start}
+    return {**record, "finer_tetrahedra": len(finer.volume_mesh.tets), "finer_volumes_ml": finer.volumes_ml,
+            "change_percent": change, "converged": worst <= CONVERGENCE_LIMIT_PERCENT,
+            "seconds": time.perf_counter() - start}
 
 
 @dataclass(frozen=True)
@@ -297,11 +321,15 @@ def run_cycle(inputs, folder=None, landmarks="auto", ed: int | None = None, es: 
         say(f"{sequence.name}: {format_tomtec_comparison(comparison)}")
     summary = cycle_summary(sequence, cycle, mesh_settings, extra)
     if convergence:
-        summary["convergence"] = check_convergence(sequence, cycle, mesh_settings)
-        change = summary["convergence"]["change_percent"]
-        say(f"{sequence.name}: convergence: on a mesh of half the edge length the ED regions change by "
-            + ", ".join(f"{REGION_LABELS[r]} {change[r]:+.3f}%" for r in REGIONS))
-        if not summary["convergence"]["converged"]:
+        check = summary["convergence"] = check_convergence(sequence, cycle, mesh_settings)
+        if "skipped" in check:
+            summary["warnings"] = [f"warning: the convergence check is skipped: {check['skipped']}"]
+            say(f"{sequence.name}: {summary['warnings'][0]}")
+        else:
+            say(f"{sequence.name}: convergence: on a mesh of half the edge length ({check['finer_tetrahedra']:,} "
+                f"tetrahedra, against {check['default_tetrahedra']:,}) the ED regions change by "
+                + ", ".join(f"{REGION_LABELS[r]} {check['change_percent'][r]:+.3f}%" for r in REGIONS))
+        if check["converged"] is False:
             summary["warnings"] = [f"warning: the ED regional volumes change by more than {CONVERGENCE_LIMIT_PERCENT}% "
                                    "on a mesh of half the edge length: the default mesh is too coarse for this surface"]
             say(f"{sequence.name}: {summary['warnings'][0]}")

@@ -360,7 +360,7 @@ def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names,
         return carry_mesh(coarse, frames_mm[ed], faces, refinements=1)
 
     settings = replace(settings, max_edge_fraction=None)
-    quick = replace(settings, stop_energy=SURFACE_MESH.stop_energy, max_iterations=SURFACE_MESH.max_iterations)
+    quick = ed_mesh_settings(settings, SURFACE_MESH.max_iterations)
     if not settings.optimize or quick == settings:
         return meshed(settings), settings
     first = meshed(quick)
@@ -375,6 +375,16 @@ def _ed_mesh(frames_mm, faces, ed: int, settings: MeshSettings, names,
                  f"passes, on {_frames_named(folding_again, names) if folding_again else 'no frame'}: "
                  f"{'that one' if keep_again else 'the one-pass mesh'} kept")
     return (again, settings) if keep_again else (first, quick)
+
+
+def ed_mesh_settings(settings: MeshSettings, passes: int | None) -> MeshSettings:
+    """The fTetWild settings of a beat's coarse ED mesh made with ``passes`` optimisation passes
+    (``CycleResult.ed_mesh_passes``): the one-pass mesh's (:data:`.tetrahedralise.SURFACE_MESH`'s stopping
+    rule) for one pass, else ``settings``, unrefined."""
+    settings = replace(settings, max_edge_fraction=None)
+    if settings.optimize and passes == SURFACE_MESH.max_iterations:
+        return replace(settings, stop_energy=SURFACE_MESH.stop_energy, max_iterations=SURFACE_MESH.max_iterations)
+    return settings
 
 
 def _folding_frames(carried: CarriedMesh, frames_mm, faces, ed: int, names) -> list[int]:

@@ -83,6 +83,13 @@ def test_rvparc_compare_writes_the_figures_and_the_distance_map(tmp_path, capsys
     np.testing.assert_allclose(mesh.point_data["distance_to_b_mm"], expected, atol=1e-9)
     assert document["node_to_surface_mm"]["a_to_b_max"] == pytest.approx(expected.max(), rel=1e-9)
     assert (out / "compare.png").read_bytes()[:4] == b"\x89PNG"
+    # A's regions as rvparc parcellate measures them (refined until the estimate is met), not on the unrefined
+    # single-frame mesh (0.35% apart on HC 30's ED frame, where parcellate's estimate was 0.02-0.07%)
+    from rv_parcellation.core.parcellation.cycle import parcellate_surface
+
+    alone = parcellate_surface(phantom.ed_vertices_mm, phantom.faces, phantom.landmarks).volumes_ml
+    for region in ("inlet", "outflow", "apical"):
+        assert regional[region]["a_ml"] == pytest.approx(alone[region], rel=1e-9), region
     assert main(["compare", str(a), str(tmp_path / "missing.vtk")]) == 2
     assert "missing.vtk" in capsys.readouterr().err
 

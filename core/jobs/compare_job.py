@@ -19,8 +19,8 @@ from ..inputs.subject import Subject, load_subject
 from ..io import require_file
 from ..outputs.results import json_finite
 from ..parcellation.clipping import REGIONS
-from ..parcellation.cycle import parcellate_ed_es
-from ..parcellation.single_frame import Parcellation, parcellate
+from ..parcellation.cycle import parcellate_ed_es, parcellate_surface
+from ..parcellation.single_frame import Parcellation
 from ..progress import teller
 from ..reproducibility.shape_difference import ShapeDifference, align_by_landmarks, meeting_points, shape_difference
 
@@ -48,8 +48,8 @@ def _meeting_displacement(points_a: np.ndarray, points_b: np.ndarray) -> list[fl
 
 def ed_parcellation_and_ef(subject: Subject) -> tuple[Parcellation, dict | None]:
     """The subject's ED parcellation, and its EF (%) per region and ``total`` when it has an ES frame."""
-    if subject.es_vertices_mm is None:
-        return parcellate(subject.ed_vertices_mm, subject.faces, subject.landmarks), None
+    if subject.es_vertices_mm is None:  # as rvparc parcellate measures it: refined until its estimate is met
+        return parcellate_surface(subject.ed_vertices_mm, subject.faces, subject.landmarks), None
     beat = parcellate_ed_es(subject.ed_vertices_mm, subject.es_vertices_mm, subject.faces, subject.landmarks)
     return beat.ed, dict(beat.ejection_fraction_percent)
 

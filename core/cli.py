@@ -17,7 +17,7 @@ import tempfile
 import traceback
 from pathlib import Path
 
-from .errors import RVParcellationError
+from .errors import RVParcellationError, counted
 
 ERROR_LOG = "rvparc_error.log"
 
@@ -299,7 +299,7 @@ def _parcellate_command(args) -> str:
         if folder is None:
             return job.table
         written = folder.commit()
-    return job.table + f"\nwrote {len(written)} files to {folder.target} ({REGIONS_NOTE})"
+    return job.table + _wrote(written, folder) + f" ({REGIONS_NOTE})"
 
 
 def _demo_command(args) -> str:
@@ -311,7 +311,7 @@ def _demo_command(args) -> str:
         if folder is None:
             return job.table
         written = folder.commit()
-    return job.table + f"\nwrote {len(written)} files to {folder.target} ({REGIONS_NOTE})"
+    return job.table + _wrote(written, folder) + f" ({REGIONS_NOTE})"
 
 
 def _cycle_command(args) -> str:
@@ -325,10 +325,11 @@ def _cycle_command(args) -> str:
     return format_cycle_table(job.cycle) + _wrote(written, folder, "volumes.png", "the curves")
 
 
-def _wrote(written: list, folder, picture: str, what: str) -> str:
-    """The last line of a run: how many files went where, and what the plot shows if it was drawn."""
-    shown = f" ({picture}: {what})" if any(p.name == picture for p in written) else ""
-    return f"\nwrote {len(written)} files to {folder.target}{shown}"
+def _wrote(written: list, folder, picture: str | None = None, what: str = "") -> str:
+    """The last line of a run, after a line break: how many files went where, and what the plot shows if it
+    was drawn."""
+    shown = f" ({picture}: {what})" if picture and any(p.name == picture for p in written) else ""
+    return f"\nwrote {counted(len(written), 'file', 'files')} to {folder.target}{shown}"
 
 
 def _strain_command(args) -> str:
@@ -353,8 +354,8 @@ def _remodel_command(args) -> str:
         written = folder.commit()
     d = job.document
     return (f"{d['subject']}: {d['case']}: volume {d['volume_before_ml']:.2f} -> {d['volume_after_ml']:.2f} ml "
-            f"(lambda {d['lambda']:.4f}, {d['iterations']} reconstructions, {d['seconds']:.1f} s)\n"
-            f"wrote {len(written)} files to {folder.target}")
+            f"(lambda {d['lambda']:.4f}, {d['iterations']} reconstructions, {d['seconds']:.1f} s)"
+            + _wrote(written, folder))
 
 
 def _validate_command(args) -> str:
@@ -367,7 +368,7 @@ def _validate_command(args) -> str:
         job = run_validation(args.meshes, folder.staging, args.landmarks, args.cases, args.method,
                              args.local_target_ml, _progress, args.remesh, args.jobs)
         written = folder.commit()
-    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + _wrote(written, folder)
 
 
 def _template_command(args) -> str:
@@ -378,7 +379,7 @@ def _template_command(args) -> str:
                            _progress)
         written = folder.commit()
     return (f"template of {len(job.sequence.frames_mm)} surfaces ({len(job.template.vertices_mm)} vertices, "
-            f"Procrustes mean in {job.template.iterations} iterations)\nwrote {len(written)} files to {folder.target}")
+            f"Procrustes mean in {job.template.iterations} iterations)" + _wrote(written, folder))
 
 
 def _compare_command(args) -> str:
@@ -399,7 +400,7 @@ def _remesh_command(args) -> str:
     with _output_folder(args, remesh_outputs(args.mesh, args.edge_mm)) as folder:
         job = run_remesh(args.mesh, args.edge_mm, folder.staging, args.landmarks, args.iterations, _progress)
         written = folder.commit()
-    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + _wrote(written, folder)
 
 
 def _reproducibility_command(args) -> str:
@@ -410,7 +411,7 @@ def _reproducibility_command(args) -> str:
         if folder is None:
             return job.markdown
         written = folder.commit()
-    return job.markdown + f"\nwrote {len(written)} files to {folder.target}"
+    return job.markdown + _wrote(written, folder)
 
 
 def _batch_command(args) -> str:

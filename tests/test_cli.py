@@ -162,3 +162,17 @@ def test_validate_keeps_two_meshes_of_one_name_apart(tmp_path, capsys):
     assert sorted(meshes) == ["a/ed", "b/ed"]  # one entry each, not one for both
     ratio = sum(meshes["b/ed"]["reference_ml"].values()) / sum(meshes["a/ed"]["reference_ml"].values())
     assert ratio == pytest.approx(1.1**3, rel=3e-3)
+
+
+def test_the_last_line_counts_its_files_in_words():
+    """'wrote 1 files' (rvparc template writes one)."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from rv_parcellation.core.cli import _wrote
+
+    folder = SimpleNamespace(target=Path("out"))
+    assert _wrote([Path("out/template.vtk")], folder) == "\nwrote 1 file to out"
+    assert _wrote([Path("out/a.png"), Path("out/b.csv")], folder, "a.png", "the curves") == \
+        "\nwrote 2 files to out (a.png: the curves)"
+    assert _wrote([Path("out/b.csv")], folder, "a.png", "the curves") == "\nwrote 1 file to out"

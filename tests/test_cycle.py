@@ -595,3 +595,14 @@ def test_the_convergence_check_measures_ed_on_a_mesh_finer_than_the_beats(tmp_pa
     assert document["convergence"]["converged"] is None and "the beat's own estimate is the guide" in document[
         "convergence"]["skipped"]
     assert any(w.startswith("warning: the convergence check is skipped") for w in document["warnings"])
+
+
+def test_a_few_frames_are_listed_whole_and_a_list_can_keep_its_own_order(phantom, tmp_path):
+    """Three frames were listed 'a, b, c, ..., c' (the last one again after the dots)."""
+    frames, _ = phantom_sequence(phantom, 3)
+    paths = [tmp_path / f"beat_{k}.vtk" for k in (10, 9, 2)]
+    for path, x in zip(paths, frames):
+        write_vtk_polydata(path, x, phantom.faces)
+    report = load_sequence(paths, phantom.landmarks).report
+    assert "3 frames in the natural order of their names: beat_2.vtk, beat_9.vtk, beat_10.vtk" in report
+    assert read_sequence(paths[:2], keep_order=True).names == ("beat_10.vtk", "beat_9.vtk")  # strain's two files

@@ -292,7 +292,8 @@ def load_sequence(inputs, landmarks: LandmarkSpec = "auto", ed: int | None = Non
     n_frames, names = len(seq.names), seq.names
     if n_frames < 3 or seq.times_ms is not None:
         return sequence
-    order = f"{n_frames} frames in the natural order of their names: {', '.join(names[:3])}, ..., {names[-1]}"
+    shown = ", ".join(names) if n_frames <= 4 else f"{', '.join(names[:3])}, ..., {names[-1]}"
+    order = f"{n_frames} frames in the natural order of their names: {shown}"
     return replace(sequence, report=[order, *sequence.report])
 
 

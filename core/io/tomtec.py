@@ -278,12 +278,13 @@ def find_tomtec_folder(folder) -> TomtecFolder | None:
              f"{header_path.name}" + (f" (timestamps {numbers[0]}..{numbers[-1]} of its {len(times)}: the frames' "
                                       "numbers)" if len(times) != len(frames) else "")]
     missing = sorted(set(range(numbers[0], numbers[-1] + 1)) - set(numbers))
-    if missing:  # the beat's frames are counted by position: past a gap, frame k is not file _k
-        first = missing[0] - numbers[0]
+    if missing:  # the beat's frames are counted by position: past a gap, frame numbers and file numbers part
+        first, width = missing[0] - numbers[0], len(_FRAME.match(frames[0].name)["number"])
         notes.append(f"warning: {counted(len(missing), 'frame', 'frames')} missing from the numbering "
-                     f"({listed([f'{name}_{k:03d}.obj' for k in missing])}): the beat's frames are counted as they "
-                     f"come, each at its own timestamp, so from frame {first} on frame k is not file _k (frame "
-                     f"{first} is {frames[first].name}); re-export the sequence if a frame was lost")
+                     f"({listed([f'{name}_{k:0{width}d}.obj' for k in missing])}): the beat's frames are counted "
+                     f"as they come, each at its own timestamp, so its frame numbers no longer follow the files' "
+                     f"from frame {first} on (frame {first} is {frames[first].name}); re-export the sequence if a "
+                     "frame was lost")
     report = None
     report_path = folder / f"{name}.txt"
     if report_path.is_file():

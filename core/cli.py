@@ -416,7 +416,7 @@ def _reproducibility_command(args) -> str:
 
 def _batch_command(args) -> str:
     from .errors import OptionError
-    from .jobs.batch import read_manifest, run_batch, tasks_from_folder
+    from .jobs.batch import check_cohort_folder, read_manifest, run_batch, tasks_from_folder
 
     if args.jobs < 1:
         raise OptionError(f"-j {args.jobs}: give 1 or more worker processes")
@@ -427,6 +427,7 @@ def _batch_command(args) -> str:
         tasks = read_manifest(args.cohort)
     else:
         raise FileNotFoundError(2, "does not exist: give a manifest (CSV) or a folder of subjects", str(args.cohort))
+    check_cohort_folder(args.out)  # before the progress bar is shown
     bar = _progress_bar(len(tasks))
 
     def progress(outcome, finished, total):

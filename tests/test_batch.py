@@ -112,7 +112,8 @@ def test_a_folder_holding_another_commands_results_is_refused_before_any_work(co
     with pytest.raises(OutputError, match="holds the results of another command .*choose another --out"):
         run_batch(tasks, tmp_path)
     assert main(["batch", str(cohort / "manifest.csv"), "--out", str(tmp_path)]) == 2
-    assert "another command" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "another command" in err and "0/" not in err and "%" not in err  # refused before any progress bar
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(earlier)
     assert all((tmp_path / name).read_text() == text for name, text in earlier.items())
 

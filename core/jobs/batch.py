@@ -38,7 +38,7 @@ from ..progress import Progress, teller
 from ..workers import results_as_done
 
 __all__ = ["SubjectTask", "TaskOutcome", "BatchResult", "read_manifest", "tasks_from_folder", "task_hash",
-           "run_task", "run_batch", "COHORT_OUTPUTS"]
+           "run_task", "run_batch", "check_cohort_folder", "COHORT_OUTPUTS"]
 
 MANIFEST_COLUMNS = ("subject", "input", "landmarks", "ed", "es")
 TOMTEC_KEYS = ("edv_ml", "esv_ml", "ef_percent")
@@ -355,7 +355,7 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
     if len(set(names)) != len(names):
         raise OptionError("two subjects have the same name (after making them safe as folder names): rename one")
     out = Path(out)
-    _refuse_other_results(out)
+    check_cohort_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out) as lock:  # one batch at a time in a cohort folder
         removed = _sweep_subjects(out)
@@ -371,9 +371,11 @@ def run_batch(tasks: Iterable[SubjectTask], out, jobs: int = 1, dask_address: st
             raise
 
 
-def _refuse_other_results(out: Path) -> None:
+def check_cohort_folder(out) -> None:
     """OutputError when ``out`` holds another command's results (``parcellate``, ``cycle`` ... write a
-    ``result.json``; a batch writes ``batch.json`` and its subjects' folders)."""
+    ``result.json``; a batch writes ``batch.json`` and its subjects' folders); :func:`run_batch` checks it
+    first, and a caller may before anything is shown."""
+    out = Path(out)
     if os.path.lexists(out / MANIFEST):
         others = previous_outputs(out)
         raise OutputError(f"{out} holds the results of another command ({listed(others or [MANIFEST])}), not of a "

@@ -55,6 +55,8 @@ def test_pairs_are_compared_and_summarised(cohort, tmp_path):
     written = list(csv.DictReader(open(tmp_path / "reproducibility.csv")))
     assert [r["subject"] for r in written] == ["s1", "s2", "s3"]
     assert "| total |" in (tmp_path / "reproducibility.md").read_text()
+    assert summary["with_ef"] == 1  # the header said "2 of 2 pairs compared" above EF rows of one pair
+    assert "EF over the 1 of them with both readings' ES frames" in (tmp_path / "reproducibility.md").read_text()
 
 
 def test_a_bad_manifest_names_its_line(tmp_path, capsys):

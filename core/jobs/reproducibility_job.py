@@ -113,6 +113,7 @@ def _summary(rows: list[dict]) -> dict:
         return float(np.mean(values)) if values else None
 
     out = {"pairs": len(rows), "compared": len(done),
+           "with_ef": sum(r["total_ef_a_percent"] is not None and r["total_ef_b_percent"] is not None for r in done),
            "total_volume_abs_error_ml": mean([abs(r["total_volume_error_ml"]) for r in done]),
            "dice": mean([r["dice"] for r in done]), "node_to_node_mm": mean([r["node_to_node_mm"] for r in done]),
            "node_to_surface_mm": mean([r["node_to_surface_mm"] for r in done])}
@@ -141,6 +142,9 @@ def _markdown(summary: dict) -> str:
         lines.append(f"| {g} | {cell(summary[f'{g}_edv_mean'])} | {cell(summary[f'{g}_edv_abs_error'])} | "
                      f"{cell(summary[f'{g}_edv_rel_error_percent'], 1)} | {cell(summary[f'{g}_ef_mean'], 1)} | "
                      f"{cell(summary[f'{g}_ef_abs_error'], 1)} | {cell(summary[f'{g}_ef_rel_error_percent'], 1)} |")
+    if summary["with_ef"] < summary["compared"]:
+        lines += ["", f"EDV over the {summary['compared']} pairs compared; EF over the {summary['with_ef']} of them "
+                      "with both readings' ES frames."]
     return "\n".join(lines) + "\n"
 
 

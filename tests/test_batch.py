@@ -113,7 +113,7 @@ def test_a_folder_holding_another_commands_results_is_refused_before_any_work(co
         run_batch(tasks, tmp_path)
     assert main(["batch", str(cohort / "manifest.csv"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "another command" in err and "0/" not in err and "%" not in err  # refused before any progress bar
+    assert err.startswith("rvparc: error:") and err.count("\n") == 1 and "another command" in err, err  # no bar
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(earlier)
     assert all((tmp_path / name).read_text() == text for name, text in earlier.items())
 

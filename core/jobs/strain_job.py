@@ -125,8 +125,10 @@ def run_strain(inputs, folder=None, landmarks="auto", reference: int | None = No
                 raise FrameError(f"frame {given} does not exist: two files are frames 0 (the first given) and 1")
         if reference is None and deformed is None:
             naming["given"] = "the files in the order given"
-        reference = (1 - deformed if deformed is not None else 0) if reference is None else reference
-        deformed = 1 - reference if deformed is None else deformed
+        if reference is None:
+            reference = 0 if deformed is None else 1 - deformed
+        if deformed is None:
+            deformed = 1 - reference
     sequence = load_sequence(inputs, landmarks, ed=reference, es=deformed, keep_order=two_files, **naming)
     for line in sequence.report:
         say(f"{sequence.name}: {line}")

@@ -22,7 +22,8 @@ from ..outputs.plots import STRAIN_PANELS
 from ..outputs.results import error_rows, json_finite, json_plain, write_table
 from ..parcellation.clipping import REGION_LABELS, REGIONS
 from ..parcellation.cycle import CycleResult, FrameVolumes, ed_mesh_settings, parcellate_cycle
-from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings
+from ..parcellation.mesh_motion import carry_mesh
+from ..parcellation.tetrahedralise import BEAT_MESH, MeshSettings, forget_meshes, tetrahedralise
 from ..parcellation.triangle_split import region_area_fractions
 from ..progress import teller
 from ..strain.anatomical_frame import anatomical_frame
@@ -155,9 +156,7 @@ def check_convergence(sequence: PreparedSequence, cycle: CycleResult, settings: 
     at a fixed edge length while the beat refines until its estimate is met: its "finer" mesh was as coarse
     as the beat's, or coarser.)
     """
-    from ..parcellation.mesh_motion import carry_mesh
     from ..parcellation.single_frame import parcellate
-    from ..parcellation.tetrahedralise import forget_meshes, tetrahedralise
 
     start = time.perf_counter()
     frame, used = sequence.frames_mm[cycle.ed], len(cycle.ed_parcellation.volume_mesh.tets)

@@ -56,6 +56,8 @@ class FrameVolumes:
     n_inverted : int
         Tetrahedra the carried mesh turned over on this frame (with 'carried': at most
         :data:`FOLDS_TOLERATED` of the cavity, counted in ``error_ml``).
+    inverted_volume_ml : float
+        Their volume (ml): what :data:`FOLDS_TOLERATED` bounds on a carried frame that does not cross itself.
     timings_s : dict
         Seconds per stage.
     error_ml : dict
@@ -76,6 +78,7 @@ class FrameVolumes:
     timings_s: dict[str, float] = field(default_factory=dict)
     error_ml: dict[str, float] = field(default_factory=dict)
     crosses_itself: bool = False
+    inverted_volume_ml: float = 0.0
 
     @property
     def total_ml(self) -> float:
@@ -220,10 +223,10 @@ def _worst_relative(error_ml: dict, volumes_ml: dict) -> float:
 
 def _summary(frame: int, time_ms, outcome: tuple) -> FrameVolumes:
     """The FrameVolumes of :meth:`_Beat.frame`'s ``outcome`` (a change of None: the frame crosses itself)."""
-    result, error_ml, mesh, n_inverted, change = outcome
+    result, error_ml, mesh, n_inverted, change, inverted_ml = outcome
     return FrameVolumes(frame, time_ms, dict(result.volumes_ml), result.enclosed_volume_ml,
                         result.volume_mesh_volume_ml, mesh, n_inverted, dict(result.timings_s), error_ml or {},
-                        crosses_itself=change is None)
+                        crosses_itself=change is None, inverted_volume_ml=inverted_ml)
 
 
 @dataclass
@@ -279,7 +282,7 @@ class _Beat:
         result.timings_s["carry_mesh"] = moving_s
         result.timings_s["estimate"] = time.perf_counter() - start
         return (result, discretisation_error_ml(result, coarse_ml, inverted_ml), kind, moved.n_inverted,
-                None if crossings else _change_ml(result, coarse_ml))
+                None if crossings else _change_ml(result, coarse_ml), inverted_ml)
 
     def _fresh(self, vertices_mm, name: str, moved: MovedMesh):
         """A frame on its own mesh, refined as often as the carried one, for when the carried one folds."""
@@ -293,7 +296,7 @@ class _Beat:
         result.timings_s["tetrahedralise"] = meshing_s
         coarse_ml = _regional_ml(levels[-2], result.fields[levels[-2].boundary_nodes()])
         return (result, discretisation_error_ml(result, coarse_ml), "fresh", moved.n_inverted,
-                _change_ml(result, coarse_ml))
+                _change_ml(result, coarse_ml), moved.inverted_volume_ml)
 
 
 CARRY_S_PER_TETRAHEDRON = 3.5e-6
@@ -417,7 +420,7 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
     """The carried mesh of a beat, refined until the estimates of ED and the ``checked`` frames are below
     ``target_error`` (or the mesh would grow past :data:`MAX_BEAT_TETRAHEDRA`).
 
-    Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change)}``.
+    Returns the _Beat and those frames done, ``{frame: (result, error, kind, n_inverted, change, inverted_ml)}``.
     """
     start = time.perf_counter()
     notes = []
@@ -431,7 +434,7 @@ def _beat_mesh(frames_mm, faces, landmarks, ed: int, checked: tuple[int, ...], s
         for k in checked:
             done[k] = beat.frame(frames_mm[k], names(k))
         # refinement can only shrink the part from the change between levels, not the folds' or the boundary's
-        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change in done.values()
+        worst = max(_worst_relative(change, result.volumes_ml) for result, _, _, _, change, _ in done.values()
                     if change is not None)
         if worst <= target_error or 8 * beat.carried.finest_tetrahedra > MAX_BEAT_TETRAHEDRA:
             return beat, done
